@@ -1,0 +1,669 @@
+"""The event-driven engine: every disk followed exactly from event to event.
+
+State is a structure of float64 arrays. Each disk ``i`` is stored *lazily* at its own time
+``t[i]`` (the time of its last collision): its position at any later time ``T`` before its next
+event is ``x[i] + u[i] (T - t[i])``. Only the disks of an event are touched; a snapshot reads
+positions at a common time without changing the state, so measuring never perturbs the
+trajectory and a saved state continues bit for bit.
+
+Events (DESIGN.md section 3; DynamO's split of interactions, locals and globals):
+
+* pair collisions, predicted against the disks of the 3 x 3 block of cells around a disk;
+* wall collisions (Couette cell: the stationary lower wall at ``y_lo`` and the upper wall at
+  ``y_hi`` moving at ``U`` in x), predicted for disks in cells that touch a wall;
+* cell crossings, which keep the neighbour lists exact; a crossing through a periodic edge wraps
+  the stored position by the period.
+
+Each disk keeps its next collision (time, partner, partner's collision count at prediction) and
+its next cell crossing in separate slots; its calendar key is the smaller. A collision whose
+partner has collided since it was predicted is stale and is re-predicted when it comes up.
+After a crossing only the three newly adjacent cells are scanned: the collision slot stays
+valid because the trajectory has not changed.
+
+Geometry is set by ``iprm`` / ``prm`` (see the ``IP_*`` and ``P_*`` indices): the cell is
+periodic in x with length ``Lx``; in y it is periodic with length ``Ly`` (box) or bounded by
+walls. New event sources (gravity, Lees-Edwards images) enter as new prediction terms and a new
+event kind, not as a new loop.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from granflow._jit import njit
+from granflow.collisions import collide_pair, collide_wall_noslip, collide_wall_rough
+from granflow.prediction import wall_contact_time
+
+# --- integer settings (iprm) -------------------------------------------------------------
+IP_NX = 0  # cells in x
+IP_NY = 1  # cells in y
+IP_PERIODIC_Y = 2  # 1: periodic in y (box); 0: walls at y_lo, y_hi
+IP_WALL = 3  # 0: none, 1: type A (rough), 2: type B (no-slip centre)
+IP_NSTRIP = 4  # strips for the collisional stress profile (0: off)
+IP_NANGLE = 5  # bins of the collision-angle histogram (0: off)
+IP_SIZE = 6
+
+# --- float settings (prm) ----------------------------------------------------------------
+P_LX = 0  # period in x
+P_LY = 1  # period in y (box) or height covered by the cells (walls)
+P_CW = 2  # cell width
+P_CH = 3  # cell height
+P_R = 4  # disk radius
+P_E = 5  # normal restitution e_p
+P_B = 6  # tangential restitution b
+P_MU = 7  # Coulomb friction mu
+P_BETA = 8  # inertia factor beta
+P_EW = 9  # wall restitution e_w
+P_BW = 10  # wall tangential restitution (type A)
+P_MUW = 11  # wall friction (type A)
+P_UWALL = 12  # x velocity of the upper wall
+P_TC = 13  # TC-model duration (0: off)
+P_YLO = 14  # lower wall position
+P_YHI = 15  # upper wall position
+P_BULK_LO = 16  # collision-angle histogram counts collisions with midpoint in [lo, hi]
+P_BULK_HI = 17
+P_SIZE = 18
+
+# --- counters (cnt_stats) ------------------------------------------------------------------
+C_PAIR = 0  # disk-disk collisions
+C_WALL_LO = 1  # collisions with the lower wall
+C_WALL_HI = 2  # collisions with the upper wall
+C_TC = 3  # collisions made elastic by the TC model
+C_CROSS = 4  # cell crossings
+C_STALE = 5  # stale events re-predicted
+C_ANGLE = 6  # collisions counted in the angle histogram
+C_SIZE = 7
+
+# --- float accumulators (acc) ------------------------------------------------------------
+A_LO_X = 0  # impulse received by the lower wall, x (per unit disk mass)
+A_LO_Y = 1
+A_HI_X = 2  # impulse received by the upper wall
+A_HI_Y = 3
+A_VIR_XX = 4  # sum over collisions of (r_i - r_j)_a J_b (J: impulse on i)
+A_VIR_XY = 5
+A_VIR_YX = 6
+A_VIR_YY = 7
+A_DISS = 8  # kinetic energy lost in disk-disk collisions (per unit mass)
+A_WALL_WORK = 9  # kinetic energy change in wall collisions
+A_CONTACT_ERR = 10  # largest | |r_ij| - 2R | (or wall gap) found at a collision
+A_SIZE = 11
+
+# kernel return codes
+DONE_TIME = 0  # reached the stop time
+DONE_EVENTS = 1  # reached the collision budget
+ERR_OVERLAP = 2  # an event found the disks overlapping beyond round-off
+ERR_ESCAPE = 3  # a disk left the walled cell
+
+WALL_LO = -1
+WALL_HI = -2
+NO_PARTNER = -3
+
+# crossing directions
+X_MINUS = 0
+X_PLUS = 1
+Y_MINUS = 2
+Y_PLUS = 3
+
+
+@njit
+def cell_of(xp, yp, prm, iprm):
+    """Cell index of a point (x in [0, Lx), y in the cell's range)."""
+    nx = iprm[IP_NX]
+    ny = iprm[IP_NY]
+    cx = int(math.floor(xp / prm[P_CW]))
+    cy = int(math.floor(yp / prm[P_CH]))
+    cx = min(max(cx, 0), nx - 1)
+    cy = min(max(cy, 0), ny - 1)
+    return cy * nx + cx
+
+
+@njit
+def _cell_unlink(i, c, head, nxt, prv):
+    a = prv[i]
+    b = nxt[i]
+    if a >= 0:
+        nxt[a] = b
+    else:
+        head[c] = b
+    if b >= 0:
+        prv[b] = a
+
+
+@njit
+def _cell_link(i, c, head, nxt, prv):
+    h = head[c]
+    nxt[i] = h
+    prv[i] = -1
+    if h >= 0:
+        prv[h] = i
+    head[c] = i
+
+
+@njit
+def build_events(state, now, prm, iprm, counts, acc, strip_vir, angle_hist):
+    """Locate every disk in its cell and predict all its events afresh at time ``now``.
+
+    Stored positions are shifted by whole periods so that each disk lies inside the cell at
+    ``now``; the predictions run through the event loop's own code (``todo`` list)."""
+    x, y, u, v, w, t = state[:6]
+    cellx, celly, head, nxt, prv, cal_t, cal_w = state[12:]
+    n = x.shape[0]
+    lx = prm[P_LX]
+    ly = prm[P_LY]
+    head[:] = -1
+    for i in range(n):
+        dti = now - t[i]
+        x[i] -= lx * math.floor((x[i] + u[i] * dti) / lx)
+        if iprm[IP_PERIODIC_Y] == 1:
+            y[i] -= ly * math.floor((y[i] + v[i] * dti) / ly)
+        c = cell_of(x[i] + u[i] * dti, y[i] + v[i] * dti, prm, iprm)
+        cellx[i] = c % iprm[IP_NX]
+        celly[i] = c // iprm[IP_NX]
+        _cell_link(i, c, head, nxt, prv)
+    cal_t[:] = math.inf
+    for k in range(n, 2 * n):
+        cal_w[k] = k - n
+    for k in range(n - 1, 0, -1):
+        cal_w[k] = cal_w[2 * k]
+    todo = np.arange(n)
+    run_events(state, now, now, 0, prm, iprm, counts, acc, strip_vir, angle_hist, todo)
+
+
+@njit
+def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip_vir, angle_hist,
+               todo):  # fmt: skip
+    """Process events in time order until ``t_stop`` or ``max_collisions`` collisions.
+
+    First re-predicts every disk listed in ``todo`` from scratch (used to build the calendar
+    and after the upper wall moves). Returns ``(code, now)``: why it stopped (``DONE_TIME``,
+    ``DONE_EVENTS`` or an error code) and the time reached. Per-collision statistics are added
+    to ``counts`` (``C_*``), ``acc`` (wall impulses, collisional virial, dissipation; ``A_*``),
+    ``strip_vir`` (collisional virial per strip) and ``angle_hist`` (collision angles in the
+    bulk). The budget counts collisions per disk involved: 2 for a pair, 1 for a wall.
+
+    The loop is one function on purpose: calls that pass many arrays cost more than the
+    physics, so the re-prediction block below is the only copy of the prediction code.
+    """
+    x, y, u, v, w, t, ncol, t_coll, partner, p_ncol, t_cross, cross_dir = state[:12]
+    cellx, celly, head, nxt, prv, cal_t, cal_w = state[12:]
+    n = x.shape[0]
+    nx = iprm[IP_NX]
+    ny = iprm[IP_NY]
+    periodic_y = iprm[IP_PERIODIC_Y] == 1
+    wall_type = iprm[IP_WALL]
+    nstrip = iprm[IP_NSTRIP]
+    nangle = iprm[IP_NANGLE]
+    lx = prm[P_LX]
+    ly = prm[P_LY]
+    cw = prm[P_CW]
+    ch = prm[P_CH]
+    r = prm[P_R]
+    sigma2 = 4.0 * r * r
+    e = prm[P_E]
+    b = prm[P_B]
+    mu = prm[P_MU]
+    beta = prm[P_BETA]
+    e_w = prm[P_EW]
+    b_w = prm[P_BW]
+    mu_w = prm[P_MUW]
+    u_wall = prm[P_UWALL]
+    tc_model = prm[P_TC]
+    ylo = prm[P_YLO]
+    yhi = prm[P_YHI]
+    bulk_lo = prm[P_BULK_LO]
+    bulk_hi = prm[P_BULK_HI]
+    overlap_tol = 1e-9 * 2.0 * r
+    done = 0
+    n_todo = todo.shape[0]
+    next_todo = 0
+    while True:
+        # what to re-predict after this step: p0 (and p1), a full or a one-sided scan,
+        # replacing or merging the collision slot, with or without a new crossing
+        p1 = -1
+        dcx = 0
+        dcy = 0
+        merge = False
+        new_cross = True
+        if next_todo < n_todo:
+            p0 = todo[next_todo]
+            next_todo += 1
+        else:
+            t_ev = cal_t[1]
+            i = cal_w[1]
+            if t_ev > t_stop:
+                return DONE_TIME, t_stop
+            if t_ev == math.inf:
+                return DONE_TIME, now  # nothing will ever happen again
+            if done >= max_collisions:
+                return DONE_EVENTS, now
+            now = t_ev
+            p0 = i
+            if t_cross[i] < t_coll[i]:
+                # --- cell crossing ----------------------------------------------------------
+                counts[C_CROSS] += 1
+                cx = cellx[i]
+                cy = celly[i]
+                c = cy * nx + cx
+                d = cross_dir[i]
+                if d == X_PLUS:
+                    dcx = 1
+                    cx += 1
+                    if cx == nx:
+                        cx = 0
+                        x[i] -= lx
+                elif d == X_MINUS:
+                    dcx = -1
+                    cx -= 1
+                    if cx < 0:
+                        cx = nx - 1
+                        x[i] += lx
+                elif d == Y_PLUS:
+                    dcy = 1
+                    cy += 1
+                    if cy == ny:
+                        cy = 0
+                        y[i] -= ly
+                else:
+                    dcy = -1
+                    cy -= 1
+                    if cy < 0:
+                        cy = ny - 1
+                        y[i] += ly
+                _cell_unlink(i, c, head, nxt, prv)
+                _cell_link(i, cy * nx + cx, head, nxt, prv)
+                cellx[i] = cx
+                celly[i] = cy
+                merge = True
+            else:
+                j = partner[i]
+                if j >= 0 and ncol[j] != p_ncol[i]:
+                    # --- stale: the partner has collided since this was predicted -----------
+                    counts[C_STALE] += 1
+                    new_cross = False
+                elif j >= 0:
+                    # --- disk-disk collision ------------------------------------------------
+                    ti_last = t[i]
+                    tj_last = t[j]
+                    x[i] += u[i] * (now - ti_last)
+                    y[i] += v[i] * (now - ti_last)
+                    x[j] += u[j] * (now - tj_last)
+                    y[j] += v[j] * (now - tj_last)
+                    t[i] = now
+                    t[j] = now
+                    rx = x[j] - x[i]
+                    ry = y[j] - y[i]
+                    # the image of j next to i across periodic edges
+                    if rx > 0.5 * lx:
+                        rx -= lx
+                    elif rx < -0.5 * lx:
+                        rx += lx
+                    if periodic_y:
+                        if ry > 0.5 * ly:
+                            ry -= ly
+                        elif ry < -0.5 * ly:
+                            ry += ly
+                    dist = math.sqrt(rx * rx + ry * ry)
+                    if dist < 2.0 * r - overlap_tol:
+                        return ERR_OVERLAP, now
+                    contact_err = abs(dist - 2.0 * r)
+                    if contact_err > acc[A_CONTACT_ERR]:
+                        acc[A_CONTACT_ERR] = contact_err
+                    nxu = rx / dist
+                    nyu = ry / dist
+                    e_eff = e
+                    b_eff = b
+                    if tc_model > 0.0 and (now - ti_last < tc_model or now - tj_last < tc_model):
+                        # TC model (Luding & McNamara 1998): a disk that collided less than tc
+                        # ago is in a collapsing cluster; this collision dissipates nothing
+                        e_eff = 1.0
+                        b_eff = -1.0
+                        counts[C_TC] += 1
+                    ui, vi, wi, uj, vj, wj, p_n, p_t, g_n, g_t = collide_pair(
+                        u[i], v[i], w[i], u[j], v[j], w[j], nxu, nyu, r, e_eff, b_eff, mu, beta
+                    )
+                    acc[A_DISS] -= p_n * g_n + p_n * p_n + p_t * g_t + p_t * p_t * (1.0 + beta) / beta
+                    u[i] = ui
+                    v[i] = vi
+                    w[i] = wi
+                    u[j] = uj
+                    v[j] = vj
+                    w[j] = wj
+                    ncol[i] += 1
+                    ncol[j] += 1
+                    counts[C_PAIR] += 1
+                    done += 2
+                    # impulse on i and the collisional virial (r_i - r_j) J_i
+                    jx = p_n * nxu - p_t * nyu
+                    jy = p_n * nyu + p_t * nxu
+                    acc[A_VIR_XX] -= rx * jx
+                    acc[A_VIR_XY] -= rx * jy
+                    acc[A_VIR_YX] -= ry * jx
+                    acc[A_VIR_YY] -= ry * jy
+                    if nstrip > 0:
+                        _strip_virial(strip_vir, nstrip, ylo, yhi, y[i], ry, rx, jx, jy)
+                    if nangle > 0:
+                        ymid = y[i] + 0.5 * ry
+                        if bulk_lo <= ymid <= bulk_hi:
+                            th = math.atan2(ry, rx)
+                            if th > 0.5 * math.pi:
+                                th -= math.pi
+                            elif th <= -0.5 * math.pi:
+                                th += math.pi
+                            kb = int((th + 0.5 * math.pi) / math.pi * nangle)
+                            kb = min(max(kb, 0), nangle - 1)
+                            angle_hist[kb] += 1
+                            counts[C_ANGLE] += 1
+                    p1 = j
+                else:
+                    # --- wall collision -----------------------------------------------------
+                    dti = now - t[i]
+                    x[i] += u[i] * dti
+                    y[i] += v[i] * dti
+                    t[i] = now
+                    if j == WALL_LO:
+                        nyw = -1.0
+                        uw = 0.0
+                        gap_w = y[i] - r - ylo
+                    else:
+                        nyw = 1.0
+                        uw = u_wall
+                        gap_w = yhi - r - y[i]
+                    if gap_w < -overlap_tol:
+                        return ERR_ESCAPE, now
+                    if abs(gap_w) > acc[A_CONTACT_ERR]:
+                        acc[A_CONTACT_ERR] = abs(gap_w)
+                    e0 = u[i] * u[i] + v[i] * v[i] + beta * r * r * w[i] * w[i]
+                    if wall_type == 1:
+                        un, vn, wn, p_n, p_t = collide_wall_rough(
+                            u[i], v[i], w[i], 0.0, nyw, uw, 0.0, r, e_w, b_w, mu_w, beta
+                        )
+                    else:
+                        un, vn, wn, p_n, p_t = collide_wall_noslip(
+                            u[i], v[i], w[i], 0.0, nyw, uw, 0.0, e_w
+                        )
+                    # impulse on the disk: P_n n + P_t t, n = (0, nyw), t = (-nyw, 0)
+                    jx = -p_t * nyw
+                    jy = p_n * nyw
+                    if j == WALL_LO:
+                        acc[A_LO_X] -= jx
+                        acc[A_LO_Y] -= jy
+                        counts[C_WALL_LO] += 1
+                    else:
+                        acc[A_HI_X] -= jx
+                        acc[A_HI_Y] -= jy
+                        counts[C_WALL_HI] += 1
+                    u[i] = un
+                    v[i] = vn
+                    w[i] = wn
+                    acc[A_WALL_WORK] += 0.5 * (un * un + vn * vn + beta * r * r * wn * wn - e0)
+                    ncol[i] += 1
+                    done += 1
+
+        # --- re-prediction of p0 (and p1) ---------------------------------------------------
+        for m in range(2):
+            p = p0 if m == 0 else p1
+            if p < 0:
+                break
+            tp = t[p]
+            up = u[p]
+            vp = v[p]
+            xp = x[p] + up * (now - tp)
+            yp = y[p] + vp * (now - tp)
+            cx = cellx[p]
+            cy = celly[p]
+            best = math.inf
+            who = NO_PARTNER
+            if dcx == 0 and dcy == 0:
+                jlo, jhi, ilo, ihi = -1, 1, -1, 1
+            elif dcx != 0:
+                jlo, jhi, ilo, ihi = -1, 1, dcx, dcx
+            else:
+                jlo, jhi, ilo, ihi = dcy, dcy, -1, 1
+            for jy in range(jlo, jhi + 1):
+                ccy = cy + jy
+                sy = 0.0
+                if ccy < 0:
+                    if not periodic_y:
+                        continue
+                    ccy += ny
+                    sy = -ly
+                elif ccy >= ny:
+                    if not periodic_y:
+                        continue
+                    ccy -= ny
+                    sy = ly
+                for jx in range(ilo, ihi + 1):
+                    ccx = cx + jx
+                    sx = 0.0
+                    if ccx < 0:
+                        ccx += nx
+                        sx = -lx
+                    elif ccx >= nx:
+                        ccx -= nx
+                        sx = lx
+                    k = head[ccy * nx + ccx]
+                    while k >= 0:
+                        # granflow.prediction.pair_contact_time, written out branch-light:
+                        # sqrt and division only for pairs that approach and meet
+                        dtk = now - t[k]
+                        rx = x[k] + u[k] * dtk + sx - xp
+                        ry = y[k] + v[k] * dtk + sy - yp
+                        vx = u[k] - up
+                        vy = v[k] - vp
+                        bb = rx * vx + ry * vy
+                        gap = rx * rx + ry * ry - sigma2
+                        disc = bb * bb - (vx * vx + vy * vy) * gap
+                        if bb < 0.0 and disc > 0.0 and k != p:
+                            tk = now + max(gap, 0.0) / (math.sqrt(disc) - bb)
+                            if tk < best:
+                                best = tk
+                                who = k
+                        k = nxt[k]
+            if not periodic_y:
+                if cy * ch <= ylo + r:
+                    tk = now + wall_contact_time(yp - r - ylo, -vp)
+                    if tk < best:
+                        best = tk
+                        who = WALL_LO
+                if (cy + 1) * ch >= yhi - r:
+                    tk = now + wall_contact_time(yhi - r - yp, vp)
+                    if tk < best:
+                        best = tk
+                        who = WALL_HI
+            if not merge or best < t_coll[p]:
+                t_coll[p] = best
+                partner[p] = who
+                p_ncol[p] = ncol[who] if who >= 0 else 0
+            if new_cross:
+                # next cell crossing, from the stored (lazy) position: a disk's cell changes
+                # only by crossing events, so round-off can never lose it
+                tx = math.inf
+                dx = -1
+                if up > 0.0:
+                    tx = tp + ((cx + 1) * cw - x[p]) / up
+                    dx = X_PLUS
+                elif up < 0.0:
+                    tx = tp + (cx * cw - x[p]) / up
+                    dx = X_MINUS
+                if vp > 0.0:
+                    if periodic_y or cy + 1 < ny:
+                        ty = tp + ((cy + 1) * ch - y[p]) / vp
+                        if ty < tx:
+                            tx = ty
+                            dx = Y_PLUS
+                elif vp < 0.0:
+                    if periodic_y or cy > 0:
+                        ty = tp + (cy * ch - y[p]) / vp
+                        if ty < tx:
+                            tx = ty
+                            dx = Y_MINUS
+                t_cross[p] = max(tx, now)
+                cross_dir[p] = dx
+            # file the earlier of the two slots in the calendar (calendar_update, inline)
+            key = min(t_coll[p], t_cross[p])
+            node = n + p
+            cal_t[node] = key
+            node >>= 1
+            while node >= 1:
+                a = 2 * node
+                ta = cal_t[a]
+                tb = cal_t[a + 1]
+                if ta <= tb:
+                    tw = ta
+                    ww = cal_w[a]
+                else:
+                    tw = tb
+                    ww = cal_w[a + 1]
+                if cal_t[node] == tw and cal_w[node] == ww:
+                    break
+                cal_t[node] = tw
+                cal_w[node] = ww
+                node >>= 1
+
+
+@njit
+def _strip_virial(strip_vir, nstrip, ylo, yhi, yi, ry, rx, jx, jy):
+    """Share a collision's virial ``(r_i - r_j) J`` among the strips crossed by the segment
+    joining the two centres, in proportion to the length of segment in each strip (the
+    Irving-Kirkwood line of centres, projected on y)."""
+    h = (yhi - ylo) / nstrip
+    ya = yi - ylo
+    yb = yi + ry - ylo
+    lo = min(ya, yb)
+    hi = max(ya, yb)
+    span = hi - lo
+    vxx = -rx * jx
+    vxy = -rx * jy
+    vyx = -ry * jx
+    vyy = -ry * jy
+    if span <= 1e-12 * h:
+        k = int(lo / h)
+        if 0 <= k < nstrip:
+            strip_vir[k, 0] += vxx
+            strip_vir[k, 1] += vxy
+            strip_vir[k, 2] += vyx
+            strip_vir[k, 3] += vyy
+        return
+    k0 = max(int(math.floor(lo / h)), 0)
+    k1 = min(int(math.floor(hi / h)), nstrip - 1)
+    for k in range(k0, k1 + 1):
+        a = max(lo, k * h)
+        bb = min(hi, (k + 1) * h)
+        if bb > a:
+            f = (bb - a) / span
+            strip_vir[k, 0] += f * vxx
+            strip_vir[k, 1] += f * vxy
+            strip_vir[k, 2] += f * vyx
+            strip_vir[k, 3] += f * vyy
+
+
+@njit
+def min_gap(state, now, prm, iprm):
+    """Smallest surface gap ``|r_ij| - 2R`` over all touching-range pairs, and the smallest gap
+    between a disk and a wall, at time ``now`` (the overlap invariant: both must be >= -tol)."""
+    x, y, u, v, w, t = state[:6]
+    cellx, celly, head, nxt = state[12], state[13], state[14], state[15]
+    nx = iprm[IP_NX]
+    ny = iprm[IP_NY]
+    periodic_y = iprm[IP_PERIODIC_Y] == 1
+    lx = prm[P_LX]
+    ly = prm[P_LY]
+    r = prm[P_R]
+    n = x.shape[0]
+    gap = math.inf
+    wall_gap = math.inf
+    for i in range(n):
+        dti = now - t[i]
+        xi = x[i] + u[i] * dti
+        yi = y[i] + v[i] * dti
+        if not periodic_y:
+            wall_gap = min(wall_gap, yi - r - prm[P_YLO], prm[P_YHI] - r - yi)
+        cx = cellx[i]
+        cy = celly[i]
+        for jy in range(-1, 2):
+            ccy = cy + jy
+            sy = 0.0
+            if ccy < 0:
+                if not periodic_y:
+                    continue
+                ccy += ny
+                sy = -ly
+            elif ccy >= ny:
+                if not periodic_y:
+                    continue
+                ccy -= ny
+                sy = ly
+            for jx in range(-1, 2):
+                ccx = cx + jx
+                sx = 0.0
+                if ccx < 0:
+                    ccx += nx
+                    sx = -lx
+                elif ccx >= nx:
+                    ccx -= nx
+                    sx = lx
+                k = head[ccy * nx + ccx]
+                while k >= 0:
+                    if k > i or (k != i and (sx != 0.0 or sy != 0.0)):
+                        dtk = now - t[k]
+                        rx = x[k] + u[k] * dtk + sx - xi
+                        ry = y[k] + v[k] * dtk + sy - yi
+                        gap = min(gap, math.sqrt(rx * rx + ry * ry) - 2.0 * r)
+                    k = nxt[k]
+    return gap, wall_gap
+
+
+@njit
+def synchronized(state, now, lx, ly, periodic_y):
+    """Positions of all disks at time ``now`` (wrapped into the cell), without touching the
+    state."""
+    x, y, u, v = state[0], state[1], state[2], state[3]
+    t = state[5]
+    n = x.shape[0]
+    xs = np.empty(n)
+    ys = np.empty(n)
+    for i in range(n):
+        dti = now - t[i]
+        xx = x[i] + u[i] * dti
+        yy = y[i] + v[i] * dti
+        xx -= lx * math.floor(xx / lx)
+        if periodic_y:
+            yy -= ly * math.floor(yy / ly)
+        xs[i] = xx
+        ys[i] = yy
+    return xs, ys
+
+
+@njit
+def set_upper_wall(state, now, y_new, prm, iprm):
+    """Move the upper wall to ``y_new`` at time ``now`` (normal-stress control).
+
+    Returns ``(y, todo)``: if the move would make a disk overlap the wall, nothing changes and
+    ``y`` is the lowest allowed position; otherwise ``y = y_new`` and ``todo`` lists the disks
+    that could reach the old or the new wall position, whose events must be re-predicted
+    (pass it to :func:`run_events`)."""
+    y, v, t = state[1], state[3], state[5]
+    celly = state[13]
+    r = prm[P_R]
+    ch = prm[P_CH]
+    n = y.shape[0]
+    top = -math.inf
+    for i in range(n):
+        top = max(top, y[i] + v[i] * (now - t[i]))
+    if y_new < top + r:
+        return top + r, np.empty(0, dtype=np.int64)
+    reach = min(prm[P_YHI], y_new) - r
+    prm[P_YHI] = y_new
+    count = 0
+    for i in range(n):
+        if (celly[i] + 1) * ch >= reach:
+            count += 1
+    todo = np.empty(count, dtype=np.int64)
+    count = 0
+    for i in range(n):
+        if (celly[i] + 1) * ch >= reach:
+            todo[count] = i
+            count += 1
+    return y_new, todo

@@ -1,0 +1,345 @@
+"""The Python face of the engine: build a system, run it, read it, save it.
+
+A :class:`Simulation` owns the engine state (structure of float64 arrays, see
+:mod:`granflow.engine`), the geometry and material settings, and the accumulators that the
+compiled loop fills (collision counts, wall impulses, collisional virial). ``run`` advances the
+system by a number of collisions per particle or a span of time; reading positions, energies or
+stresses never perturbs the trajectory, and :meth:`save` / :meth:`load` round-trip the complete
+state, so a reloaded run continues bit for bit.
+
+Collisions per particle are the mean of the disks' own collision counters: a disk-disk
+collision adds one to each of its two disks, a wall collision one to its disk.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from granflow import engine as eg
+from granflow.calendar import new_calendar
+from granflow.errors import StateError
+from granflow.initial import maxwellian_velocities, random_box_positions, spatial_order
+from granflow.io import load_npz, save_npz
+
+STATE_FIELDS = (
+    "x", "y", "u", "v", "w", "t", "ncol", "t_coll", "partner", "p_ncol", "t_cross",
+    "cross_dir", "cellx", "celly", "head", "nxt", "prv", "cal_t", "cal_w",
+)  # fmt: skip
+OVERLAP_TOL = 1e-9  # relative to the diameter: what round-off may leave, never more
+FORMAT_VERSION = 1
+NOTHING_TO_DO = np.empty(0, dtype=np.int64)
+
+
+@dataclass
+class Material:
+    """Material constants (DESIGN.md section 2): restitution ``e`` (epsilon_p), tangential
+    restitution ``b``, friction ``mu``, inertia factor ``beta`` and the wall's counterparts."""
+
+    restitution: float = 0.6
+    tangential_restitution: float = 0.0
+    friction: float = math.inf
+    inertia: float = 0.5
+    wall_restitution: float = 0.8
+    wall_tangential_restitution: float = 0.0
+    wall_friction: float = math.inf
+
+
+class Simulation:
+    """An event-driven simulation of rough inelastic disks (radius R = 1, mass m = 1).
+
+    Build one with :meth:`box` (fully periodic), :meth:`from_config`, or
+    :func:`granflow.couette.couette_simulation`; then :meth:`run`.
+    """
+
+    radius = 1.0
+
+    def __init__(self, x, y, u, v, w, *, lx, ly, periodic_y, material, wall_type=0,
+                 y_lo=0.0, y_hi=None, wall_speed=0.0, tc=0.0, strips=0, angle_bins=0,
+                 bulk=(0.0, 0.0), height_capacity=None, check=True):  # fmt: skip
+        n = len(x)
+        if n < 1:
+            raise StateError("cell.particles must be at least 1")
+        self.material = material
+        self.periodic_y = bool(periodic_y)
+        self.lx = float(lx)
+        r = self.radius
+        self.prm = np.zeros(eg.P_SIZE)
+        self.iprm = np.zeros(eg.IP_SIZE, dtype=np.int64)
+        nxc = max(int(math.floor(lx / (2.0 * r))), 1)
+        self.prm[eg.P_LX] = lx
+        self.prm[eg.P_CW] = lx / nxc
+        self.iprm[eg.IP_NX] = nxc
+        if periodic_y:
+            nyc = max(int(math.floor(ly / (2.0 * r))), 1)
+            self.prm[eg.P_LY] = ly
+            self.prm[eg.P_CH] = ly / nyc
+            self.iprm[eg.IP_NY] = nyc
+            self.iprm[eg.IP_PERIODIC_Y] = 1
+        else:
+            y_hi = float(ly if y_hi is None else y_hi)
+            self.prm[eg.P_YLO] = y_lo
+            self.prm[eg.P_YHI] = y_hi
+            self._set_wall_grid(height_capacity or y_hi)
+        self.iprm[eg.IP_WALL] = wall_type
+        self.iprm[eg.IP_NSTRIP] = strips
+        self.iprm[eg.IP_NANGLE] = angle_bins
+        self.prm[eg.P_R] = r
+        self.prm[eg.P_E] = material.restitution
+        self.prm[eg.P_B] = material.tangential_restitution
+        self.prm[eg.P_MU] = material.friction
+        self.prm[eg.P_BETA] = material.inertia
+        self.prm[eg.P_EW] = material.wall_restitution
+        self.prm[eg.P_BW] = material.wall_tangential_restitution
+        self.prm[eg.P_MUW] = material.wall_friction
+        self.prm[eg.P_UWALL] = wall_speed
+        self.prm[eg.P_TC] = tc
+        self.prm[eg.P_BULK_LO], self.prm[eg.P_BULK_HI] = bulk
+
+        f8 = np.float64
+        cal_t, cal_w = new_calendar(n)
+        ncell = int(self.iprm[eg.IP_NX] * self.iprm[eg.IP_NY])
+        self.state = (
+            np.ascontiguousarray(x, dtype=f8), np.ascontiguousarray(y, dtype=f8),
+            np.ascontiguousarray(u, dtype=f8), np.ascontiguousarray(v, dtype=f8),
+            np.ascontiguousarray(w, dtype=f8), np.zeros(n), np.zeros(n, dtype=np.int64),
+            np.full(n, np.inf), np.full(n, eg.NO_PARTNER, dtype=np.int32),
+            np.zeros(n, dtype=np.int64), np.full(n, np.inf), np.zeros(n, dtype=np.int8),
+            np.zeros(n, dtype=np.int32), np.zeros(n, dtype=np.int32),
+            np.full(ncell, -1, dtype=np.int32),
+            np.full(n, -1, dtype=np.int32), np.full(n, -1, dtype=np.int32), cal_t, cal_w,
+        )  # fmt: skip
+        self.ids = np.arange(n, dtype=np.int64)
+        self.now = 0.0
+        self.counts = np.zeros(eg.C_SIZE, dtype=np.int64)
+        self.acc = np.zeros(eg.A_SIZE)
+        self.strip_vir = np.zeros((max(strips, 1), 4))
+        self.angle_hist = np.zeros(max(angle_bins, 1), dtype=np.int64)
+        self.collision_budget_done = 0  # sum of per-disk collision increments
+        self.wall_seconds = 0.0
+        self.rebuild()
+        if check:
+            self._check_no_overlap()
+
+    # ------------------------------------------------------------------------------ building
+    def _set_wall_grid(self, capacity):
+        r = self.radius
+        nyc = max(int(math.floor(capacity / (2.0 * r))), 1)
+        self.prm[eg.P_CH] = capacity / nyc
+        self.prm[eg.P_LY] = capacity
+        self.iprm[eg.IP_NY] = nyc
+
+    @classmethod
+    def box(cls, particles, solid_fraction, *, aspect=1.0, temperature=1.0, material=None,
+            seed=1, tc=0.0, angle_bins=0):  # fmt: skip
+        """N disks at solid fraction ``nu`` in a fully periodic box of aspect ``Ly / Lx``:
+        a random non-overlapping start and Maxwellian velocities with zero total momentum."""
+        material = material or Material()
+        rng = np.random.default_rng(seed)
+        area = particles * math.pi / solid_fraction
+        lx = math.sqrt(area / aspect)
+        ly = aspect * lx
+        x, y = random_box_positions(particles, lx, ly, cls.radius, rng)
+        order = spatial_order(x, y, 2.0 * cls.radius)
+        x, y = x[order], y[order]
+        u, v, w = maxwellian_velocities(particles, temperature, material.inertia, 1.0, rng)
+        return cls(x, y, u, v, w, lx=lx, ly=ly, periodic_y=True, material=material, tc=tc,
+                   angle_bins=angle_bins, bulk=(-math.inf, math.inf))  # fmt: skip
+
+    @classmethod
+    def from_config(cls, config):
+        """Build the system a validated :class:`granflow.config.Config` describes."""
+        cell = config.cell
+        mat = material_from_config(config)
+        if cell.kind == "box":
+            return cls.box(
+                cell.particles, cell.solid_fraction, aspect=cell.aspect,
+                temperature=cell.temperature, material=mat, seed=config.run.seed,
+                tc=config.run.tc, angle_bins=config.measure.angle_bins,
+            )  # fmt: skip
+        if cell.kind == "couette":
+            from granflow.couette import couette_simulation
+
+            return couette_simulation(config)
+        raise StateError(f"cell.kind = {cell.kind!r} is not supported by this engine")
+
+    def rebuild(self):
+        """Re-locate every disk in its cell and predict all events afresh (after a change of
+        geometry; not needed between runs)."""
+        eg.build_events(self.state, self.now, self.prm, self.iprm, self.counts, self.acc,
+                        self.strip_vir, self.angle_hist)  # fmt: skip
+
+    # ------------------------------------------------------------------------------ running
+    @property
+    def n(self) -> int:
+        return self.state[0].shape[0]
+
+    @property
+    def collisions_per_particle(self) -> float:
+        """Mean number of collisions each disk has had."""
+        return float(self.state[6].sum()) / self.n
+
+    def run(self, collisions: float | None = None, time_span: float | None = None,
+            chunk: float = 1.0, callback: Callable[[Simulation], None] | None = None) -> None:
+        """Advance by ``collisions`` per particle or by ``time_span``, whichever comes first.
+
+        The compiled loop returns every ``chunk`` collisions per particle (a progress bar or a
+        callback can then look at a consistent state); where it returns does not change the
+        trajectory.
+        """
+        if collisions is None and time_span is None:
+            raise ValueError("run() needs collisions (per particle) or time_span")
+        t_stop = math.inf if time_span is None else self.now + float(time_span)
+        target = math.inf if collisions is None else self.collisions_per_particle + collisions
+        n = self.n
+        while True:
+            remaining = target - self.collisions_per_particle
+            if remaining <= 0.0 or self.now >= t_stop:
+                break
+            budget = max(1, int(math.ceil(min(remaining, chunk) * n)))
+            code = self._advance(t_stop, budget)
+            if callback is not None:
+                callback(self)
+            if code == eg.DONE_TIME:
+                break
+
+    def _advance(self, t_stop, max_collisions):
+        t0 = time.perf_counter()
+        code, now = eg.run_events(
+            self.state, self.now, t_stop, max_collisions, self.prm, self.iprm, self.counts,
+            self.acc, self.strip_vir, self.angle_hist, NOTHING_TO_DO,
+        )  # fmt: skip
+        self.wall_seconds += time.perf_counter() - t0
+        self.now = now
+        if code == eg.ERR_OVERLAP:
+            raise StateError(f"overlapping disks found at t = {now:.17g}: the state is corrupt")
+        if code == eg.ERR_ESCAPE:
+            raise StateError(f"a disk crossed a wall at t = {now:.17g}: the state is corrupt")
+        return code
+
+    # ------------------------------------------------------------------------------ reading
+    def positions(self):
+        """Disk centres ``(N, 2)`` at the current time, wrapped into the cell."""
+        xs, ys = eg.synchronized(self.state, self.now, self.lx, self.prm[eg.P_LY],
+                                 self.periodic_y)  # fmt: skip
+        return np.column_stack((xs, ys))
+
+    def velocities(self):
+        """Translational velocities ``(N, 2)``."""
+        return np.column_stack((self.state[2], self.state[3]))
+
+    def spins(self):
+        """Angular velocities ``w`` (positive counter-clockwise)."""
+        return self.state[4].copy()
+
+    def min_gap(self):
+        """Smallest surface gap between two disks and between a disk and a wall (the overlap
+        invariant; ``inf`` where there is no such pair). Negative means overlap."""
+        return eg.min_gap(self.state, self.now, self.prm, self.iprm)
+
+    def _check_no_overlap(self):
+        gap, wall_gap = self.min_gap()
+        tol = OVERLAP_TOL * 2.0 * self.radius
+        if gap < -tol:
+            raise StateError(f"disks overlap (smallest gap {gap:.3g} R): not a valid state")
+        if wall_gap < -tol:
+            raise StateError(f"a disk overlaps a wall (gap {wall_gap:.3g} R): not a valid state")
+
+    def kinetic_energy(self):
+        """Translational and rotational kinetic energy per disk (m = R = 1)."""
+        u, v, w = self.state[2], self.state[3], self.state[4]
+        beta = self.material.inertia
+        return 0.5 * float(np.mean(u * u + v * v)), 0.5 * beta * float(np.mean(w * w))
+
+    def temperatures(self):
+        """``(T_u, T_v, T_w)``: ``<u'^2>``, ``<v'^2>``, ``beta R^2 <w'^2>`` over all disks
+        (eq. 1 and 2 of the paper with one strip); their sum is T."""
+        u, v, w = self.state[2], self.state[3], self.state[4]
+        beta = self.material.inertia
+        return float(np.var(u)), float(np.var(v)), beta * float(np.var(w))
+
+    def area(self):
+        return self.lx * (self.prm[eg.P_LY] if self.periodic_y else
+                          self.prm[eg.P_YHI] - self.prm[eg.P_YLO])  # fmt: skip
+
+    def kinetic_pressure(self):
+        """Kinetic (streaming) pressure tensor ``sum m C C / A`` now, 2 x 2."""
+        u, v = self.state[2], self.state[3]
+        cu = u - u.mean()
+        cv = v - v.mean()
+        return np.array([[cu @ cu, cu @ cv], [cv @ cu, cv @ cv]]) / self.area()
+
+    def virial_sum(self):
+        """Accumulated ``sum (r_i - r_j) J_i`` over all collisions so far, 2 x 2."""
+        a = self.acc
+        return np.array([[a[eg.A_VIR_XX], a[eg.A_VIR_XY]], [a[eg.A_VIR_YX], a[eg.A_VIR_YY]]])
+
+    def stats(self):
+        """Counters of what the engine did."""
+        c = self.counts
+        return {
+            "pair_collisions": int(c[eg.C_PAIR]),
+            "wall_collisions_lower": int(c[eg.C_WALL_LO]),
+            "wall_collisions_upper": int(c[eg.C_WALL_HI]),
+            "tc_elastic_collisions": int(c[eg.C_TC]),
+            "cell_crossings": int(c[eg.C_CROSS]),
+            "stale_events": int(c[eg.C_STALE]),
+            "collisions_per_particle": self.collisions_per_particle,
+            "time": self.now,
+            "engine_seconds": self.wall_seconds,
+        }
+
+    # ------------------------------------------------------------------------------ save/load
+    def save(self, path):
+        """Write the complete state (atomically) so that :meth:`load` continues exactly."""
+        arrays = {name: a for name, a in zip(STATE_FIELDS, self.state, strict=True)}
+        save_npz(
+            path, format_version=np.array(FORMAT_VERSION), prm=self.prm, iprm=self.iprm,
+            counts=self.counts, acc=self.acc, strip_vir=self.strip_vir,
+            angle_hist=self.angle_hist, ids=self.ids, now=np.array(self.now),
+            lx=np.array(self.lx), periodic_y=np.array(self.periodic_y),
+            material=np.array([getattr(self.material, f) for f in Material.__dataclass_fields__]),
+            **arrays,
+        )  # fmt: skip
+
+    @classmethod
+    def load(cls, path):
+        """Read a state written by :meth:`save`; refuses one with overlapping disks."""
+        d = load_npz(path)
+        if int(d.get("format_version", -1)) != FORMAT_VERSION:
+            raise StateError(f"{path}: not a granflow state file (or an unknown version)")
+        self = cls.__new__(cls)
+        self.material = Material(*[float(v) for v in d["material"]])
+        self.prm = d["prm"].copy()
+        self.iprm = d["iprm"].copy()
+        self.lx = float(d["lx"])
+        self.periodic_y = bool(d["periodic_y"])
+        self.state = tuple(np.ascontiguousarray(d[k]) for k in STATE_FIELDS)
+        self.counts = d["counts"].copy()
+        self.acc = d["acc"].copy()
+        self.strip_vir = d["strip_vir"].copy()
+        self.angle_hist = d["angle_hist"].copy()
+        self.ids = d["ids"].copy()
+        self.now = float(d["now"])
+        self.collision_budget_done = 0
+        self.wall_seconds = 0.0
+        try:
+            self._check_no_overlap()
+        except StateError as err:
+            raise StateError(f"{path}: {err}") from None
+        return self
+
+
+def material_from_config(config) -> Material:
+    m = config.material
+    return Material(
+        restitution=m.restitution, tangential_restitution=m.tangential_restitution,
+        friction=m.friction, inertia=m.inertia, wall_restitution=m.wall_restitution,
+        wall_tangential_restitution=m.wall_tangential_restitution,
+        wall_friction=m.wall_friction,
+    )  # fmt: skip

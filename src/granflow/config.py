@@ -432,11 +432,12 @@ class Run(_Section):
         20, ge=1, le=10_000, description="Number of strips across the gap for the profiles."
     )
     tc: float = Field(
-        0.0,
+        1e-6,
         ge=0.0,
         description=(
             "TC-model duration (Luding & McNamara 1998), in R/U: a collision within tc of a "
-            "disk's previous collision is elastic; 0 disables it."
+            "disk's previous collision is elastic, the guard against inelastic collapse; "
+            "0 disables it. The count is reported (tc_elastic_collisions)."
         ),
     )
     control_every: float = Field(
@@ -449,6 +450,14 @@ class Run(_Section):
         gt=0.0,
         le=1.0,
         description="Fraction of the relative normal-stress error applied to H per control step.",
+    )
+    control_memory: float = Field(
+        20.0,
+        gt=0.0,
+        description=(
+            "Memory of the wall-stress average the control compares with sigma_N, in "
+            "collisions per particle (an exponentially weighted ratio of impulse to time)."
+        ),
     )
     progress: bool = Field(True, description="Show a progress bar.")
 

@@ -61,10 +61,13 @@ P_MUW = 11  # wall friction (type A)
 P_UWALL = 12  # x velocity of the upper wall
 P_TC = 13  # TC-model duration (0: off)
 P_YLO = 14  # lower wall position
-P_YHI = 15  # upper wall position
+P_YHI = 15  # upper wall position at time P_TWALL
 P_BULK_LO = 16  # collision-angle histogram counts collisions with midpoint in [lo, hi]
 P_BULK_HI = 17
-P_SIZE = 18
+P_VWALL = 18  # y velocity of the upper wall (normal-stress control)
+P_TWALL = 19  # reference time of P_YHI
+P_YREACH = 20  # lowest position the upper wall takes before the loop returns
+P_SIZE = 21
 
 # --- counters (cnt_stats) ------------------------------------------------------------------
 C_PAIR = 0  # disk-disk collisions
@@ -211,7 +214,10 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
     u_wall = prm[P_UWALL]
     tc_model = prm[P_TC]
     ylo = prm[P_YLO]
-    yhi = prm[P_YHI]
+    yhi0 = prm[P_YHI]
+    v_wall = prm[P_VWALL]
+    t_wall = prm[P_TWALL]
+    y_reach = prm[P_YREACH]
     bulk_lo = prm[P_BULK_LO]
     bulk_hi = prm[P_BULK_HI]
     overlap_tol = 1e-9 * 2.0 * r
@@ -342,6 +348,7 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     acc[A_VIR_YX] -= ry * jx
                     acc[A_VIR_YY] -= ry * jy
                     if nstrip > 0:
+                        yhi = yhi0 + v_wall * (now - t_wall)
                         _strip_virial(strip_vir, nstrip, ylo, yhi, y[i], ry, rx, jx, jy)
                     if nangle > 0:
                         ymid = y[i] + 0.5 * ry
@@ -369,19 +376,20 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     else:
                         nyw = 1.0
                         uw = u_wall
-                        gap_w = yhi - r - y[i]
+                        gap_w = yhi0 + v_wall * (now - t_wall) - r - y[i]
                     if gap_w < -overlap_tol:
                         return ERR_ESCAPE, now
                     if abs(gap_w) > acc[A_CONTACT_ERR]:
                         acc[A_CONTACT_ERR] = abs(gap_w)
                     e0 = u[i] * u[i] + v[i] * v[i] + beta * r * r * w[i] * w[i]
+                    vw = 0.0 if j == WALL_LO else v_wall
                     if wall_type == 1:
                         un, vn, wn, p_n, p_t = collide_wall_rough(
-                            u[i], v[i], w[i], 0.0, nyw, uw, 0.0, r, e_w, b_w, mu_w, beta
+                            u[i], v[i], w[i], 0.0, nyw, uw, vw, r, e_w, b_w, mu_w, beta
                         )
                     else:
                         un, vn, wn, p_n, p_t = collide_wall_noslip(
-                            u[i], v[i], w[i], 0.0, nyw, uw, 0.0, e_w
+                            u[i], v[i], w[i], 0.0, nyw, uw, vw, e_w
                         )
                     # impulse on the disk: P_n n + P_t t, n = (0, nyw), t = (-nyw, 0)
                     jx = -p_t * nyw
@@ -467,8 +475,9 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     if tk < best:
                         best = tk
                         who = WALL_LO
-                if (cy + 1) * ch >= yhi - r:
-                    tk = now + wall_contact_time(yhi - r - yp, vp)
+                if (cy + 1) * ch >= y_reach - r:
+                    yhi = yhi0 + v_wall * (now - t_wall)
+                    tk = now + wall_contact_time(yhi - r - yp, vp - v_wall)
                     if tk < best:
                         best = tk
                         who = WALL_HI
@@ -579,7 +588,8 @@ def min_gap(state, now, prm, iprm):
         xi = x[i] + u[i] * dti
         yi = y[i] + v[i] * dti
         if not periodic_y:
-            wall_gap = min(wall_gap, yi - r - prm[P_YLO], prm[P_YHI] - r - yi)
+            yhi = prm[P_YHI] + prm[P_VWALL] * (now - prm[P_TWALL])
+            wall_gap = min(wall_gap, yi - r - prm[P_YLO], yhi - r - yi)
         cx = cellx[i]
         cy = celly[i]
         for jy in range(-1, 2):
@@ -636,26 +646,27 @@ def synchronized(state, now, lx, ly, periodic_y):
     return xs, ys
 
 
-@njit
-def set_upper_wall(state, now, y_new, prm, iprm):
-    """Move the upper wall to ``y_new`` at time ``now`` (normal-stress control).
+def upper_wall_position(prm, now):
+    """Where the upper wall is at time ``now``."""
+    return prm[P_YHI] + prm[P_VWALL] * (now - prm[P_TWALL])
 
-    Returns ``(y, todo)``: if the move would make a disk overlap the wall, nothing changes and
-    ``y`` is the lowest allowed position; otherwise ``y = y_new`` and ``todo`` lists the disks
-    that could reach the old or the new wall position, whose events must be re-predicted
-    (pass it to :func:`run_events`)."""
-    y, v, t = state[1], state[3], state[5]
+
+@njit
+def set_upper_wall_motion(state, now, velocity, y_reach, prm, iprm):
+    """From time ``now`` the upper wall moves at ``velocity`` in y (the normal-stress
+    control), never below ``y_reach`` before the event loop next returns (the caller stops the
+    loop in time). Returns the disks whose events must be re-predicted (pass them to
+    :func:`run_events` as ``todo``): those in rows the wall could reach, before or now."""
     celly = state[13]
-    r = prm[P_R]
+    n = celly.shape[0]
     ch = prm[P_CH]
-    n = y.shape[0]
-    top = -math.inf
-    for i in range(n):
-        top = max(top, y[i] + v[i] * (now - t[i]))
-    if y_new < top + r:
-        return top + r, np.empty(0, dtype=np.int64)
-    reach = min(prm[P_YHI], y_new) - r
-    prm[P_YHI] = y_new
+    r = prm[P_R]
+    y_now = prm[P_YHI] + prm[P_VWALL] * (now - prm[P_TWALL])
+    reach = min(prm[P_YREACH], y_reach, y_now) - r
+    prm[P_YHI] = y_now
+    prm[P_TWALL] = now
+    prm[P_VWALL] = velocity
+    prm[P_YREACH] = min(y_reach, y_now)
     count = 0
     for i in range(n):
         if (celly[i] + 1) * ch >= reach:
@@ -666,4 +677,4 @@ def set_upper_wall(state, now, y_new, prm, iprm):
         if (celly[i] + 1) * ch >= reach:
             todo[count] = i
             count += 1
-    return y_new, todo
+    return todo

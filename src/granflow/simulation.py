@@ -16,13 +16,13 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from granflow import engine as eg
 from granflow.calendar import new_calendar
+from granflow.config import Material
 from granflow.errors import StateError
 from granflow.initial import maxwellian_velocities, random_box_positions, spatial_order
 from granflow.io import load_npz, save_npz
@@ -34,20 +34,7 @@ STATE_FIELDS = (
 OVERLAP_TOL = 1e-9  # relative to the diameter: what round-off may leave, never more
 FORMAT_VERSION = 1
 NOTHING_TO_DO = np.empty(0, dtype=np.int64)
-
-
-@dataclass
-class Material:
-    """Material constants (DESIGN.md section 2): restitution ``e`` (epsilon_p), tangential
-    restitution ``b``, friction ``mu``, inertia factor ``beta`` and the wall's counterparts."""
-
-    restitution: float = 0.6
-    tangential_restitution: float = 0.0
-    friction: float = math.inf
-    inertia: float = 0.5
-    wall_restitution: float = 0.8
-    wall_tangential_restitution: float = 0.0
-    wall_friction: float = math.inf
+MATERIAL_FIELDS = tuple(Material.model_fields)
 
 
 class Simulation:
@@ -85,6 +72,7 @@ class Simulation:
             y_hi = float(ly if y_hi is None else y_hi)
             self.prm[eg.P_YLO] = y_lo
             self.prm[eg.P_YHI] = y_hi
+            self.prm[eg.P_YREACH] = y_hi
             self._set_wall_grid(height_capacity or y_hi)
         self.iprm[eg.IP_WALL] = wall_type
         self.iprm[eg.IP_NSTRIP] = strips
@@ -155,7 +143,7 @@ class Simulation:
     def from_config(cls, config):
         """Build the system a validated :class:`granflow.config.Config` describes."""
         cell = config.cell
-        mat = material_from_config(config)
+        mat = config.material
         if cell.kind == "box":
             return cls.box(
                 cell.particles, cell.solid_fraction, aspect=cell.aspect,
@@ -208,11 +196,16 @@ class Simulation:
             if code == eg.DONE_TIME:
                 break
 
-    def _advance(self, t_stop, max_collisions):
+    def process(self, todo):
+        """Re-predict the events of the disks listed in ``todo`` (after a change of the walls'
+        motion) without advancing time."""
+        self._advance(self.now, 0, todo)
+
+    def _advance(self, t_stop, max_collisions, todo=NOTHING_TO_DO):
         t0 = time.perf_counter()
         code, now = eg.run_events(
             self.state, self.now, t_stop, max_collisions, self.prm, self.iprm, self.counts,
-            self.acc, self.strip_vir, self.angle_hist, NOTHING_TO_DO,
+            self.acc, self.strip_vir, self.angle_hist, todo,
         )  # fmt: skip
         self.wall_seconds += time.perf_counter() - t0
         self.now = now
@@ -264,8 +257,14 @@ class Simulation:
         return float(np.var(u)), float(np.var(v)), beta * float(np.var(w))
 
     def area(self):
-        return self.lx * (self.prm[eg.P_LY] if self.periodic_y else
-                          self.prm[eg.P_YHI] - self.prm[eg.P_YLO])  # fmt: skip
+        if self.periodic_y:
+            return self.lx * self.prm[eg.P_LY]
+        return self.lx * (self.upper_wall - self.prm[eg.P_YLO])
+
+    @property
+    def upper_wall(self) -> float:
+        """Position of the upper wall now (walled cells)."""
+        return float(eg.upper_wall_position(self.prm, self.now))
 
     def kinetic_pressure(self):
         """Kinetic (streaming) pressure tensor ``sum m C C / A`` now, 2 x 2."""
@@ -303,7 +302,7 @@ class Simulation:
             counts=self.counts, acc=self.acc, strip_vir=self.strip_vir,
             angle_hist=self.angle_hist, ids=self.ids, now=np.array(self.now),
             lx=np.array(self.lx), periodic_y=np.array(self.periodic_y),
-            material=np.array([getattr(self.material, f) for f in Material.__dataclass_fields__]),
+            material=np.array([getattr(self.material, f) for f in MATERIAL_FIELDS]),
             **arrays,
         )  # fmt: skip
 
@@ -314,7 +313,7 @@ class Simulation:
         if int(d.get("format_version", -1)) != FORMAT_VERSION:
             raise StateError(f"{path}: not a granflow state file (or an unknown version)")
         self = cls.__new__(cls)
-        self.material = Material(*[float(v) for v in d["material"]])
+        self.material = Material(**dict(zip(MATERIAL_FIELDS, map(float, d["material"]), strict=True)))
         self.prm = d["prm"].copy()
         self.iprm = d["iprm"].copy()
         self.lx = float(d["lx"])
@@ -333,13 +332,3 @@ class Simulation:
         except StateError as err:
             raise StateError(f"{path}: {err}") from None
         return self
-
-
-def material_from_config(config) -> Material:
-    m = config.material
-    return Material(
-        restitution=m.restitution, tangential_restitution=m.tangential_restitution,
-        friction=m.friction, inertia=m.inertia, wall_restitution=m.wall_restitution,
-        wall_tangential_restitution=m.wall_tangential_restitution,
-        wall_friction=m.wall_friction,
-    )  # fmt: skip

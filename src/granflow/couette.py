@@ -1,0 +1,426 @@
+"""The paper's Couette cell: disks sheared between two walls under a prescribed normal stress.
+
+Sections 2 and 3 of Campbell & Brennen (1985). The cell is periodic in x with length L; the
+lower wall (y = 0) is at rest, the upper wall (y = H) moves at U in x. Walls are type A (fully
+rough) or type B (the disk centre takes the wall's velocity), with restitution e_w.
+
+Normal-stress control
+---------------------
+The paper's scheme: "short-time averages of the normal impulses applied by the particles to the
+wall are compared with sigma_N, and the walls are moved in or out accordingly". Every
+``run.control_every`` collisions per particle the normal stress on the upper wall, averaged
+with a memory of ``run.control_memory`` collisions per particle (an exponentially weighted
+ratio of impulse to time: few disks strike a wall in one interval, so the last interval alone
+is too noisy), sets the new gap
+
+    H' = H (1 + g (sigma / sigma_N - 1)),   the factor clipped to [0.98, 1.02],
+
+with the gain ``g = run.control_gain``. The update acts on log H like an integral controller,
+so in steady state the mean stress equals sigma_N. The upper wall then moves at constant speed
+to H' over about one control interval (the lower wall defines y = 0). A moving wall is a
+piston: its impacts push the disks (the collision rules take the wall's velocity), so it
+compresses a gas steadily, where an instantaneous jump could not pass the topmost disk. Its speed
+is capped at a fifth of the disks' r.m.s. normal velocity, so the piston stays quasi-static and
+hardly changes the impulses it measures; the clip keeps it from outrunning the disks when it
+retreats.
+
+We chose this over a massive wall under a constant load because it is the paper's own method,
+because a wall whose velocity changes at every impact would invalidate the wall predictions of
+every disk near it at every wall collision, and because its parameters only set how fast H
+relaxes: the time-averaged results do not depend on them (tests/test_couette.py checks that a
+run with a different gain and interval gives the same stress and solid fraction). With
+``cell.gap`` the walls stay fixed.
+
+Units: R = m = U = 1; stresses are reported as sigma / (rho_p U^2) with rho_p = m / (pi R^2),
+the form of ``cell.normal_stress`` (DESIGN.md section 1), so ``sigma_paper = pi sigma_engine``;
+f_ij = sigma_ij / (R du/dy / U)^2 (eq. 7).
+"""
+
+from __future__ import annotations
+
+import math
+import pickle
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+import xarray as xr
+
+from granflow import engine as eg
+from granflow.io import atomic_write
+from granflow.measure.strips import StripProfiles
+from granflow.simulation import Simulation
+
+__all__ = ["couette_simulation", "CouetteRun", "ConvergenceWarning"]
+
+STRESS_TO_PAPER = math.pi  # sigma / (rho_p U^2) per (m U^2 / R^2) with m = R = 1
+CONTROL_CLIP = 0.02  # largest relative change of H per control step
+WALL_SPEED_LIMIT = 0.2  # of the disks' r.m.s. y velocity
+START_PERTURBATION = 0.1  # r.m.s. of the random start velocities about u = U y / H, in U
+
+
+class ConvergenceWarning(UserWarning):
+    """The averaging phase began before the run had converged."""
+
+
+def couette_simulation(config) -> Simulation:
+    """The starting state of section 2: a randomly perturbed square lattice at the start solid
+    fraction, velocities randomly perturbed about ``u = U y / H``, ``v = w = 0``."""
+    from granflow.initial import perturbed_square_lattice
+
+    cell = config.cell
+    mat = config.material
+    rng = np.random.default_rng(config.run.seed)
+    n = cell.particles
+    length = cell.length
+    height = cell.start_height
+    x, y = perturbed_square_lattice(n, length, height, 1.0, rng)
+    speed = cell.wall_speed
+    u = speed * y / height + START_PERTURBATION * speed * rng.standard_normal(n)
+    v = START_PERTURBATION * speed * rng.standard_normal(n)
+    w = START_PERTURBATION * speed * rng.standard_normal(n)
+    wall = {"A": 1, "B": 2}[cell.wall]
+    return Simulation(
+        x, y, u, v, w, lx=length, ly=height, periodic_y=False, material=mat, wall_type=wall,
+        y_lo=0.0, y_hi=height, wall_speed=speed, tc=config.run.tc,
+        height_capacity=max(2.0 * height, height + 20.0),
+    )  # fmt: skip
+
+
+@dataclass
+class _History:
+    """What the settling phase watches: kinetic energy per disk and the gap H."""
+
+    cpp: list = field(default_factory=list)
+    energy: list = field(default_factory=list)
+    height: list = field(default_factory=list)
+    stress: list = field(default_factory=list)
+
+
+class CouetteRun:
+    """A Couette experiment: settle, then average (each counted in collisions per particle).
+
+    ``run()`` advances through both phases (it can be called again after loading a
+    checkpoint and continues exactly where it stopped); ``results()`` returns the
+    ``results.nc`` Dataset.
+    """
+
+    def __init__(self, config, sim: Simulation | None = None):
+        self.config = config
+        self.sim = sim if sim is not None else couette_simulation(config)
+        cell = config.cell
+        run = config.run
+        self.length = cell.length
+        self.wall_speed = cell.wall_speed
+        self.target = cell.normal_stress  # None in fixed-gap mode
+        self.settle_end = float(run.settle)
+        self.average_end = float(run.settle + run.average)
+        self.profiles = StripProfiles(self.height, run.strips, beta=config.material.inertia)
+        self.history = _History()
+        self.converged_at = math.nan
+        self.phase = "settle"
+        self.next_control = run.control_every
+        self.next_sample = self.settle_end + run.sample_every
+        self.window = None  # accumulators at the start of the averaging window
+        self.heights = []
+        self._last_control = self._wall_totals()
+        self._ema_impulse = 0.0
+        self._ema_time = 0.0
+        self.wall_stop = math.inf  # when the moving upper wall reaches its goal
+        self.stats_at_end = None
+
+    # ------------------------------------------------------------------ state
+    @property
+    def height(self) -> float:
+        """The gap H now."""
+        return self.sim.upper_wall - float(self.sim.prm[eg.P_YLO])
+
+    @property
+    def cpp(self) -> float:
+        return self.sim.collisions_per_particle
+
+    def _wall_totals(self):
+        a = self.sim.acc
+        return (self.sim.now, a[eg.A_LO_X], a[eg.A_LO_Y], a[eg.A_HI_X], a[eg.A_HI_Y])
+
+    def _control(self):
+        """One control step: record the settling history, update the averaged stress on the
+        upper wall, and set the wall moving towards the gap that stress calls for."""
+        now = self._wall_totals()
+        then = self._last_control
+        self._last_control = now
+        dt = now[0] - then[0]
+        impulse = abs(now[4] - then[4])
+        sigma = STRESS_TO_PAPER * impulse / (self.length * dt) if dt > 0 else math.nan
+        self.history.cpp.append(self.cpp)
+        self.history.energy.append(sum(self.sim.kinetic_energy()))
+        self.history.height.append(self.height)
+        self.history.stress.append(sigma)
+        if self.target is None or dt <= 0:
+            return
+        # the stress the control sees: impulse over time, both exponentially weighted with a
+        # memory of run.control_memory collisions per particle (a ratio of sums, so a window
+        # with few wall impacts is neither ignored nor over-weighted)
+        run = self.config.run
+        keep = math.exp(-run.control_every / run.control_memory)
+        self._ema_impulse = keep * self._ema_impulse + impulse
+        self._ema_time = keep * self._ema_time + dt
+        sigma_avg = STRESS_TO_PAPER * self._ema_impulse / (self.length * self._ema_time)
+        factor = 1.0 + run.control_gain * (sigma_avg / self.target - 1.0)
+        factor = min(max(factor, 1.0 - CONTROL_CLIP), 1.0 + CONTROL_CLIP)
+        # move there at constant speed over about one control interval
+        self._set_wall_motion(self.height * factor, dt)
+
+    def _set_wall_motion(self, new_height, duration):
+        sim = self.sim
+        y_now = sim.upper_wall
+        y_new = sim.prm[eg.P_YLO] + new_height
+        if y_new > sim.prm[eg.P_LY]:
+            # the cells cover the gap with room to spare; grow them when H outgrows that
+            sim.prm[eg.P_YHI] = y_now
+            sim.prm[eg.P_TWALL] = sim.now
+            sim.prm[eg.P_VWALL] = 0.0
+            sim.prm[eg.P_YREACH] = y_now
+            sim._set_wall_grid(2.0 * y_new)
+            ncell = int(sim.iprm[eg.IP_NX] * sim.iprm[eg.IP_NY])
+            state = list(sim.state)
+            state[14] = np.full(ncell, -1, dtype=np.int32)
+            sim.state = tuple(state)
+            sim.rebuild()
+        # a slow piston: never faster than a fifth of the disks' r.m.s. normal velocity, so
+        # the wall's own motion hardly changes the impulses it measures
+        v_rms = math.sqrt(float(np.mean(sim.state[3] ** 2)))
+        velocity = (y_new - y_now) / duration
+        cap = WALL_SPEED_LIMIT * v_rms
+        if abs(velocity) > cap:
+            velocity = math.copysign(cap, velocity)
+            y_new = y_now + velocity * duration
+            new_height = y_new - sim.prm[eg.P_YLO]
+        reach = min(y_now, y_new) - 1e-9 * new_height
+        todo = eg.set_upper_wall_motion(sim.state, sim.now, velocity, reach, sim.prm, sim.iprm)
+        self.wall_stop = sim.now + duration
+        sim.process(todo)
+
+    def _stop_wall(self):
+        sim = self.sim
+        y_now = sim.upper_wall
+        todo = eg.set_upper_wall_motion(sim.state, sim.now, 0.0, y_now, sim.prm, sim.iprm)
+        self.wall_stop = math.inf
+        sim.process(todo)
+
+    def _converged(self):
+        """Kinetic energy and H steady: the means of the two halves of the last window (a
+        fifth of the settling phase, at least 20 collisions per particle) agree within their
+        scatter (three standard errors) or within 2 % (energy) and 0.5 % (H)."""
+        cpp = np.asarray(self.history.cpp)
+        if cpp.size < 8:
+            return False
+        span = max(0.2 * self.settle_end, 20.0)
+        if cpp[-1] - cpp[0] < span:
+            return False
+        sel = cpp >= cpp[-1] - span
+        for series, rel in ((self.history.energy, 0.02), (self.history.height, 0.005)):
+            s = np.asarray(series)[sel]
+            half = s.size // 2
+            a, b = s[:half], s[half:]
+            if a.size < 2 or b.size < 2:
+                return False
+            diff = abs(a.mean() - b.mean())
+            err = 3.0 * math.sqrt(a.var(ddof=1) / a.size + b.var(ddof=1) / b.size)
+            if diff > max(err, rel * abs(b.mean())):
+                return False
+        return True
+
+    # ------------------------------------------------------------------ running
+    def run(self, callback=None, checkpoint=None, checkpoint_every=None):
+        """Run both phases to the end. ``callback(self)`` is called after every step (progress
+        bars); ``checkpoint(self)`` every ``checkpoint_every`` collisions per particle."""
+        run = self.config.run
+        next_checkpoint = (
+            math.inf if checkpoint is None else
+            (math.floor(self.cpp / checkpoint_every) + 1) * checkpoint_every
+        )  # fmt: skip
+        while self.cpp < self.average_end:
+            if self.phase == "settle" and self.cpp >= self.settle_end:
+                self._start_averaging()
+            stops = [self.next_control, self.average_end]
+            if self.phase == "settle":
+                stops.append(self.settle_end)
+            else:
+                stops.append(self.next_sample)
+            step = max(min(stops) - self.cpp, 1e-12)
+            self.sim.run(collisions=step, time_span=self.wall_stop - self.sim.now, chunk=step)
+            if self.sim.now >= self.wall_stop:
+                self._stop_wall()
+            if self.cpp >= self.next_control:
+                self._control()
+                if self.phase == "settle" and math.isnan(self.converged_at) and self._converged():
+                    self.converged_at = self.cpp
+                self.next_control = (math.floor(self.cpp / run.control_every) + 1) * run.control_every
+            if self.phase == "average" and self.cpp >= self.next_sample:
+                self._sample()
+                self.next_sample = (math.floor(self.cpp / run.sample_every) + 1) * run.sample_every
+            if callback is not None:
+                callback(self)
+            if self.cpp >= next_checkpoint:
+                checkpoint(self)
+                next_checkpoint = (math.floor(self.cpp / checkpoint_every) + 1) * checkpoint_every
+        if self.phase == "settle":
+            self._start_averaging()
+        self.stats_at_end = self.sim.stats()
+        return self
+
+    def _start_averaging(self):
+        self.phase = "average"
+        sim = self.sim
+        if math.isnan(self.converged_at):
+            warnings.warn(
+                f"the run had not converged after {self.cpp:.0f} collisions per particle "
+                "(kinetic energy or H still drifting); the averages may not be steady: "
+                "raise run.settle",
+                ConvergenceWarning,
+                stacklevel=3,
+            )
+        self.window = {
+            "time": sim.now,
+            "cpp": self.cpp,
+            "acc": sim.acc.copy(),
+            "counts": sim.counts.copy(),
+        }
+        sim.iprm[eg.IP_NSTRIP] = self.config.run.strips
+        sim.strip_vir = np.zeros((self.config.run.strips, 4))
+        self.next_sample = (math.floor(self.cpp / self.config.run.sample_every) + 1) * (
+            self.config.run.sample_every
+        )
+
+    def _sample(self):
+        pos = self.sim.positions()
+        u, v, w = self.sim.state[2], self.sim.state[3], self.sim.state[4]
+        h = self.height
+        self.profiles.accumulate(pos[:, 0], pos[:, 1], u, v, w, self.length, h)
+        self.heights.append(h)
+
+    # ------------------------------------------------------------------ results
+    def results(self) -> xr.Dataset:
+        """The ``results.nc`` Dataset: profiles over ``y`` and the scalars of section 3 and 5."""
+        if self.window is None or self.profiles.n_samples == 0:
+            raise RuntimeError("no averaging samples yet: run() the averaging phase first")
+        sim = self.sim
+        prof = self.profiles.to_dataset()
+        res = self.profiles.results()
+        tau = sim.now - self.window["time"]
+        if tau <= 0.0:
+            raise RuntimeError(
+                "the averaging phase spans no time (the disks stopped moving: inelastic "
+                "collapse?); set run.tc > 0"
+            )
+        acc = sim.acc - self.window["acc"]
+        counts = sim.counts - self.window["counts"]
+        length = self.length
+        mean_h = float(np.mean(self.heights))
+        scale = STRESS_TO_PAPER / (length * tau)
+        lower_yy = abs(acc[eg.A_LO_Y]) * scale
+        upper_yy = abs(acc[eg.A_HI_Y]) * scale
+        # the fluid drags the upper wall back (-x) and the lower wall forward (+x)
+        lower_xy = acc[eg.A_LO_X] * scale
+        upper_xy = -acc[eg.A_HI_X] * scale
+        sigma_yy = 0.5 * (lower_yy + upper_yy)
+        sigma_xy = 0.5 * (lower_xy + upper_xy)
+
+        margin = self.config.measure.bulk_margin
+        yh = self.profiles.y_over_H
+        bulk = (yh >= margin) & (yh <= 1.0 - margin)
+        if bulk.sum() < 2:
+            bulk = np.ones_like(yh, dtype=bool)
+        y = yh * mean_h
+        weights = np.nan_to_num(res["nu"][bulk])
+        u_bulk = res["u"][bulk]
+        ok = np.isfinite(u_bulk)
+        shear_rate = float(np.polyfit(y[bulk][ok], u_bulk[ok], 1)[0]) if ok.sum() >= 2 else math.nan
+        wsum = weights.sum()
+
+        def bulk_mean(name):
+            vals = np.nan_to_num(res[name][bulk])
+            return float((vals * weights).sum() / wsum) if wsum > 0 else math.nan
+
+        t_bulk = bulk_mean("T")
+        uv_bulk = bulk_mean("uu") + bulk_mean("vv")
+        nu_bulk = float(np.mean(res["nu"][bulk]))
+        g2 = shear_rate**2
+        scalars = {
+            "H": (mean_h, "R", "mean wall spacing H"),
+            "H_std": (float(np.std(self.heights)), "R", "standard deviation of H"),
+            "sigma_yy": (sigma_yy, "rho_p U^2", "normal wall stress, mean of both walls"),
+            "sigma_xy": (sigma_xy, "rho_p U^2", "shear wall stress, mean of both walls"),
+            "sigma_yy_lower": (lower_yy, "rho_p U^2", "normal stress on the lower wall"),
+            "sigma_yy_upper": (upper_yy, "rho_p U^2", "normal stress on the upper wall"),
+            "sigma_xy_lower": (lower_xy, "rho_p U^2", "shear stress on the lower wall"),
+            "sigma_xy_upper": (upper_xy, "rho_p U^2", "shear stress on the upper wall"),
+            "f_yy": (sigma_yy / g2, "1", "normal stress function f_yy (eq. 7)"),
+            "f_xy": (sigma_xy / g2, "1", "shear stress function f_xy (eq. 7)"),
+            "friction": (sigma_xy / sigma_yy, "1", "wall friction coefficient sigma_xy/sigma_yy"),
+            "shear_rate": (shear_rate, "U / R", "bulk shear rate du/dy (least squares)"),
+            "S": (2.0 * abs(shear_rate) / math.sqrt(t_bulk), "1", "S = 2R|du/dy|/T^1/2 (eq. 4)"),
+            "S_prime": (2.0 * abs(shear_rate) / math.sqrt(uv_bulk), "1",
+                        "S' = 2R|du/dy|/(<u'^2>+<v'^2>)^1/2 (eq. 5)"),
+            "nu_bulk": (nu_bulk, "1", "solid fraction in the bulk"),
+            "T_bulk": (t_bulk, "U^2", "granular temperature in the bulk"),
+            "collisions_per_particle": (self.cpp, "1", "collisions per disk, both phases"),
+            "averaged_collisions_per_particle": (self.cpp - self.window["cpp"], "1",
+                                                 "collisions per disk in the averaging phase"),
+            "converged_at": (self.converged_at, "1",
+                             "collisions per disk when K and H were judged steady (nan: never)"),
+            "averaging_time": (tau, "R / U", "duration of the averaging phase"),
+            "samples": (self.profiles.n_samples, "1", "profile samples"),
+            "wall_collisions": (int(counts[eg.C_WALL_LO] + counts[eg.C_WALL_HI]), "1",
+                                "wall collisions while averaging"),
+            "pair_collisions": (int(counts[eg.C_PAIR]), "1",
+                                "disk-disk collisions while averaging"),
+            "tc_elastic_collisions": (int(sim.counts[eg.C_TC]), "1",
+                                      "collisions made elastic by the TC model (whole run)"),
+        }
+        ds = prof.swap_dims({"strip": "y"})
+        for name, (val, units, long_name) in scalars.items():
+            ds[name] = ((), val, {"units": units, "long_name": long_name})
+        # collisional stress per strip from the event loop (virial shared along the line of
+        # centres), as a pressure tensor in paper units
+        nstrip = self.profiles.nstrips
+        area = length * mean_h / nstrip
+        sv = sim.strip_vir[:nstrip] * STRESS_TO_PAPER / (area * tau)
+        ds["pc_xx"] = ("y", sv[:, 0], {"units": "rho_p U^2", "long_name": "collisional P_xx"})
+        ds["pc_xy"] = ("y", sv[:, 1], {"units": "rho_p U^2", "long_name": "collisional P_xy"})
+        ds["pc_yy"] = ("y", sv[:, 3], {"units": "rho_p U^2", "long_name": "collisional P_yy"})
+        for comp in ("xx", "xy", "yy"):
+            ds[f"pk_{comp}"] = ds[f"pk_{comp}"] * STRESS_TO_PAPER
+            ds[f"pk_{comp}"].attrs.update(units="rho_p U^2", long_name=f"kinetic P_{comp}")
+        h = self.history
+        ds["settle_cpp"] = ("control_step", np.asarray(h.cpp),
+                            {"units": "1", "long_name": "collisions per disk at control step"})
+        ds["settle_energy"] = ("control_step", np.asarray(h.energy),
+                               {"units": "m U^2", "long_name": "kinetic energy per disk"})
+        ds["settle_H"] = ("control_step", np.asarray(h.height),
+                          {"units": "R", "long_name": "wall spacing at control step"})
+        ds["settle_stress"] = ("control_step", np.asarray(h.stress),
+                               {"units": "rho_p U^2", "long_name": "normal stress over interval"})
+        ds.attrs = {
+            "title": "granflow Couette-cell results (Campbell & Brennen 1985)",
+            "units": "R = m = U = 1; stresses sigma / (rho_p U^2), rho_p = m / (pi R^2)",
+            "bulk_margin": margin,
+            **{f"config.{k}": v for k, v in self.config.flat().items()},
+        }
+        return ds
+
+    # ------------------------------------------------------------------ checkpoints
+    def save_checkpoint(self, path):
+        """Everything needed to continue exactly (atomic)."""
+        with atomic_write(path, "wb") as fh:
+            pickle.dump(self, fh, protocol=pickle.HIGHEST_PROTOCOL)
+
+    @staticmethod
+    def load_checkpoint(path) -> CouetteRun:
+        with open(path, "rb") as fh:
+            run = pickle.load(fh)
+        if not isinstance(run, CouetteRun):
+            raise ValueError(f"{path} is not a granflow Couette checkpoint")
+        run.sim._check_no_overlap()
+        return run

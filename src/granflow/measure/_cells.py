@@ -1,0 +1,67 @@
+"""Cell lists for the pair measurements (private).
+
+A cell is at least ``cell_min`` wide, so every pair closer than ``cell_min`` lies in the
+3 x 3 block of cells around either disk. The cell is periodic in x with length ``lx``;
+in y it is either periodic with length ``ly`` (a box) or bounded (walls), in which case
+the cells span the range of the centres. An axis with fewer than three cells is given a
+single cell, so that the 3 x 3 block never visits the same cell twice.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from granflow._jit import njit
+
+
+@njit
+def build_cells(x, y, lx, ly, periodic_y, cell_min):
+    """Sort the disks into cells; returns (ncx, ncy, y_origin, cell_height, start, order).
+
+    ``order[start[c]:start[c + 1]]`` are the disks of cell ``c = cy * ncx + cx``.
+    """
+    n = x.shape[0]
+    ncx = int(lx // cell_min)
+    if ncx < 3:
+        ncx = 1
+    cell_width = lx / ncx
+    if periodic_y:
+        y_origin = 0.0
+        ncy = int(ly // cell_min)
+        if ncy < 3:
+            ncy = 1
+        cell_height = ly / ncy
+    else:
+        y_origin = np.inf
+        y_top = -np.inf
+        for i in range(n):
+            y_origin = min(y_origin, y[i])
+            y_top = max(y_top, y[i])
+        if n == 0:
+            y_origin = 0.0
+            y_top = 0.0
+        span = y_top - y_origin
+        ncy = max(1, int(span // cell_min))
+        cell_height = span / ncy if span > 0.0 else 1.0
+    ncell = ncx * ncy
+    cell_of = np.empty(n, dtype=np.int64)
+    start = np.zeros(ncell + 1, dtype=np.int64)
+    for i in range(n):
+        xi = x[i] - lx * np.floor(x[i] / lx)
+        cx = min(int(xi / cell_width), ncx - 1)
+        if periodic_y:
+            yi = y[i] - ly * np.floor(y[i] / ly)
+        else:
+            yi = y[i] - y_origin
+        cy = min(max(int(yi / cell_height), 0), ncy - 1)
+        cell_of[i] = cy * ncx + cx
+        start[cell_of[i] + 1] += 1
+    for c in range(ncell):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    order = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        c = cell_of[i]
+        order[fill[c]] = i
+        fill[c] += 1
+    return ncx, ncy, y_origin, cell_height, start, order, cell_of

@@ -1,0 +1,579 @@
+r"""Strip-averaged profiles across the flow (Campbell & Brennen 1985, sections 2 and 3).
+
+The span between the walls is divided into strips parallel to them. At each sampling time
+the properties of the disks in each strip are averaged; a disk that straddles strips counts
+in each by the fraction of its *area* lying in it (section 2 of the paper). For a disk of
+radius :math:`R` whose centre lies at height :math:`y_i`, the fraction of its area below a
+horizontal line at height :math:`y` is, with :math:`t = (y - y_i)/R` clipped to [-1, 1],
+
+.. math::
+
+    F(t) = \frac{1}{\pi}\left[\arccos(-t) + t\sqrt{1 - t^2}\right],
+
+the circular-segment area :math:`R^2\arccos(d/R) - d\sqrt{R^2 - d^2}` (for a line a distance
+:math:`d` below the centre) divided by :math:`\pi R^2`. The weight of disk *i* in the strip
+:math:`[y_k, y_{k+1})` is :math:`w_{ik} = F((y_{k+1} - y_i)/R) - F((y_k - y_i)/R)`.
+
+Engine units throughout: R = 1, m = 1, U = 1 unless given otherwise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import xarray as xr
+
+from granflow._jit import njit
+
+__all__ = [
+    "StripProfiles",
+    "StripSnapshot",
+    "disk_strip_weights",
+    "segment_fraction",
+]
+
+
+# --------------------------------------------------------------------------------------
+# compiled kernels
+# --------------------------------------------------------------------------------------
+
+
+@njit
+def segment_fraction(h, radius):
+    """Fraction of a disk's area lying below a line at height ``h`` above its centre.
+
+    ``F = (acos(-t) + t sqrt(1 - t^2)) / pi`` with ``t = h / radius``: 0 for ``h <= -R``,
+    1/2 for ``h = 0``, 1 for ``h >= R`` (exactly, so a disk well inside a strip has weight
+    exactly 1).
+    """
+    t = h / radius
+    if t <= -1.0:
+        return 0.0
+    if t >= 1.0:
+        return 1.0
+    return (np.arccos(-t) + t * np.sqrt(1.0 - t * t)) / np.pi
+
+
+@njit
+def _first_strip(edges, y_low):
+    """Index of the strip holding height ``y_low`` (0 if it lies below every strip)."""
+    k = np.searchsorted(edges, y_low, side="right") - 1
+    if k < 0:
+        k = 0
+    return k
+
+
+@njit
+def _strip_weights_coo(y, edges, radius):
+    n = y.shape[0]
+    nstrips = edges.shape[0] - 1
+    count = 0
+    for i in range(n):
+        k = _first_strip(edges, y[i] - radius)
+        f_low = segment_fraction(edges[k] - y[i], radius)
+        while k < nstrips and edges[k] < y[i] + radius:
+            f_up = segment_fraction(edges[k + 1] - y[i], radius)
+            if f_up - f_low > 0.0:
+                count += 1
+            f_low = f_up
+            k += 1
+    disk = np.empty(count, dtype=np.int64)
+    strip = np.empty(count, dtype=np.int64)
+    weight = np.empty(count, dtype=np.float64)
+    m = 0
+    for i in range(n):
+        k = _first_strip(edges, y[i] - radius)
+        f_low = segment_fraction(edges[k] - y[i], radius)
+        while k < nstrips and edges[k] < y[i] + radius:
+            f_up = segment_fraction(edges[k + 1] - y[i], radius)
+            if f_up - f_low > 0.0:
+                disk[m] = i
+                strip[m] = k
+                weight[m] = f_up - f_low
+                m += 1
+            f_low = f_up
+            k += 1
+    return disk, strip, weight
+
+
+# Columns of the per-strip sums: sum w, sum w u, sum w v, sum w omega,
+# sum w u^2, sum w v^2, sum w omega^2, sum w u v.
+_W, _U, _V, _OMEGA, _UU, _VV, _OO, _UV = range(8)
+_NSUMS = 8
+
+
+@njit
+def _strip_sums(y, u, v, w, edges, radius):
+    """Area-weighted sums over the disks of each strip (columns as ``_W`` ... ``_UV``)."""
+    n = y.shape[0]
+    nstrips = edges.shape[0] - 1
+    sums = np.zeros((nstrips, _NSUMS))
+    for i in range(n):
+        k = _first_strip(edges, y[i] - radius)
+        f_low = segment_fraction(edges[k] - y[i], radius)
+        while k < nstrips and edges[k] < y[i] + radius:
+            f_up = segment_fraction(edges[k + 1] - y[i], radius)
+            wt = f_up - f_low
+            if wt > 0.0:
+                sums[k, 0] += wt
+                sums[k, 1] += wt * u[i]
+                sums[k, 2] += wt * v[i]
+                sums[k, 3] += wt * w[i]
+                sums[k, 4] += wt * u[i] * u[i]
+                sums[k, 5] += wt * v[i] * v[i]
+                sums[k, 6] += wt * w[i] * w[i]
+                sums[k, 7] += wt * u[i] * v[i]
+            f_low = f_up
+            k += 1
+    return sums
+
+
+# --------------------------------------------------------------------------------------
+# input checks shared by the measurements
+# --------------------------------------------------------------------------------------
+
+
+def _positive(name, value):
+    value = float(value)
+    if not np.isfinite(value) or value <= 0.0:
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    return value
+
+
+def _as_float_array(name, a, n=None):
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    if a.ndim != 1:
+        raise ValueError(f"{name} must be a 1-D array, got shape {a.shape}")
+    if n is not None and a.shape[0] != n:
+        raise ValueError(f"{name} has length {a.shape[0]}, expected {n} (one value per disk)")
+    return a
+
+
+def _check_edges(name, edges):
+    edges = np.ascontiguousarray(edges, dtype=np.float64)
+    if edges.ndim != 1 or edges.shape[0] < 2:
+        raise ValueError(f"{name} must be a 1-D array of at least 2 strip edges (>= 1 strip)")
+    if not np.all(np.isfinite(edges)) or np.any(np.diff(edges) <= 0.0):
+        raise ValueError(f"{name} must be finite and strictly increasing, got {edges!r}")
+    return edges
+
+
+def disk_strip_weights(y, edges, radius=1.0):
+    """Fraction of each disk's area lying in each strip ``[edges[k], edges[k+1])``.
+
+    Returns the sparse (coordinate) form ``(disk, strip, weight)``: three arrays with one
+    entry per (disk, strip) pair of positive weight, ordered by disk and then by strip.
+    A disk of radius R touches at most ``ceil(2R / h_min) + 1`` strips, so the arrays are a
+    few times N long; the dense (N, nstrips) matrix is
+    ``np.add.at(dense, (disk, strip), weight)``.
+
+    The weight is the exact circular-segment area fraction
+    ``F((edges[k+1] - y)/R) - F((edges[k] - y)/R)`` (see :func:`segment_fraction`); the
+    weights of a disk lying inside ``[edges[0], edges[-1]]`` sum to 1 (to round-off), and
+    the parts of a disk outside the strips are not counted.
+    """
+    y = _as_float_array("y", y)
+    edges = _check_edges("edges", edges)
+    radius = _positive("radius", radius)
+    return _strip_weights_coo(y, edges, radius)
+
+
+def _with_periodic_images(y, u, v, w, period, radius):
+    """Wrap y into [0, period) and append the images of the disks that cross y = 0 or y = H.
+
+    Returns the extended (y, u, v, w) and the index of the original disk of each entry.
+    """
+    y = y - period * np.floor(y / period)
+    index = np.arange(y.shape[0])
+    low = index[y < radius]
+    high = index[y > period - radius]
+    source = np.concatenate([index, low, high])
+    y_all = np.concatenate([y, y[low] + period, y[high] - period])
+    return y_all, u[source], v[source], w[source], source
+
+
+# --------------------------------------------------------------------------------------
+# one snapshot's strip table
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class StripSnapshot:
+    """Instantaneous strip averages of one snapshot (each array has one value per strip).
+
+    ``edges`` are the strip edges in units of R at this snapshot; ``n_disks`` is the sum of
+    the area weights (the number of disks in the strip); ``u, v, omega`` are the
+    area-weighted means; ``uu, vv, omega_var`` the fluctuations of eq. (1) about them
+    (``omega_var`` = <w'^2>, not multiplied by beta R^2); ``ww = beta R^2 omega_var`` and
+    ``T = uu + vv + ww`` (eq. 2). Strips without disks hold NaN. ``period`` is H for a
+    cell periodic in y, None between walls.
+    """
+
+    edges: np.ndarray
+    n_disks: np.ndarray
+    nu: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    omega: np.ndarray
+    uu: np.ndarray
+    vv: np.ndarray
+    omega_var: np.ndarray
+    ww: np.ndarray
+    T: np.ndarray
+    uv: np.ndarray
+    period: float | None = None
+
+
+def _moments(sums):
+    """Means and eq. (1) fluctuations from the columns of a sum table (NaN where empty)."""
+    weight = sums[:, _W]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        inv = np.where(weight > 0.0, 1.0 / weight, np.nan)
+    mean_u = sums[:, _U] * inv
+    mean_v = sums[:, _V] * inv
+    mean_w = sums[:, _OMEGA] * inv
+    uu = sums[:, _UU] * inv - mean_u**2
+    vv = sums[:, _VV] * inv - mean_v**2
+    oo = sums[:, _OO] * inv - mean_w**2
+    uv = sums[:, _UV] * inv - mean_u * mean_v
+    # round-off can leave a vanishing variance a few ulp below zero
+    uu, vv, oo = (np.maximum(q, 0.0) for q in (uu, vv, oo))
+    return mean_u, mean_v, mean_w, uu, vv, oo, uv
+
+
+# --------------------------------------------------------------------------------------
+# the measurement
+# --------------------------------------------------------------------------------------
+
+_VARIABLES = {
+    "nu": ("1", "solid fraction: area of disks in the strip over the strip area"),
+    "u": ("U", "mean velocity <u> in the flow direction"),
+    "v": ("U", "mean velocity <v> normal to the walls"),
+    "omega": ("U/R", "mean spin <w> (positive counter-clockwise)"),
+    "uu": ("U^2", "<u'^2> = <u^2> - <u>^2 (eq. 1)"),
+    "vv": ("U^2", "<v'^2> = <v^2> - <v>^2 (eq. 1)"),
+    "ww": ("U^2", "rotational part of the temperature, beta R^2 <w'^2> (eq. 1, 2)"),
+    "T": ("U^2", "granular temperature T = <u'^2> + <v'^2> + beta R^2 <w'^2> (eq. 2)"),
+    "uv": ("U^2", "velocity covariance <u'v'> = <uv> - <u><v>"),
+    "pk_xx": ("m U^2/R^2", "kinetic stress P^k_xx = sum m C_x C_x / strip area"),
+    "pk_xy": ("m U^2/R^2", "kinetic stress P^k_xy = sum m C_x C_y / strip area"),
+    "pk_yy": ("m U^2/R^2", "kinetic stress P^k_yy = sum m C_y C_y / strip area"),
+    "n_disks": ("1", "mean number of disks in the strip (sum of area fractions per sample)"),
+}
+
+_LABELS = {
+    "nu": r"$\nu$",
+    "u": r"$\langle u\rangle/U$",
+    "v": r"$\langle v\rangle/U$",
+    "omega": r"$\langle\omega\rangle R/U$",
+    "uu": r"$\langle u'^2\rangle/U^2$",
+    "vv": r"$\langle v'^2\rangle/U^2$",
+    "ww": r"$\beta R^2\langle\omega'^2\rangle/U^2$",
+    "T": r"$T/U^2$",
+    "uv": r"$\langle u'v'\rangle/U^2$",
+    "pk_xx": r"$P^k_{xx}\,R^2/(mU^2)$",
+    "pk_xy": r"$P^k_{xy}\,R^2/(mU^2)$",
+    "pk_yy": r"$P^k_{yy}\,R^2/(mU^2)$",
+    "n_disks": "disks per strip",
+}
+
+
+class StripProfiles:
+    r"""Time-averaged strip profiles across the cell (section 2; eq. 1 and 2).
+
+    Parameters
+    ----------
+    height : float
+        Wall spacing H (or the box height), in units of R. It is the default for samples
+        that do not give their own: in the Couette cell the walls move, so
+        :meth:`accumulate` takes a per-sample ``height``.
+    strips : int or array_like
+        Number of equal strips spanning [0, H], or the strip edges as fractions of H
+        (strictly increasing, within [0, 1]). The strips are fixed in y/H: at each sample
+        their edges are ``edges_over_H * H``.
+    beta : float
+        Inertia factor, I = beta m R^2 (0.5 for a uniform disk), in [0, 1].
+    radius, mass : float
+        Disk radius R and mass m (1 in engine units).
+    periodic : bool
+        False for the Couette cell (walls at y = 0 and y = H). True for a box periodic in
+        y with period H: a disk crossing y = 0 or y = H counts, by the same area
+        fractions, in the strips at the other side, so every disk's whole area is counted.
+
+    Notes
+    -----
+    Let :math:`w_{is}` be the area fraction of disk *i* in a strip at sample *s*
+    (:func:`disk_strip_weights`), :math:`A_s = L_s h_s` the strip's area then, and
+    :math:`S` the number of samples. The estimators are
+
+    * solid fraction, the time average of the instantaneous one:
+      :math:`\nu = \frac{1}{S}\sum_s \pi R^2 \sum_i w_{is} / A_s`;
+    * means, mass-weighted over all samples together:
+      :math:`\langle p\rangle = \sum_s\sum_i w_{is} p_i / \sum_s\sum_i w_{is}`,
+      for p = u, v, w. This is the ratio of time-averaged sums (momentum density over
+      mass density), which converges to the mass-weighted time average
+      :math:`\overline{\rho p}/\overline{\rho}`. The paper's wording, the average over
+      samples of the instantaneous strip averages, gives a sample with few disks in the
+      strip the weight of one with many; it agrees with the estimator here when the
+      strip's content is steady but is biased towards sparsely filled instants otherwise
+      (and is undefined whenever a strip is empty);
+    * fluctuations, eq. (1) with the same weights over all samples:
+      :math:`\langle p'^2\rangle = \langle p^2\rangle - \langle p\rangle^2`, i.e. about
+      the time-averaged strip mean; ``uu`` = <u'^2>, ``vv`` = <v'^2>,
+      ``ww`` = beta R^2 <w'^2>, ``T`` = uu + vv + ww (eq. 2), ``uv`` = <u'v'>.
+      As in the paper, they include the spread of the mean velocity across the strip's
+      own height (about gamma^2 (h^2/12 + R^2/4) for a shear rate gamma and strip height
+      h), so strips should be thin where the shear is strong;
+    * kinetic stress, the time average of the instantaneous one with C the velocity minus
+      the time-averaged strip mean:
+      :math:`P^k_{ab} = \frac{1}{S}\sum_s \frac{1}{A_s}\sum_i w_{is}\, m C_a C_b`;
+      it equals :math:`m n \langle C_a C_b\rangle` when the strip area does not change.
+
+    The coordinate ``y`` is the strip centre times the mean of H over the samples (units
+    of R), ``y_over_H`` the strip centre as a fraction of H.
+    """
+
+    def __init__(self, height, strips, beta=0.5, radius=1.0, mass=1.0, periodic=False):
+        self.height = _positive("height", height)
+        self.periodic = bool(periodic)
+        self.radius = _positive("radius", radius)
+        self.mass = _positive("mass", mass)
+        beta = float(beta)
+        if not (0.0 <= beta <= 1.0):
+            raise ValueError(f"beta (I / m R^2) must lie in [0, 1], got {beta!r}")
+        self.beta = beta
+        if np.ndim(strips) == 0:
+            if isinstance(strips, bool) or int(strips) != strips or int(strips) < 1:
+                raise ValueError(
+                    f"strips must be an integer >= 1 or an array of edges, got {strips!r}"
+                )
+            self.edges_over_H = np.linspace(0.0, 1.0, int(strips) + 1)
+        else:
+            edges = _check_edges("strips (edges as fractions of H)", strips)
+            if edges[0] < 0.0 or edges[-1] > 1.0:
+                raise ValueError(
+                    "strips (edges as fractions of H) must lie within [0, 1] (the cell "
+                    f"spans 0 <= y/H <= 1), got [{edges[0]!r}, {edges[-1]!r}]"
+                )
+            self.edges_over_H = edges
+        self.reset()
+
+    # ---------------------------------------------------------------- bookkeeping
+    @property
+    def nstrips(self):
+        """Number of strips."""
+        return self.edges_over_H.shape[0] - 1
+
+    @property
+    def y_over_H(self):
+        """Strip centres as fractions of H."""
+        return 0.5 * (self.edges_over_H[1:] + self.edges_over_H[:-1])
+
+    @property
+    def n_samples(self):
+        """Number of snapshots accumulated."""
+        return self._n_samples
+
+    def reset(self):
+        """Forget every sample."""
+        self._sums = np.zeros((self.nstrips, _NSUMS))
+        # per-area sums: w, w u, w v, w u^2, w u v, w v^2 over A_s, summed over samples
+        self._densities = np.zeros((self.nstrips, 6))
+        self._height_sum = 0.0
+        self._n_samples = 0
+        return self
+
+    def _sample(self, y, u, v, w, length, height):
+        y = _as_float_array("y", y)
+        n = y.shape[0]
+        u = _as_float_array("u", u, n)
+        v = _as_float_array("v", v, n)
+        w = _as_float_array("w", w, n)
+        length = _positive("length", length)
+        height = self.height if height is None else _positive("height", height)
+        edges = self.edges_over_H * height
+        if self.periodic:
+            y, u, v, w, _ = _with_periodic_images(y, u, v, w, height, self.radius)
+        sums = _strip_sums(y, u, v, w, edges, self.radius)
+        area = length * np.diff(edges)
+        return sums, area, height, edges
+
+    # ---------------------------------------------------------------- sampling
+    def accumulate(self, x, y, u, v, w, length, height=None):
+        """Add one snapshot (positions synchronised to one time); returns self.
+
+        ``length`` is the periodic length L in x, ``height`` this sample's wall spacing H
+        (default: the ``height`` given at construction). ``x`` is checked for shape only:
+        the strips are parallel to the walls.
+        """
+        _as_float_array("x", x, np.size(y))
+        sums, area, height, _ = self._sample(y, u, v, w, length, height)
+        self._sums += sums
+        per_area = sums[:, [_W, _U, _V, _UU, _UV, _VV]] / area[:, None]
+        self._densities += per_area
+        self._height_sum += height
+        self._n_samples += 1
+        return self
+
+    def instantaneous(self, y, u, v, w, length, height=None):
+        """Strip averages of one snapshot alone, as a :class:`StripSnapshot`.
+
+        The means and eq. (1) fluctuations are those of this instant (the local values
+        that the velocity distribution of eq. 6 is scaled with); nothing is accumulated.
+        """
+        sums, area, height, edges = self._sample(y, u, v, w, length, height)
+        mean_u, mean_v, mean_w, uu, vv, oo, uv = _moments(sums)
+        ww = self.beta * self.radius**2 * oo
+        return StripSnapshot(
+            edges=edges,
+            n_disks=sums[:, _W].copy(),
+            nu=np.pi * self.radius**2 * sums[:, _W] / area,
+            u=mean_u,
+            v=mean_v,
+            omega=mean_w,
+            uu=uu,
+            vv=vv,
+            omega_var=oo,
+            ww=ww,
+            T=uu + vv + ww,
+            uv=uv,
+            period=height if self.periodic else None,
+        )
+
+    # ---------------------------------------------------------------- results
+    def _require_samples(self):
+        if self._n_samples == 0:
+            raise RuntimeError("StripProfiles has no samples yet: call accumulate() first")
+
+    @property
+    def mean_height(self):
+        """Mean of H over the samples (units of R)."""
+        self._require_samples()
+        return self._height_sum / self._n_samples
+
+    def results(self):
+        """Dictionary of the profiles (arrays over the strips); see the class notes."""
+        self._require_samples()
+        s = self._n_samples
+        mean_u, mean_v, mean_w, uu, vv, oo, uv = _moments(self._sums)
+        d1, du, dv, duu, duv, dvv = (self._densities[:, j] / s for j in range(6))
+        mu, mv = np.nan_to_num(mean_u), np.nan_to_num(mean_v)
+        m = self.mass
+        ww = self.beta * self.radius**2 * oo
+        return {
+            "nu": np.pi * self.radius**2 * d1,
+            "u": mean_u,
+            "v": mean_v,
+            "omega": mean_w,
+            "uu": uu,
+            "vv": vv,
+            "ww": ww,
+            "T": uu + vv + ww,
+            "uv": uv,
+            "pk_xx": m * np.maximum(duu - 2.0 * mu * du + mu * mu * d1, 0.0),
+            "pk_xy": m * (duv - mu * dv - mv * du + mu * mv * d1),
+            "pk_yy": m * np.maximum(dvv - 2.0 * mv * dv + mv * mv * d1, 0.0),
+            "n_disks": self._sums[:, _W] / s,
+        }
+
+    @property
+    def y(self):
+        """Strip centres in units of R (fraction of H times the mean H)."""
+        return self.y_over_H * self.mean_height
+
+    def to_dataset(self):
+        """The profiles as an :class:`xarray.Dataset` over the strip index."""
+        res = self.results()
+        h = self.mean_height
+        data_vars = {
+            name: (
+                "strip",
+                res[name],
+                {"units": units, "long_name": long_name},
+            )
+            for name, (units, long_name) in _VARIABLES.items()
+        }
+        coords = {
+            "y": ("strip", self.y_over_H * h, {"units": "R", "long_name": "strip centre"}),
+            "y_over_H": (
+                "strip",
+                self.y_over_H,
+                {"units": "1", "long_name": "strip centre as a fraction of H"},
+            ),
+            "y_lower_over_H": (
+                "strip",
+                self.edges_over_H[:-1],
+                {"units": "1", "long_name": "strip lower edge as a fraction of H"},
+            ),
+            "y_upper_over_H": (
+                "strip",
+                self.edges_over_H[1:],
+                {"units": "1", "long_name": "strip upper edge as a fraction of H"},
+            ),
+        }
+        attrs = {
+            "title": "strip-averaged profiles (Campbell & Brennen 1985, section 2)",
+            "n_samples": self._n_samples,
+            "mean_height": h,
+            "height_units": "R",
+            "beta": self.beta,
+            "radius": self.radius,
+            "mass": self.mass,
+            "periodic": int(self.periodic),
+            "averaging": (
+                "area-fraction weights; means and eq. (1) fluctuations mass-weighted over "
+                "all samples together; nu and kinetic stress averaged over samples"
+            ),
+        }
+        return xr.Dataset(data_vars, coords=coords, attrs=attrs)
+
+    # ---------------------------------------------------------------- plots
+    def plot(self, quantity="u", ax=None):
+        """Plot one profile against y/H (y/H on the vertical axis, as in figure 3)."""
+        if quantity not in _VARIABLES:
+            raise ValueError(f"quantity must be one of {sorted(_VARIABLES)}, got {quantity!r}")
+        import matplotlib.pyplot as plt
+
+        if ax is None:
+            _, ax = plt.subplots()
+        values = self.results()[quantity]
+        ax.plot(values, self.y_over_H, marker="o", markersize=3)
+        ax.set_xlabel(_LABELS[quantity])
+        ax.set_ylabel(r"$y/H$")
+        ax.set_ylim(0.0, 1.0)
+        return ax
+
+    def plot_profiles(self, fig=None):
+        """Figure-3-like panels: velocity, solid fraction and temperature against y/H."""
+        import matplotlib.pyplot as plt
+
+        if fig is None:
+            fig = plt.figure(figsize=(9.0, 3.6))
+        axes = fig.subplots(1, 3, sharey=True)
+        self.plot("u", ax=axes[0])
+        axes[0].set_xlim(0.0, 1.0)
+        self.plot("nu", ax=axes[1])
+        self.plot("T", ax=axes[2])
+        if np.all(np.nan_to_num(self.results()["T"]) > 0.0):
+            axes[2].set_xscale("log")
+        for a in axes[1:]:
+            a.set_ylabel("")
+        axes[0].set_title("velocity")
+        axes[1].set_title("solid fraction")
+        axes[2].set_title("temperature")
+        fig.tight_layout()
+        return fig
+
+
+def _result_property(name, units, long_name):
+    def get(self):
+        return self.results()[name]
+
+    get.__doc__ = f"{long_name} [{units}], one value per strip."
+    return property(get)
+
+
+for _name, (_units, _long_name) in _VARIABLES.items():
+    setattr(StripProfiles, _name, _result_property(_name, _units, _long_name))
+del _name, _units, _long_name

@@ -19,7 +19,82 @@ import xarray as xr
 
 from granflow import engine as eg
 
-__all__ = ["measure_box"]
+__all__ = ["measure_box", "BoxRun"]
+
+
+class BoxRun:
+    """A box experiment from a config: settle (equilibrate) for ``run.settle`` collisions per
+    particle, then average for ``run.average`` with a sample every ``run.sample_every``. Same
+    interface as :class:`granflow.couette.CouetteRun` (``run``, ``results``, checkpoints)."""
+
+    def __init__(self, config, sim=None):
+        from granflow.simulation import Simulation
+
+        self.config = config
+        self.sim = sim if sim is not None else Simulation.from_config(config)
+        self.settle_end = float(config.run.settle)
+        self.average_end = float(config.run.settle + config.run.average)
+        self.phase = "settle"
+        self.window = None
+        self.next_sample = math.inf
+        self.pk = np.zeros((2, 2))
+        self.temps = np.zeros(3)
+        self.samples = 0
+
+    @property
+    def cpp(self):
+        return self.sim.collisions_per_particle
+
+    def run(self, callback=None, checkpoint=None, checkpoint_every=None):
+        every = self.config.run.sample_every
+        next_checkpoint = (
+            math.inf if checkpoint is None else
+            (math.floor(self.cpp / checkpoint_every) + 1) * checkpoint_every
+        )  # fmt: skip
+        while self.cpp < self.average_end:
+            if self.phase == "settle" and self.cpp >= self.settle_end:
+                self._start_averaging()
+            stop = self.settle_end if self.phase == "settle" else self.next_sample
+            stop = min(stop, self.average_end)
+            step = max(stop - self.cpp, 1e-12)
+            self.sim.run(collisions=step, chunk=step)
+            if self.phase == "average" and self.cpp >= self.next_sample:
+                self.pk += self.sim.kinetic_pressure()
+                self.temps += np.array(self.sim.temperatures())
+                self.samples += 1
+                self.next_sample = (math.floor(self.cpp / every) + 1) * every
+            if callback is not None:
+                callback(self)
+            if self.cpp >= next_checkpoint:
+                checkpoint(self)
+                next_checkpoint = (math.floor(self.cpp / checkpoint_every) + 1) * checkpoint_every
+        if self.phase == "settle":
+            self._start_averaging()
+        return self
+
+    def _start_averaging(self):
+        self.phase = "average"
+        sim = self.sim
+        self.window = {"time": sim.now, "cpp": self.cpp, "virial": sim.virial_sum(),
+                       "pair": int(sim.counts[eg.C_PAIR]), "energy": sum(sim.kinetic_energy())}
+        every = self.config.run.sample_every
+        self.next_sample = (math.floor(self.cpp / every) + 1) * every
+
+    def results(self) -> xr.Dataset:
+        if self.window is None or self.samples == 0:
+            raise RuntimeError("no averaging samples yet: run() the averaging phase first")
+        w = self.window
+        ds = _box_dataset(self.sim, self.pk / self.samples, self.temps / self.samples,
+                          self.sim.now - w["time"], self.sim.virial_sum() - w["virial"],
+                          int(self.sim.counts[eg.C_PAIR]) - w["pair"], w["energy"],
+                          self.samples, self.cpp - w["cpp"])  # fmt: skip
+        ds.attrs.update({f"config.{k}": v for k, v in self.config.flat().items()})
+        return ds
+
+    def save_checkpoint(self, path):
+        from granflow.couette import save_pickle
+
+        save_pickle(self, path)
 
 
 def measure_box(sim, collisions: float, sample_every: float = 0.5, callback=None) -> xr.Dataset:
@@ -29,8 +104,6 @@ def measure_box(sim, collisions: float, sample_every: float = 0.5, callback=None
         raise ValueError(f"collisions = {collisions} must be > 0")
     if not 0 < sample_every <= collisions:
         raise ValueError(f"sample_every = {sample_every} must be in (0, collisions]")
-    area = sim.area()
-    n = sim.n
     vir0 = sim.virial_sum()
     t0 = sim.now
     c0 = int(sim.counts[eg.C_PAIR])
@@ -48,15 +121,19 @@ def measure_box(sim, collisions: float, sample_every: float = 0.5, callback=None
         samples += 1
         if callback is not None:
             callback(sim)
-    tau = sim.now - t0
-    pk /= samples
-    temps /= samples
-    pc = (sim.virial_sum() - vir0) / (area * tau) if tau > 0 else np.full((2, 2), np.nan)
+    return _box_dataset(sim, pk / samples, temps / samples, sim.now - t0,
+                        sim.virial_sum() - vir0, int(sim.counts[eg.C_PAIR]) - c0, e0, samples,
+                        collisions)  # fmt: skip
+
+
+def _box_dataset(sim, pk, temps, tau, virial, pair, e0, samples, collisions):
+    area = sim.area()
+    n = sim.n
+    pc = virial / (area * tau) if tau > 0 else np.full((2, 2), np.nan)
     p_tensor = pk + pc
     pressure = 0.5 * (p_tensor[0, 0] + p_tensor[1, 1])
     t1 = 0.5 * (temps[0] + temps[1])
     number_density = n / area
-    pair = int(sim.counts[eg.C_PAIR]) - c0
     comp = ["x", "y"]
     ds = xr.Dataset(
         {

@@ -413,14 +413,20 @@ class CouetteRun:
     # ------------------------------------------------------------------ checkpoints
     def save_checkpoint(self, path):
         """Everything needed to continue exactly (atomic)."""
-        with atomic_write(path, "wb") as fh:
-            pickle.dump(self, fh, protocol=pickle.HIGHEST_PROTOCOL)
+        save_pickle(self, path)
 
-    @staticmethod
-    def load_checkpoint(path) -> CouetteRun:
-        with open(path, "rb") as fh:
-            run = pickle.load(fh)
-        if not isinstance(run, CouetteRun):
-            raise ValueError(f"{path} is not a granflow Couette checkpoint")
-        run.sim._check_no_overlap()
-        return run
+
+def save_pickle(run, path):
+    """Write an experiment (simulation state, accumulators, controller) atomically."""
+    with atomic_write(path, "wb") as fh:
+        pickle.dump(run, fh, protocol=pickle.HIGHEST_PROTOCOL)
+
+
+def load_checkpoint(path):
+    """Read an experiment written by ``save_checkpoint`` and check its state."""
+    with open(path, "rb") as fh:
+        run = pickle.load(fh)
+    if not hasattr(run, "sim") or not hasattr(run, "config"):
+        raise ValueError(f"{path} is not a granflow checkpoint")
+    run.sim._check_no_overlap()
+    return run

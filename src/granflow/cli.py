@@ -1,0 +1,189 @@
+"""The ``granflow`` command line: run configs, the demo and the benchmarks."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from granflow.errors import GranflowError
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    help="granflow: event-driven simulation of rapid granular flows (Campbell & Brennen 1985).",
+)
+console = Console(stderr=True)
+EXAMPLES = Path(__file__).resolve().parent / "configs" / "campbell_brennen_1985"
+
+
+def _kernels_cached() -> bool:
+    cache = Path(__file__).resolve().parent / "__pycache__"
+    return any(cache.glob("engine.run_events-*.nbi"))
+
+
+def _announce_compile():
+    if not _kernels_cached():
+        console.print("[yellow]compiling kernels, once (about a minute; later starts are fast)")
+
+
+def _fail(err: Exception):
+    console.print(f"[red]error:[/red] {err}")
+    raise typer.Exit(2)
+
+
+def _progress_bar(total_label="collisions per particle"):
+    from rich.progress import (
+        BarColumn,
+        Progress,
+        TaskProgressColumn,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    return Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        TaskProgressColumn(),
+        TextColumn("{task.completed:.0f}/{task.total:.0f} " + total_label),
+        TextColumn("{task.fields[rate]}"),
+        TimeElapsedColumn(),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
+        console=console,
+        transient=False,
+    )
+
+
+def _run(config, outdir, resume, show_progress):
+    from granflow.runner import run_config
+
+    _announce_compile()
+    if not show_progress or not console.is_terminal:
+        return run_config(config, outdir, resume=resume, log=lambda m: console.print(m))
+    bar = _progress_bar()
+    state = {"t": time.perf_counter(), "pairs": None, "task": None}
+
+    def update(run):
+        now = time.perf_counter()
+        pairs = run.sim.stats()["pair_collisions"]
+        if state["task"] is None:
+            state["task"] = bar.add_task(run.phase, total=run.average_end, rate="")
+            state["pairs"] = pairs
+        if now - state["t"] < 0.1 and run.cpp < run.average_end:
+            return
+        rate = (pairs - state["pairs"]) / max(now - state["t"], 1e-9)
+        state.update(t=now, pairs=pairs)
+        bar.update(state["task"], completed=run.cpp, description=run.phase,
+                   rate=f"{rate:.2e} coll/s")  # fmt: skip
+
+    with bar:
+        return run_config(config, outdir, resume=resume, progress=update,
+                          log=lambda m: console.print(m))  # fmt: skip
+
+
+@app.command()
+def run(
+    config: Path = typer.Argument(..., help="TOML config file.", exists=False),
+    output: Path = typer.Option(..., "-o", "--output", help="Output directory."),
+    set_: list[str] = typer.Option([], "--set", help="Override a setting: section.key=value."),
+    resume: bool = typer.Option(False, "--resume", help="Continue from DIR/checkpoint.pkl."),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Progress bar."),
+):
+    """Run a config: writes results.nc, config.toml, state.npz, checkpoint.pkl, snapshot.png."""
+    from granflow.config import load_config
+
+    try:
+        if not config.exists():
+            raise GranflowError(f"config file {config} does not exist")
+        cfg = load_config(config, set_)
+        results = _run(cfg, output, resume, progress and cfg.run.progress)
+    except (GranflowError, ValueError, OSError) as err:
+        _fail(err)
+    _summary(results, output)
+
+
+def _summary(results, output):
+    table = Table(title=f"results in {output}", show_header=True)
+    table.add_column("quantity")
+    table.add_column("value", justify="right")
+    table.add_column("units")
+    for name, var in results.data_vars.items():
+        if var.ndim == 0:
+            table.add_row(name, f"{float(var):.6g}", var.attrs.get("units", ""))
+    Console().print(table)
+
+
+@app.command()
+def demo(
+    output: Path = typer.Option(Path("runs/demo"), "-o", "--output", help="Output directory."),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Progress bar."),
+):
+    """The flagship demo: the paper's type-B Couette flow (figure 4, sigma_N = 0.001)."""
+    from granflow.config import load_config
+
+    path = EXAMPLES / "couette_typeB.toml"
+    try:
+        cfg = load_config(path)
+        console.print(f"running {path.name}: {cfg.cell.particles} disks, type-{cfg.cell.wall} "
+                      f"walls, sigma_N = {cfg.cell.normal_stress}")  # fmt: skip
+        results = _run(cfg, output, False, progress)
+    except (GranflowError, ValueError, OSError) as err:
+        _fail(err)
+    _summary(results, output)
+    console.print(f"profiles, stresses and snapshot written to {output}/")
+
+
+@app.command()
+def check(
+    config: Path = typer.Argument(..., help="TOML config file."),
+    set_: list[str] = typer.Option([], "--set", help="Override a setting: section.key=value."),
+):
+    """Validate a config and print it with every default filled in."""
+    from granflow.config import load_config
+
+    try:
+        if not config.exists():
+            raise GranflowError(f"config file {config} does not exist")
+        cfg = load_config(config, set_)
+    except (GranflowError, ValueError, OSError) as err:
+        _fail(err)
+    sys.stdout.write(cfg.to_toml())
+
+
+@app.command()
+def settings():
+    """Print every config setting with its default, allowed range and meaning (Markdown)."""
+    from granflow.config import docs_table
+
+    sys.stdout.write(docs_table() + "\n")
+
+
+@app.command()
+def bench(
+    quick: bool = typer.Option(False, "--quick", help="The short set (under a minute)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the records as JSON."),
+):
+    """Engine speed in the periodic box: collisions per second for the standard cases."""
+    from granflow import bench as bm
+
+    _announce_compile()
+    records = bm.run_benchmarks(quick=quick, progress=None if as_json else console.print)
+    if as_json:
+        sys.stdout.write(json.dumps(records, indent=1) + "\n")
+    else:
+        Console().print(bm.format_table(records))
+
+
+def main():  # pragma: no cover
+    app()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()

@@ -1,0 +1,105 @@
+"""Run a config into an output directory: the work behind ``granflow run``.
+
+``DIR`` receives (each written atomically, so no crash leaves a half-written file):
+
+* ``config.toml``: the resolved config (every default filled in);
+* ``checkpoint.pkl``: the whole experiment every ``output.checkpoint_every`` collisions per
+  particle and at the end; ``resume=True`` continues from it exactly;
+* ``results.nc``: the results (xarray / netCDF, engine units, ``units`` and ``long_name`` on
+  every variable, the resolved config as global attributes);
+* ``state.npz``: the final state (:meth:`granflow.simulation.Simulation.load` reads it);
+* ``snapshot.png``: the final state drawn to scale, coloured by spin (like figure 2);
+* ``trajectory.gsd`` when ``output.gsd_every > 0``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from pathlib import Path
+
+from granflow.config import load_config
+from granflow.errors import GranflowError
+from granflow.io import write_netcdf, write_text
+
+__all__ = ["make_run", "run_config"]
+
+
+def make_run(config):
+    """The experiment object for a config's cell kind."""
+    if config.cell.kind == "couette":
+        from granflow.couette import CouetteRun
+
+        return CouetteRun(config)
+    if config.cell.kind == "box":
+        from granflow.box import BoxRun
+
+        return BoxRun(config)
+    raise GranflowError(f"cell.kind = {config.cell.kind!r} cannot be run yet")
+
+
+def run_config(config, outdir, *, resume=False, progress=None, log=print):
+    """Run ``config`` (a Config, dict or TOML path) into ``outdir``; returns the results.
+
+    ``progress`` is a callable ``progress(run)`` called as the run advances (the CLI passes a
+    progress bar); ``log`` receives one-line messages.
+    """
+    from granflow.couette import load_checkpoint
+
+    config = load_config(config)
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    ckpt = outdir / "checkpoint.pkl"
+    if resume:
+        if not ckpt.exists():
+            raise GranflowError(f"--resume: there is no checkpoint in {outdir}")
+        exp = load_checkpoint(ckpt)
+        if exp.config.model_dump(exclude={"run": {"progress"}}) != config.model_dump(
+            exclude={"run": {"progress"}}
+        ):
+            raise GranflowError(
+                f"--resume: the config differs from the one {ckpt} was run with "
+                f"(see {outdir / 'config.toml'}); resume with the same config"
+            )
+        log(f"resuming from {ckpt} at {exp.cpp:.1f} collisions per particle")
+    else:
+        exp = make_run(config)
+    write_text(outdir / "config.toml", config.to_toml())
+
+    writer = None
+    gsd_every = config.output.gsd_every
+    if gsd_every > 0:
+        from granflow.trajectory import GsdWriter
+
+        path = outdir / "trajectory.gsd"
+        writer = GsdWriter(path, mode="a" if resume and path.exists() else "w")
+        next_frame = [(math.floor(exp.cpp / gsd_every) + 1) * gsd_every]
+
+    def step(run):
+        if writer is not None and run.cpp >= next_frame[0]:
+            writer.append(run.sim, int(round(run.cpp * 1000)))
+            next_frame[0] = (math.floor(run.cpp / gsd_every) + 1) * gsd_every
+        if progress is not None:
+            progress(run)
+
+    t0 = time.perf_counter()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        exp.run(callback=step, checkpoint=lambda r: r.save_checkpoint(ckpt),
+                checkpoint_every=config.output.checkpoint_every)  # fmt: skip
+    for w in caught:
+        log(f"warning: {w.message}")
+    if writer is not None:
+        writer.close()
+    exp.save_checkpoint(ckpt)
+    results = exp.results()
+    results.attrs["run_seconds"] = time.perf_counter() - t0
+    write_netcdf(results, outdir / "results.nc")
+    exp.sim.save(outdir / "state.npz")
+    if config.output.snapshot:
+        from granflow.plotting import save_snapshot
+
+        save_snapshot(exp.sim, outdir / "snapshot.png",
+                      title=f"{config.cell.kind}, {exp.sim.n} disks")  # fmt: skip
+    return results

@@ -110,8 +110,9 @@ def test_elastic_smooth_disks_conserve_energy_and_momentum():
     sim.run(collisions=500, chunk=10, callback=lambda s: gaps.append(s.min_gap()[0]))
     k = int(sim.counts[eg.C_PAIR])
     assert k >= 100_000
-    # worst case K eps relative = 2.2e-11; the random-walk size sqrt(K) eps is 7e-14 (measured
-    # 5e-14): 1e-12 is 15 times the typical error
+    # round-to-nearest errors are unbiased, so K = 1e5 collisions add up like a random walk,
+    # sqrt(K) eps = 7e-14 relative (measured 5e-14); 1e-12 is 15 times that, and a bias of
+    # 1e-17 of the energy per collision would already exceed it
     assert abs(total_energy(sim) / e0 - 1.0) < 1e-12
     # each collision adds a few ulp of |v| <~ 5 to the momentum sum: worst case 1e5 * 5 * 2
     # ulp = 2e-10 (measured 1e-14)
@@ -200,10 +201,8 @@ def test_same_seed_same_trajectory_bit_for_bit():
     "n",
     [
         100,
-        pytest.param(129, marks=pytest.mark.xfail(strict=True, reason=(
-            "Simulation.run computes each chunk's budget as ceil((target - done / N) * N) in "
-            "floating point; (20 - 2470/129) * 129 = 110.0000000000002 gives 111, one pair "
-            "collision too many (1291 instead of 1290)"))),
+        # odd N: (20 - 2470/129) * 129 = 110.0000000000002 once rounded up to 111
+        129,
     ],
 )  # fmt: skip
 def test_chunking_does_not_change_the_run(n):
@@ -291,10 +290,6 @@ def test_load_refuses_overlapping_disks(tmp_path):
         Simulation.load(bad)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "Simulation.load checks overlaps with the stored cell lists (cellx, celly, head, nxt): a "
-    "disk moved onto another disk in a distant cell is not found, and the run goes on with "
-    "two coincident disks"))  # fmt: skip
 def test_load_refuses_overlapping_disks_from_distant_cells(tmp_path):
     bad = _corrupt(tmp_path, 299)
     with pytest.raises(StateError, match="overlap"):
@@ -302,25 +297,32 @@ def test_load_refuses_overlapping_disks_from_distant_cells(tmp_path):
 
 
 def test_box_denser_than_the_start_can_reach_is_refused():
-    with pytest.raises(ValueError, match=r"cell\.solid_fraction = 0\.8800 cannot be reached"):
+    with pytest.raises(ValueError, match=r"cell\.solid_fraction = 0\.88 is out of range"):
         Simulation.box(400, 0.88)
+    with pytest.raises(ValueError, match=r"cell\.solid_fraction = 0\.85 cannot be reached"):
+        Simulation.box(100, 0.85)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "random_box_positions raises a plain ValueError, not a GranflowError as errors.py promises "
-    "for every deliberate error"))  # fmt: skip
 def test_box_denser_than_the_start_can_reach_raises_a_granflow_error():
     with pytest.raises(GranflowError):
         Simulation.box(400, 0.88)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BoxCell accepts solid_fraction up to MAX_START_FRACTION = 0.85, but the triangular-lattice "
-    "start cannot reach 0.85 for most N below about 400 (e.g. N = 100, aspect 1)"))  # fmt: skip
-def test_every_valid_box_config_can_be_built():
-    config = load_config({"cell": {"kind": "box", "particles": 100, "solid_fraction": 0.85}})
-    sim = Simulation.from_config(config)
-    assert sim.n == 100
+@pytest.mark.parametrize("n", [20, 100, 129, 400])
+@pytest.mark.parametrize("aspect", [0.5, 1.0, 2.0])
+def test_every_valid_box_config_can_be_built(n, aspect):
+    # the config admits exactly what the start can build: max_start_fraction builds without
+    # overlap, and just above it the config refuses with the setting named
+    from granflow.initial import max_start_fraction
+
+    top = max_start_fraction(n, aspect)
+    sim = Simulation.box(n, top * (1.0 - 1e-6), aspect=aspect, seed=2)
+    assert sim.n == n and sim.min_gap()[0] > -1e-12
+    if top < 0.85:
+        with pytest.raises(ConfigError) as err:
+            load_config({"cell": {"kind": "box", "particles": n, "solid_fraction": top * 1.001,
+                                  "aspect": aspect}})  # fmt: skip
+        assert err.value.key == "cell.solid_fraction"
 
 
 def test_bad_material_names_the_setting():

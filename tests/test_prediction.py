@@ -15,6 +15,8 @@ curvature ``|v|^2`` of ``f``.
 from __future__ import annotations
 
 import math
+import sys
+from decimal import Decimal, localcontext
 from fractions import Fraction
 
 from hypothesis import assume, example, given, settings
@@ -24,6 +26,7 @@ from granflow.prediction import NEVER, pair_contact_time, wall_contact_time
 
 TOL = 1e-12
 INF = math.inf
+EPS = sys.float_info.epsilon
 
 PROPS = settings(max_examples=300, deadline=None)
 
@@ -33,16 +36,17 @@ speeds = st.floats(-10.0, 10.0)
 signs = st.sampled_from([-1.0, 1.0])
 
 
-# positive distances to a wall; subnormal ones are excluded, as distance / speed underflows there
-# components for the exact-arithmetic and exact-scaling tests: zero or at least 1e-100 in size,
-# so that no product or square underflows (gradual underflow is not relative round-off)
 def _normal_range(lo, hi):
+    """Floats in [lo, hi] that are zero or at least 1e-100 in size, so that no product or square
+    underflows (gradual underflow is not relative round-off)."""
     return st.floats(lo, hi).filter(lambda z: z == 0.0 or abs(z) >= 1e-100)
 
 
+# components for the exact-arithmetic and exact-scaling tests
 components = _normal_range(-5.0, 5.0)
 velocities = _normal_range(-10.0, 10.0)
 lengths = _normal_range(-50.0, 50.0)
+# positive distances to a wall; subnormal ones are excluded, as distance / speed underflows there
 distances = st.floats(0.0, 100.0, exclude_min=True, allow_subnormal=False)
 
 
@@ -112,6 +116,39 @@ def test_pair_contact_time_reaches_first_contact(case):
     _, scale = residual(rx, ry, vx, vy, sigma2, dt0)
     v2 = vx * vx + vy * vy
     assert abs(dt - dt0) <= TOL * dt0 + time_tolerance(scale, sigma, v_n, v2)
+
+
+@PROPS
+@given(angles, st.floats(1.0, 1.01), st.integers(-256, 256), st.integers(-256, 256))
+def test_pair_contact_time_is_accurate_close_to_contact(theta, rho, p, q):
+    """A hair's breadth from contact the time keeps full relative accuracy (no cancellation).
+
+    r = (X, Y) / 2^10 and v = (P, Q) / 2^4 with small integers, sigma = 1: then |r|^2, b, |v|^2,
+    the gap and disc are all computed exactly in float64, so the only rounding left is in the
+    square root, one addition and one division, and the result must agree with the exact root
+    to a few ulps (16 eps allowed), however small the gap. The textbook root
+    (-b - sqrt(disc)) / |v|^2 loses about eps b^2 / (|v|^2 gap) to cancellation here.
+    """
+    big_x = round(1024.0 * rho * math.cos(theta))
+    big_y = round(1024.0 * rho * math.sin(theta))
+    assume(big_x * big_x + big_y * big_y > 2**20)  # apart
+    rx, ry = big_x / 1024.0, big_y / 1024.0
+    vx, vy = p / 16.0, q / 16.0
+    if rx * vx + ry * vy > 0.0:
+        vx, vy = -vx, -vy
+    b = Fraction(rx) * Fraction(vx) + Fraction(ry) * Fraction(vy)
+    gap = Fraction(rx) ** 2 + Fraction(ry) ** 2 - 1
+    disc = b * b - (Fraction(vx) ** 2 + Fraction(vy) ** 2) * gap
+    assume(b < 0 and disc > 0)
+    dt = pair_contact_time(rx, ry, vx, vy, 1.0)
+    with localcontext() as ctx:
+        ctx.prec = 60
+        exact = (Decimal(gap.numerator) / Decimal(gap.denominator)) / (
+            (Decimal(disc.numerator) / Decimal(disc.denominator)).sqrt()
+            - Decimal(b.numerator) / Decimal(b.denominator)
+        )
+        error = abs(Decimal(dt) - exact) / exact
+    assert error <= Decimal(16 * EPS)
 
 
 @PROPS

@@ -16,9 +16,9 @@ import os
 if os.environ.get("GRANFLOW_DISABLE_JIT", "0") not in ("", "0"):
     os.environ["NUMBA_DISABLE_JIT"] = "1"
 
-import numba  # noqa: E402
+import numba
 
-__all__ = ["njit", "JIT_DISABLED"]
+__all__ = ["JIT_DISABLED", "njit"]
 
 JIT_DISABLED = os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0")
 

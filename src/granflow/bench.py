@@ -114,7 +114,7 @@ def _elastic_material() -> Material:
 def _compile_engine() -> float:
     """Load (or compile) the engine on a tiny system; returns the wall time it took."""
     t0 = time.perf_counter()
-    sim = Simulation.box(64, 0.5, material=_elastic_material(), seed=1)
+    sim = Simulation.box(64, 0.3, material=_elastic_material(), seed=1)
     sim.run(collisions=2.0, chunk=1.0)
     return time.perf_counter() - t0
 

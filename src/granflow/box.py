@@ -7,7 +7,8 @@ a collisional part from the impulse virial accumulated in the event loop,
 "Computer simulation of liquids", section 2.4, for hard bodies). Both are positive in
 compression. For elastic disks in equilibrium ``Z = p / (n T_1) = 1 + P^c / (n T_1)``, with
 ``p`` the mean of the diagonal, ``n = N / A`` and ``T_1 = m <u'^2>`` the kinetic energy per
-translational degree of freedom times two; compare :func:`granflow.theory.hard_disk_compressibility`.
+translational degree of freedom times two; compare
+:func:`granflow.theory.hard_disk_compressibility`.
 """
 
 from __future__ import annotations
@@ -18,8 +19,9 @@ import numpy as np
 import xarray as xr
 
 from granflow import engine as eg
+from granflow.simulation import next_multiple
 
-__all__ = ["measure_box", "BoxRun"]
+__all__ = ["BoxRun", "measure_box"]
 
 
 class BoxRun:
@@ -49,25 +51,25 @@ class BoxRun:
         every = self.config.run.sample_every
         next_checkpoint = (
             math.inf if checkpoint is None else
-            (math.floor(self.cpp / checkpoint_every) + 1) * checkpoint_every
+            next_multiple(self.cpp, checkpoint_every, self.sim.n)
         )  # fmt: skip
-        while self.cpp < self.average_end:
-            if self.phase == "settle" and self.cpp >= self.settle_end:
+        while self.cpp < self.average_end - 0.5 / self.sim.n:
+            if self.phase == "settle" and self.cpp >= self.settle_end - 0.5 / self.sim.n:
                 self._start_averaging()
             stop = self.settle_end if self.phase == "settle" else self.next_sample
             stop = min(stop, self.average_end)
-            step = max(stop - self.cpp, 1e-12)
+            step = max(stop - self.cpp, 0.5 / self.sim.n)
             self.sim.run(collisions=step, chunk=step)
-            if self.phase == "average" and self.cpp >= self.next_sample:
+            if self.phase == "average" and self.cpp >= self.next_sample - 0.5 / self.sim.n:
                 self.pk += self.sim.kinetic_pressure()
                 self.temps += np.array(self.sim.temperatures())
                 self.samples += 1
-                self.next_sample = (math.floor(self.cpp / every) + 1) * every
+                self.next_sample = next_multiple(self.cpp, every, self.sim.n)
             if callback is not None:
                 callback(self)
-            if self.cpp >= next_checkpoint:
+            if self.cpp >= next_checkpoint - 0.5 / self.sim.n:
                 checkpoint(self)
-                next_checkpoint = (math.floor(self.cpp / checkpoint_every) + 1) * checkpoint_every
+                next_checkpoint = next_multiple(self.cpp, checkpoint_every, self.sim.n)
         if self.phase == "settle":
             self._start_averaging()
         return self
@@ -75,10 +77,15 @@ class BoxRun:
     def _start_averaging(self):
         self.phase = "average"
         sim = self.sim
-        self.window = {"time": sim.now, "cpp": self.cpp, "virial": sim.virial_sum(),
-                       "pair": int(sim.counts[eg.C_PAIR]), "energy": sum(sim.kinetic_energy())}
+        self.window = {
+            "time": sim.now,
+            "cpp": self.cpp,
+            "virial": sim.virial_sum(),
+            "pair": int(sim.counts[eg.C_PAIR]),
+            "energy": sum(sim.kinetic_energy()),
+        }
         every = self.config.run.sample_every
-        self.next_sample = (math.floor(self.cpp / every) + 1) * every
+        self.next_sample = next_multiple(self.cpp, every, self.sim.n)
 
     def results(self) -> xr.Dataset:
         if self.window is None or self.samples == 0:
@@ -137,21 +144,36 @@ def _box_dataset(sim, pk, temps, tau, virial, pair, e0, samples, collisions):
     comp = ["x", "y"]
     ds = xr.Dataset(
         {
-            "pressure_kinetic": (("i", "j"), pk, _a("kinetic pressure tensor sum m C C / A",
-                                                     "m U^2 / R^2")),
-            "pressure_collisional": (("i", "j"), pc, _a(
-                "collisional pressure tensor sum (r_i - r_j) J_i / (A tau)", "m U^2 / R^2")),
+            "pressure_kinetic": (
+                ("i", "j"),
+                pk,
+                _a("kinetic pressure tensor sum m C C / A", "m U^2 / R^2"),
+            ),
+            "pressure_collisional": (
+                ("i", "j"),
+                pc,
+                _a("collisional pressure tensor sum (r_i - r_j) J_i / (A tau)", "m U^2 / R^2"),
+            ),
             "pressure": ((), pressure, _a("pressure (P_xx + P_yy) / 2", "m U^2 / R^2")),
-            "compressibility": ((), pressure / (number_density * t1),
-                                _a("compressibility factor Z = p / (n T_1)", "1")),
+            "compressibility": (
+                (),
+                pressure / (number_density * t1),
+                _a("compressibility factor Z = p / (n T_1)", "1"),
+            ),
             "uu": ((), temps[0], _a("<u'^2>", "U^2")),
             "vv": ((), temps[1], _a("<v'^2>", "U^2")),
             "ww": ((), temps[2], _a("beta R^2 <w'^2>", "U^2")),
             "T": ((), temps.sum(), _a("granular temperature T (eq. 2)", "U^2")),
-            "collision_rate": ((), 2.0 * pair / (n * tau) if tau > 0 else math.nan,
-                               _a("disk-disk collisions per disk per unit time", "U / R")),
-            "energy_change": ((), sum(sim.kinetic_energy()) / e0 - 1.0 if e0 > 0 else math.nan,
-                              _a("relative change of kinetic energy over the window", "1")),
+            "collision_rate": (
+                (),
+                2.0 * pair / (n * tau) if tau > 0 else math.nan,
+                _a("disk-disk collisions per disk per unit time", "U / R"),
+            ),
+            "energy_change": (
+                (),
+                sum(sim.kinetic_energy()) / e0 - 1.0 if e0 > 0 else math.nan,
+                _a("relative change of kinetic energy over the window", "1"),
+            ),
             "samples": ((), samples, _a("number of samples", "1")),
             "duration": ((), tau, _a("averaging time", "R / U")),
         },

@@ -32,12 +32,12 @@ from __future__ import annotations
 from granflow._jit import njit
 
 __all__ = [
-    "pair_impulse",
     "collide_pair",
-    "pair_energy_change",
-    "wall_impulse_rough",
-    "collide_wall_rough",
     "collide_wall_noslip",
+    "collide_wall_rough",
+    "pair_energy_change",
+    "pair_impulse",
+    "wall_impulse_rough",
 ]
 
 

@@ -174,6 +174,17 @@ class BoxCell(_CellBase):
                 f"{_fmt(self.solid_fraction)} gives a box {self.lx:.3g} x {self.ly:.3g}: each "
                 "side must exceed a diameter (2); use more disks or an aspect nearer 1",
             )
+        from granflow.initial import max_start_fraction
+
+        if self.solid_fraction > RSA_MAX_FRACTION:
+            top = max_start_fraction(self.particles, self.aspect)
+            if self.solid_fraction > top:
+                raise _custom(
+                    "cell.solid_fraction",
+                    f"cell.solid_fraction = {_fmt(self.solid_fraction)} cannot be reached by the "
+                    f"random start with {self.particles} disks at aspect {_fmt(self.aspect)}: "
+                    f"at most {top:.4f} (more disks or another aspect reach higher)",
+                )
         return self
 
     @property
@@ -472,7 +483,9 @@ class Output(_Section):
         ge=0.0,
         description="Collisions per particle between GSD trajectory frames (0: no trajectory).",
     )
-    snapshot: bool = Field(True, description="Write the final state (a valid start state).")
+    snapshot: bool = Field(
+        True, description="Draw the final state to snapshot.png (disks to scale, coloured by spin)."
+    )
     checkpoint_every: float = Field(
         100.0, gt=0.0, description="Collisions per particle between restart checkpoints."
     )

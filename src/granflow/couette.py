@@ -48,13 +48,20 @@ import xarray as xr
 
 from granflow import engine as eg
 from granflow.io import atomic_write
+from granflow.measure.distributions import (
+    CollisionAngleHistogram,
+    VelocityDistribution,
+    contact_pair_distribution,
+)
+from granflow.measure.paircorr import PairCorrelation
 from granflow.measure.strips import StripProfiles
-from granflow.simulation import Simulation
+from granflow.simulation import Simulation, next_multiple
 
-__all__ = ["couette_simulation", "CouetteRun", "ConvergenceWarning"]
+__all__ = ["ConvergenceWarning", "CouetteRun", "couette_simulation"]
 
 STRESS_TO_PAPER = math.pi  # sigma / (rho_p U^2) per (m U^2 / R^2) with m = R = 1
 CONTROL_CLIP = 0.02  # largest relative change of H per control step
+CONTACT_TOL = 0.1  # pairs within this gap (in R) count as "in contact" for g(theta)
 WALL_SPEED_LIMIT = 0.2  # of the disks' r.m.s. y velocity
 START_PERTURBATION = 0.1  # r.m.s. of the random start velocities about u = U y / H, in U
 
@@ -115,7 +122,13 @@ class CouetteRun:
         self.target = cell.normal_stress  # None in fixed-gap mode
         self.settle_end = float(run.settle)
         self.average_end = float(run.settle + run.average)
-        self.profiles = StripProfiles(self.height, run.strips, beta=config.material.inertia)
+        beta = config.material.inertia
+        meas = config.measure
+        self.profiles = StripProfiles(self.height, run.strips, beta=beta)
+        self.velocity = VelocityDistribution(meas.velocity_bins, meas.velocity_x_max, beta=beta)
+        self.angles = CollisionAngleHistogram(meas.angle_bins)
+        self.contacts = CollisionAngleHistogram(meas.angle_bins, kind="contact")
+        self.pairs = PairCorrelation(meas.pair_bins, min(meas.pair_r_max, 0.5 * self.length))
         self.history = _History()
         self.converged_at = math.nan
         self.phase = "settle"
@@ -238,33 +251,35 @@ class CouetteRun:
         run = self.config.run
         next_checkpoint = (
             math.inf if checkpoint is None else
-            (math.floor(self.cpp / checkpoint_every) + 1) * checkpoint_every
+            next_multiple(self.cpp, checkpoint_every, self.sim.n)
         )  # fmt: skip
-        while self.cpp < self.average_end:
-            if self.phase == "settle" and self.cpp >= self.settle_end:
+        while self.cpp < self.average_end - 0.5 / self.sim.n:
+            if self.phase == "settle" and self.cpp >= self.settle_end - 0.5 / self.sim.n:
                 self._start_averaging()
             stops = [self.next_control, self.average_end]
             if self.phase == "settle":
                 stops.append(self.settle_end)
             else:
                 stops.append(self.next_sample)
-            step = max(min(stops) - self.cpp, 1e-12)
+            step = max(min(stops) - self.cpp, 0.5 / self.sim.n)
             self.sim.run(collisions=step, time_span=self.wall_stop - self.sim.now, chunk=step)
             if self.sim.now >= self.wall_stop:
                 self._stop_wall()
-            if self.cpp >= self.next_control:
+            if self.cpp >= self.next_control - 0.5 / self.sim.n:
                 self._control()
+                if self.phase == "average":
+                    self._set_bulk_window()
                 if self.phase == "settle" and math.isnan(self.converged_at) and self._converged():
                     self.converged_at = self.cpp
-                self.next_control = (math.floor(self.cpp / run.control_every) + 1) * run.control_every
-            if self.phase == "average" and self.cpp >= self.next_sample:
+                self.next_control = next_multiple(self.cpp, run.control_every, self.sim.n)
+            if self.phase == "average" and self.cpp >= self.next_sample - 0.5 / self.sim.n:
                 self._sample()
-                self.next_sample = (math.floor(self.cpp / run.sample_every) + 1) * run.sample_every
+                self.next_sample = next_multiple(self.cpp, run.sample_every, self.sim.n)
             if callback is not None:
                 callback(self)
-            if self.cpp >= next_checkpoint:
+            if self.cpp >= next_checkpoint - 0.5 / self.sim.n:
                 checkpoint(self)
-                next_checkpoint = (math.floor(self.cpp / checkpoint_every) + 1) * checkpoint_every
+                next_checkpoint = next_multiple(self.cpp, checkpoint_every, self.sim.n)
         if self.phase == "settle":
             self._start_averaging()
         self.stats_at_end = self.sim.stats()
@@ -289,15 +304,36 @@ class CouetteRun:
         }
         sim.iprm[eg.IP_NSTRIP] = self.config.run.strips
         sim.strip_vir = np.zeros((self.config.run.strips, 4))
-        self.next_sample = (math.floor(self.cpp / self.config.run.sample_every) + 1) * (
-            self.config.run.sample_every
-        )
+        sim.iprm[eg.IP_NANGLE] = self.config.measure.angle_bins
+        sim.angle_hist = np.zeros(self.config.measure.angle_bins, dtype=np.int64)
+        self._set_bulk_window()
+        self.next_sample = next_multiple(self.cpp, self.config.run.sample_every, self.sim.n)
+
+    def _set_bulk_window(self):
+        """Collision angles are counted in the bulk: midpoints at least bulk_margin H from
+        either wall (the window follows the wall)."""
+        margin = self.config.measure.bulk_margin
+        h = self.height
+        self.sim.prm[eg.P_BULK_LO] = margin * h
+        self.sim.prm[eg.P_BULK_HI] = (1.0 - margin) * h
 
     def _sample(self):
         pos = self.sim.positions()
+        x, y = pos[:, 0], pos[:, 1]
         u, v, w = self.sim.state[2], self.sim.state[3], self.sim.state[4]
         h = self.height
-        self.profiles.accumulate(pos[:, 0], pos[:, 1], u, v, w, self.length, h)
+        self.profiles.accumulate(x, y, u, v, w, self.length, h)
+        snap = self.profiles.instantaneous(y, u, v, w, self.length, h)
+        self.velocity.accumulate_strips(y, u, v, w, snap)
+        self.pairs.accumulate(x, y, self.length, h)
+        margin = self.config.measure.bulk_margin
+        bulk = (y >= margin * h) & (y <= (1.0 - margin) * h)
+        if bulk.sum() >= 2:
+            self.contacts.accumulate(
+                contact_pair_distribution(
+                    x[bulk], y[bulk], self.length, self.contacts.bins, CONTACT_TOL
+                ).counts
+            )
         self.heights.append(h)
 
     # ------------------------------------------------------------------ results
@@ -361,23 +397,41 @@ class CouetteRun:
             "friction": (sigma_xy / sigma_yy, "1", "wall friction coefficient sigma_xy/sigma_yy"),
             "shear_rate": (shear_rate, "U / R", "bulk shear rate du/dy (least squares)"),
             "S": (2.0 * abs(shear_rate) / math.sqrt(t_bulk), "1", "S = 2R|du/dy|/T^1/2 (eq. 4)"),
-            "S_prime": (2.0 * abs(shear_rate) / math.sqrt(uv_bulk), "1",
-                        "S' = 2R|du/dy|/(<u'^2>+<v'^2>)^1/2 (eq. 5)"),
+            "S_prime": (
+                2.0 * abs(shear_rate) / math.sqrt(uv_bulk),
+                "1",
+                "S' = 2R|du/dy|/(<u'^2>+<v'^2>)^1/2 (eq. 5)",
+            ),
             "nu_bulk": (nu_bulk, "1", "solid fraction in the bulk"),
             "T_bulk": (t_bulk, "U^2", "granular temperature in the bulk"),
             "collisions_per_particle": (self.cpp, "1", "collisions per disk, both phases"),
-            "averaged_collisions_per_particle": (self.cpp - self.window["cpp"], "1",
-                                                 "collisions per disk in the averaging phase"),
-            "converged_at": (self.converged_at, "1",
-                             "collisions per disk when K and H were judged steady (nan: never)"),
+            "averaged_collisions_per_particle": (
+                self.cpp - self.window["cpp"],
+                "1",
+                "collisions per disk in the averaging phase",
+            ),
+            "converged_at": (
+                self.converged_at,
+                "1",
+                "collisions per disk when K and H were judged steady (nan: never)",
+            ),
             "averaging_time": (tau, "R / U", "duration of the averaging phase"),
             "samples": (self.profiles.n_samples, "1", "profile samples"),
-            "wall_collisions": (int(counts[eg.C_WALL_LO] + counts[eg.C_WALL_HI]), "1",
-                                "wall collisions while averaging"),
-            "pair_collisions": (int(counts[eg.C_PAIR]), "1",
-                                "disk-disk collisions while averaging"),
-            "tc_elastic_collisions": (int(sim.counts[eg.C_TC]), "1",
-                                      "collisions made elastic by the TC model (whole run)"),
+            "wall_collisions": (
+                int(counts[eg.C_WALL_LO] + counts[eg.C_WALL_HI]),
+                "1",
+                "wall collisions while averaging",
+            ),
+            "pair_collisions": (
+                int(counts[eg.C_PAIR]),
+                "1",
+                "disk-disk collisions while averaging",
+            ),
+            "tc_elastic_collisions": (
+                int(sim.counts[eg.C_TC]),
+                "1",
+                "collisions made elastic by the TC model (whole run)",
+            ),
         }
         ds = prof.swap_dims({"strip": "y"})
         for name, (val, units, long_name) in scalars.items():
@@ -393,15 +447,97 @@ class CouetteRun:
         for comp in ("xx", "xy", "yy"):
             ds[f"pk_{comp}"] = ds[f"pk_{comp}"] * STRESS_TO_PAPER
             ds[f"pk_{comp}"].attrs.update(units="rho_p U^2", long_name=f"kinetic P_{comp}")
+
+        # the bulk stress tensor, kinetic plus collisional (section 5: the paper explains the
+        # gap to Jenkins & Savage at low nu by the kinetic part); sigma = -P for shear
+        def bulk_avg(name):
+            return float(np.nanmean(ds[name].values[bulk]))
+
+        for part in ("pk", "pc"):
+            ds[f"{part}_xy_bulk"] = (
+                (),
+                bulk_avg(f"{part}_xy"),
+                {
+                    "units": "rho_p U^2",
+                    "long_name": f"bulk {'kinetic' if part == 'pk' else 'collisional'} P_xy",
+                },
+            )
+            ds[f"{part}_yy_bulk"] = (
+                (),
+                bulk_avg(f"{part}_yy"),
+                {
+                    "units": "rho_p U^2",
+                    "long_name": f"bulk {'kinetic' if part == 'pk' else 'collisional'} P_yy",
+                },
+            )
+        sxy_bulk = -(ds["pk_xy_bulk"].item() + ds["pc_xy_bulk"].item())
+        syy_bulk = ds["pk_yy_bulk"].item() + ds["pc_yy_bulk"].item()
+        ds["sigma_xy_bulk"] = (
+            (),
+            sxy_bulk,
+            {"units": "rho_p U^2", "long_name": "bulk shear stress -(P^k_xy + P^c_xy)"},
+        )
+        ds["sigma_yy_bulk"] = (
+            (),
+            syy_bulk,
+            {"units": "rho_p U^2", "long_name": "bulk normal stress P^k_yy + P^c_yy"},
+        )
+        ds["kinetic_fraction_xy"] = (
+            (),
+            -ds["pk_xy_bulk"].item() / sxy_bulk,
+            {"units": "1", "long_name": "kinetic (streaming) share of the bulk shear stress"},
+        )
+        ds["kinetic_fraction_yy"] = (
+            (),
+            ds["pk_yy_bulk"].item() / syy_bulk,
+            {"units": "1", "long_name": "kinetic (streaming) share of the bulk normal stress"},
+        )
+        # figure 7 and 8: temperature partition scaled by the shear rate, scaled spin
+        scale2 = (self.wall_speed / mean_h) ** 2  # (U R / H)^2 with R = 1
+        for name, label in (
+            ("uu", "<u'^2>/(UR/H)^2"),
+            ("vv", "<v'^2>/(UR/H)^2"),
+            ("ww", "beta R^2 <w'^2>/(U/H)^2"),
+        ):
+            ds[f"{name}_scaled"] = (
+                (),
+                bulk_mean(name) / scale2,
+                {"units": "1", "long_name": label},
+            )
+        ds["spin_scaled"] = (
+            "y",
+            -ds["omega"].values * mean_h / self.wall_speed,
+            {"units": "1", "long_name": "scaled spin -omega H / U (figure 8)"},
+        )
+        ds["spin_scaled_bulk"] = (
+            (),
+            -bulk_mean("omega") * mean_h / self.wall_speed,
+            {"units": "1", "long_name": "bulk -omega H / U"},
+        )
+        # section 4, 6: distributions, collision angles, pair correlations
+        ds = xr.merge([ds, self.velocity.to_dataset().drop_attrs()], compat="override")
+        self.angles.reset().accumulate(sim.angle_hist)
+        if self.angles.counts.sum() > 0:
+            ang = self.angles.to_dataset().rename(counts="P_counts")
+            ds = xr.merge([ds, ang.drop_attrs()], compat="override")
+            if self.contacts.counts.sum() > 0:
+                con = self.contacts.to_dataset().rename(counts="g_counts")
+                ds = xr.merge([ds, con.drop_attrs()], compat="override")
+        if self.pairs.n_samples > 0:
+            pairs = self.pairs.to_dataset().rename(n="pair_n", n_test="pair_n_test")
+            ds = xr.merge([ds, pairs.drop_attrs()], compat="override")
         h = self.history
-        ds["settle_cpp"] = ("control_step", np.asarray(h.cpp),
-                            {"units": "1", "long_name": "collisions per disk at control step"})
-        ds["settle_energy"] = ("control_step", np.asarray(h.energy),
-                               {"units": "m U^2", "long_name": "kinetic energy per disk"})
-        ds["settle_H"] = ("control_step", np.asarray(h.height),
-                          {"units": "R", "long_name": "wall spacing at control step"})
-        ds["settle_stress"] = ("control_step", np.asarray(h.stress),
-                               {"units": "rho_p U^2", "long_name": "normal stress over interval"})
+        for name, values, units, long_name in (
+            ("settle_cpp", h.cpp, "1", "collisions per disk at control step"),
+            ("settle_energy", h.energy, "m U^2", "kinetic energy per disk"),
+            ("settle_H", h.height, "R", "wall spacing at control step"),
+            ("settle_stress", h.stress, "rho_p U^2", "upper-wall normal stress over interval"),
+        ):
+            ds[name] = (
+                "control_step",
+                np.asarray(values),
+                {"units": units, "long_name": long_name},
+            )
         ds.attrs = {
             "title": "granflow Couette-cell results (Campbell & Brennen 1985)",
             "units": "R = m = U = 1; stresses sigma / (rho_p U^2), rho_p = m / (pi R^2)",

@@ -150,7 +150,8 @@ def build_events(state, now, prm, iprm, counts, acc, strip_vir, angle_hist):
 
     Stored positions are shifted by whole periods so that each disk lies inside the cell at
     ``now``; the predictions run through the event loop's own code (``todo`` list)."""
-    x, y, u, v, w, t = state[:6]
+    x, y, u, v = state[:4]
+    t = state[5]
     cellx, celly, head, nxt, prv, cal_t, cal_w = state[12:]
     n = x.shape[0]
     lx = prm[P_LX]
@@ -329,7 +330,9 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     ui, vi, wi, uj, vj, wj, p_n, p_t, g_n, g_t = collide_pair(
                         u[i], v[i], w[i], u[j], v[j], w[j], nxu, nyu, r, e_eff, b_eff, mu, beta
                     )
-                    acc[A_DISS] -= p_n * g_n + p_n * p_n + p_t * g_t + p_t * p_t * (1.0 + beta) / beta
+                    acc[A_DISS] -= (
+                        p_n * g_n + p_n * p_n + p_t * g_t + p_t * p_t * (1.0 + beta) / beta
+                    )
                     u[i] = ui
                     v[i] = vi
                     w[i] = wi
@@ -566,63 +569,6 @@ def _strip_virial(strip_vir, nstrip, ylo, yhi, yi, ry, rx, jx, jy):
             strip_vir[k, 1] += f * vxy
             strip_vir[k, 2] += f * vyx
             strip_vir[k, 3] += f * vyy
-
-
-@njit
-def min_gap(state, now, prm, iprm):
-    """Smallest surface gap ``|r_ij| - 2R`` over all touching-range pairs, and the smallest gap
-    between a disk and a wall, at time ``now`` (the overlap invariant: both must be >= -tol)."""
-    x, y, u, v, w, t = state[:6]
-    cellx, celly, head, nxt = state[12], state[13], state[14], state[15]
-    nx = iprm[IP_NX]
-    ny = iprm[IP_NY]
-    periodic_y = iprm[IP_PERIODIC_Y] == 1
-    lx = prm[P_LX]
-    ly = prm[P_LY]
-    r = prm[P_R]
-    n = x.shape[0]
-    gap = math.inf
-    wall_gap = math.inf
-    for i in range(n):
-        dti = now - t[i]
-        xi = x[i] + u[i] * dti
-        yi = y[i] + v[i] * dti
-        if not periodic_y:
-            yhi = prm[P_YHI] + prm[P_VWALL] * (now - prm[P_TWALL])
-            wall_gap = min(wall_gap, yi - r - prm[P_YLO], yhi - r - yi)
-        cx = cellx[i]
-        cy = celly[i]
-        for jy in range(-1, 2):
-            ccy = cy + jy
-            sy = 0.0
-            if ccy < 0:
-                if not periodic_y:
-                    continue
-                ccy += ny
-                sy = -ly
-            elif ccy >= ny:
-                if not periodic_y:
-                    continue
-                ccy -= ny
-                sy = ly
-            for jx in range(-1, 2):
-                ccx = cx + jx
-                sx = 0.0
-                if ccx < 0:
-                    ccx += nx
-                    sx = -lx
-                elif ccx >= nx:
-                    ccx -= nx
-                    sx = lx
-                k = head[ccy * nx + ccx]
-                while k >= 0:
-                    if k > i or (k != i and (sx != 0.0 or sy != 0.0)):
-                        dtk = now - t[k]
-                        rx = x[k] + u[k] * dtk + sx - xi
-                        ry = y[k] + v[k] * dtk + sy - yi
-                        gap = min(gap, math.sqrt(rx * rx + ry * ry) - 2.0 * r)
-                    k = nxt[k]
-    return gap, wall_gap
 
 
 @njit

@@ -75,10 +75,9 @@ def _rsa(n, lx, ly, radius, seed, max_tries):
     return x, y, placed
 
 
-def _triangular_lattice(n, lx, ly, radius, rng):
-    """A triangular-like lattice commensurate with the periodic box, with at least n sites and
-    the largest nearest-site distance; n of its sites taken at random, each disk then moved at
-    random by less than half the free space, so no two overlap."""
+def _best_lattice(n, lx, ly):
+    """The triangular-like lattice commensurate with the periodic box that has at least n sites
+    and the largest nearest-site distance: ``(dmin, rows, cols, ax, ay)``."""
     best = None
     for rows in range(2, 2 * int(math.sqrt(n * ly / lx)) + 8, 2):
         cols = math.ceil(n / rows)
@@ -87,7 +86,23 @@ def _triangular_lattice(n, lx, ly, radius, rng):
         dmin = min(ax, math.hypot(0.5 * ax, ay), 2.0 * ay)
         if best is None or dmin > best[0]:
             best = (dmin, rows, cols, ax, ay)
-    dmin, rows, cols, ax, ay = best
+    return best
+
+
+def max_start_fraction(n, aspect=1.0, radius=1.0):
+    """Highest solid fraction the random start reaches for ``n`` disks in a box of aspect
+    ``Ly / Lx``: the lattice of :func:`_best_lattice` with its sites one diameter apart."""
+    lx = 1.0
+    dmin = _best_lattice(n, lx, aspect * lx)[0]
+    # scale the box so that dmin = 2R: nu = n pi R^2 / (Lx Ly)
+    scale = 2.0 * radius / dmin
+    return min(n * math.pi * radius**2 / (aspect * (lx * scale) ** 2), LATTICE_LIMIT)
+
+
+def _triangular_lattice(n, lx, ly, radius, rng):
+    """n sites of :func:`_best_lattice` taken at random, each disk then moved at random by less
+    than half the free space, so no two overlap."""
+    dmin, rows, cols, ax, ay = _best_lattice(n, lx, ly)
     if dmin < 2.0 * radius * (1.0 + 1e-9):
         return None
     j, i = np.divmod(np.arange(rows * cols), cols)
@@ -112,9 +127,13 @@ def random_box_positions(n, lx, ly, radius, rng):
             return x, y
     out = _triangular_lattice(n, lx, ly, radius, rng)
     if out is None:
-        raise ValueError(
-            f"cell.solid_fraction = {nu:.4f} cannot be reached by the random start in this box "
-            f"(at most about {LATTICE_LIMIT}; close packing is {CLOSE_PACKING:.4f})"
+        from granflow.errors import ConfigError
+
+        top = max_start_fraction(n, ly / lx, radius)
+        raise ConfigError(
+            f"cell.solid_fraction = {nu:.4f} cannot be reached by the random start with {n} "
+            f"disks in this box: at most {top:.4f} (close packing is {CLOSE_PACKING:.4f})",
+            key="cell.solid_fraction",
         )
     return out
 

@@ -6,7 +6,7 @@ import numpy as np
 
 from granflow.engine import P_YLO
 
-__all__ = ["snapshot", "save_snapshot"]
+__all__ = ["save_snapshot", "snapshot"]
 
 
 def snapshot(sim, ax=None, cmap="coolwarm", spin_scale=None):

@@ -21,7 +21,7 @@ import math
 
 from granflow._jit import njit
 
-__all__ = ["pair_contact_time", "wall_contact_time", "NEVER"]
+__all__ = ["NEVER", "pair_contact_time", "wall_contact_time"]
 
 NEVER = math.inf
 

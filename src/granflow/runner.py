@@ -14,7 +14,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 import warnings
 from pathlib import Path
@@ -22,6 +21,7 @@ from pathlib import Path
 from granflow.config import load_config
 from granflow.errors import GranflowError
 from granflow.io import write_netcdf, write_text
+from granflow.simulation import next_multiple
 
 __all__ = ["make_run", "run_config"]
 
@@ -74,12 +74,12 @@ def run_config(config, outdir, *, resume=False, progress=None, log=print):
 
         path = outdir / "trajectory.gsd"
         writer = GsdWriter(path, mode="a" if resume and path.exists() else "w")
-        next_frame = [(math.floor(exp.cpp / gsd_every) + 1) * gsd_every]
+        next_frame = [next_multiple(exp.cpp, gsd_every, exp.sim.n)]
 
     def step(run):
-        if writer is not None and run.cpp >= next_frame[0]:
-            writer.append(run.sim, int(round(run.cpp * 1000)))
-            next_frame[0] = (math.floor(run.cpp / gsd_every) + 1) * gsd_every
+        if writer is not None and run.cpp >= next_frame[0] - 0.5 / run.sim.n:
+            writer.append(run.sim, run.sim.increments)
+            next_frame[0] = next_multiple(run.cpp, gsd_every, run.sim.n)
         if progress is not None:
             progress(run)
 

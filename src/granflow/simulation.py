@@ -16,11 +16,11 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from pathlib import Path
 
 import numpy as np
 
 from granflow import engine as eg
+from granflow import invariants
 from granflow.calendar import new_calendar
 from granflow.config import Material
 from granflow.errors import StateError
@@ -127,11 +127,13 @@ class Simulation:
             seed=1, tc=0.0, angle_bins=0):  # fmt: skip
         """N disks at solid fraction ``nu`` in a fully periodic box of aspect ``Ly / Lx``:
         a random non-overlapping start and Maxwellian velocities with zero total momentum."""
+        from granflow.config import BoxCell
+
         material = material or Material()
+        cell = BoxCell(kind="box", particles=particles, solid_fraction=solid_fraction,
+                       aspect=aspect, temperature=temperature)  # fmt: skip
         rng = np.random.default_rng(seed)
-        area = particles * math.pi / solid_fraction
-        lx = math.sqrt(area / aspect)
-        ly = aspect * lx
+        lx, ly = cell.lx, cell.ly
         x, y = random_box_positions(particles, lx, ly, cls.radius, rng)
         order = spatial_order(x, y, 2.0 * cls.radius)
         x, y = x[order], y[order]
@@ -170,10 +172,15 @@ class Simulation:
     @property
     def collisions_per_particle(self) -> float:
         """Mean number of collisions each disk has had."""
-        return float(self.state[6].sum()) / self.n
+        return self.increments / self.n
 
-    def run(self, collisions: float | None = None, time_span: float | None = None,
-            chunk: float = 1.0, callback: Callable[[Simulation], None] | None = None) -> None:
+    def run(
+        self,
+        collisions: float | None = None,
+        time_span: float | None = None,
+        chunk: float = 1.0,
+        callback: Callable[[Simulation], None] | None = None,
+    ) -> None:
         """Advance by ``collisions`` per particle or by ``time_span``, whichever comes first.
 
         The compiled loop returns every ``chunk`` collisions per particle (a progress bar or a
@@ -182,19 +189,33 @@ class Simulation:
         """
         if collisions is None and time_span is None:
             raise ValueError("run() needs collisions (per particle) or time_span")
+        if collisions is not None and not collisions >= 0:
+            raise ValueError(f"collisions = {collisions} must be >= 0")
+        if time_span is not None and not time_span >= 0:
+            raise ValueError(f"time_span = {time_span} must be >= 0")
+        if not chunk > 0:
+            raise ValueError(f"chunk = {chunk} must be > 0")
         t_stop = math.inf if time_span is None else self.now + float(time_span)
-        target = math.inf if collisions is None else self.collisions_per_particle + collisions
         n = self.n
-        while True:
-            remaining = target - self.collisions_per_particle
-            if remaining <= 0.0 or self.now >= t_stop:
+        # the budget in whole disk-collisions (2 a pair, 1 a wall), fixed once so that
+        # rounding in collisions * N can never depend on how the run is chunked
+        target = None if collisions is None else self.increments + _whole(collisions * n)
+        per_chunk = max(1, _whole(chunk * n))
+        while self.now < t_stop:
+            remaining = per_chunk if target is None else target - self.increments
+            if remaining <= 0:
                 break
-            budget = max(1, int(math.ceil(min(remaining, chunk) * n)))
-            code = self._advance(t_stop, budget)
+            code = self._advance(t_stop, min(remaining, per_chunk))
             if callback is not None:
                 callback(self)
             if code == eg.DONE_TIME:
                 break
+
+    @property
+    def increments(self) -> int:
+        """Sum of the disks' collision counters (2 per pair collision, 1 per wall collision)."""
+        c = self.counts
+        return int(2 * c[eg.C_PAIR] + c[eg.C_WALL_LO] + c[eg.C_WALL_HI])
 
     def process(self, todo):
         """Re-predict the events of the disks listed in ``todo`` (after a change of the walls'
@@ -232,8 +253,9 @@ class Simulation:
 
     def min_gap(self):
         """Smallest surface gap between two disks and between a disk and a wall (the overlap
-        invariant; ``inf`` where there is no such pair). Negative means overlap."""
-        return eg.min_gap(self.state, self.now, self.prm, self.iprm)
+        invariant, checked on a fresh cell grid; ``inf`` where there is no such pair).
+        Negative means overlap."""
+        return invariants.min_gap(self)
 
     def _check_no_overlap(self):
         gap, wall_gap = self.min_gap()
@@ -313,7 +335,9 @@ class Simulation:
         if int(d.get("format_version", -1)) != FORMAT_VERSION:
             raise StateError(f"{path}: not a granflow state file (or an unknown version)")
         self = cls.__new__(cls)
-        self.material = Material(**dict(zip(MATERIAL_FIELDS, map(float, d["material"]), strict=True)))
+        self.material = Material(
+            **dict(zip(MATERIAL_FIELDS, map(float, d["material"]), strict=True))
+        )
         self.prm = d["prm"].copy()
         self.iprm = d["iprm"].copy()
         self.lx = float(d["lx"])
@@ -331,4 +355,22 @@ class Simulation:
             self._check_no_overlap()
         except StateError as err:
             raise StateError(f"{path}: {err}") from None
+        if not invariants.cells_consistent(self):
+            # a valid state whose cell lists were not saved with it (edited by hand):
+            # file every disk afresh
+            self.rebuild()
         return self
+
+
+def _whole(x: float) -> int:
+    """``ceil(x)``, but an ``x`` within round-off of a whole number is that number."""
+    k = round(x)
+    return int(k) if abs(x - k) <= 1e-9 * max(1.0, abs(x)) else math.ceil(x)
+
+
+def next_multiple(cpp: float, every: float, n: int) -> float:
+    """The first multiple of ``every`` collisions per particle beyond ``cpp``, where a multiple
+    within half a disk-collision (0.5 / n) of ``cpp`` counts as reached: schedules of samples,
+    control steps and checkpoints advance by at least one collision and never stall on
+    round-off."""
+    return (math.floor((cpp + 0.5 / n) / every) + 1) * every

@@ -83,6 +83,31 @@ _VELOCITY_VARIABLES = {
 }
 
 
+@njit
+def _add_uniform_histogram(values, variance, weight, lo, hi, counts, counts_sq):
+    """Add weighted values to equal bins of [lo, hi] (right edge closed, as numpy's last
+    bin); values whose variance is not positive and finite are skipped. Returns the total
+    weight counted, including values outside the range."""
+    nbins = counts.shape[0]
+    width = (hi - lo) / nbins
+    total = 0.0
+    for k in range(values.shape[0]):
+        var = variance[k]
+        val = values[k]
+        if not (var > 0.0 and np.isfinite(var) and np.isfinite(val)):
+            continue
+        wk = weight[k]
+        total += wk
+        if val < lo or val > hi:
+            continue
+        b = int((val - lo) / width)
+        if b >= nbins:
+            b = nbins - 1
+        counts[b] += wk
+        counts_sq[b] += wk * wk
+    return total
+
+
 def _weighted_mean_var(p, weight):
     total = weight.sum()
     if total <= 0.0:
@@ -159,12 +184,13 @@ class VelocityDistribution:
         return self._n_samples
 
     def _add(self, name, values, variance, weight):
-        ok = np.isfinite(values) & np.isfinite(variance) & (variance > 0.0)
-        values, wt = values[ok], weight[ok]
         edges = self.x_edges if _VELOCITY_VARIABLES[name][0] == "X" else self.z_edges
-        self._counts[name] += np.histogram(values, bins=edges, weights=wt)[0]
-        self._counts_sq[name] += np.histogram(values, bins=edges, weights=wt * wt)[0]
-        self._totals[name] += wt.sum()
+        self._totals[name] += _add_uniform_histogram(
+            np.ascontiguousarray(values, dtype=np.float64),
+            np.ascontiguousarray(variance, dtype=np.float64),
+            np.ascontiguousarray(weight, dtype=np.float64),
+            edges[0], edges[-1], self._counts[name], self._counts_sq[name],
+        )  # fmt: skip
 
     def accumulate(
         self,

@@ -63,7 +63,7 @@ def spin_free_copy(sim, material):
     """The same start as ``sim`` with all spins zero (translation only)."""
     p = sim.positions()
     lx, ly = box_size(sim)
-    return Simulation(p[:, 0], p[:, 1], sim.state[2], sim.state[3], np.zeros(sim.n), lx=lx,
+    return Simulation(p[:, 0], p[:, 1], sim.u, sim.v, np.zeros(sim.n), lx=lx,
                       ly=ly, periodic_y=True, material=material,
                       bulk=(-math.inf, math.inf))  # fmt: skip
 
@@ -74,7 +74,7 @@ def snapshot(sim):
         "positions": sim.positions(),
         "velocities": sim.velocities(),
         "spins": sim.spins(),
-        "ncol": sim.state[6].copy(),
+        "ncol": sim.ncol.copy(),
         "now": np.array(sim.now),
         "counts": sim.counts.copy(),
         "acc": sim.acc.copy(),
@@ -277,8 +277,8 @@ def _corrupt(tmp_path, k):
     sim.run(collisions=5)
     sim.save(tmp_path / "good.npz")
     d = load_npz(tmp_path / "good.npz")
-    for field in ("x", "y", "u", "v", "t"):
-        d[field][k] = d[field][0]
+    for column in (eg.K_X, eg.K_Y, eg.K_U, eg.K_V, eg.K_T):
+        d["kin"][k, column] = d["kin"][0, column]
     bad = tmp_path / "bad.npz"
     save_npz(bad, **d)
     return bad
@@ -351,7 +351,7 @@ def test_random_start(n, nu):
     # the start generators leave a margin of 1e-9 (relative) between disks
     assert brute_min_gap(sim) > 0.0
     assert sim.min_gap()[0] > 0.0
-    u, v, w = sim.state[2], sim.state[3], sim.state[4]
+    u, v, w = sim.u, sim.v, sim.w
     # zero momentum: the means were subtracted, leaving round-off of the sum of N terms ~ 1
     assert abs(u.sum()) < 1e3 * EPS and abs(v.sum()) < 1e3 * EPS
     # the temperatures are set exactly by rescaling (relative round-off of a mean of N terms)
@@ -373,7 +373,7 @@ def test_tc_model_prevents_collapse_of_a_dense_dissipative_gas():
     sim = Simulation.box(400, 0.7, material=material, seed=2, tc=1e-3)
     e0 = total_energy(sim)
     sim.run(collisions=50, chunk=5)
-    ncol = sim.state[6]
+    ncol = sim.ncol
     assert sim.counts[eg.C_TC] > 0
     assert 0 < sim.stats()["tc_elastic_collisions"] < sim.counts[eg.C_PAIR]
     # collisions stay spread over the disks (here the busiest had 1.25 % of them) ...
@@ -384,7 +384,7 @@ def test_tc_model_prevents_collapse_of_a_dense_dissipative_gas():
     collapsed = Simulation.box(400, 0.7, material=material, seed=2, tc=0.0)
     collapsed.run(collisions=50, chunk=5)
     assert collapsed.counts[eg.C_TC] == 0
-    assert collapsed.state[6].max() > 0.2 * collapsed.state[6].sum()
+    assert collapsed.ncol.max() > 0.2 * collapsed.ncol.sum()
     assert collapsed.now < 0.1 * sim.now
     # TC collisions are elastic and the dissipation accumulator knows it
     assert sim.acc[eg.A_DISS] == pytest.approx(e0 - total_energy(sim), rel=1e-10)

@@ -143,7 +143,7 @@ def test_equation_of_state_of_elastic_hard_disks(nu, n):
 def test_perfectly_rough_elastic_disks_reach_equipartition():
     base = Simulation.box(4096, 0.3, material=PERFECTLY_ROUGH, seed=14)
     # all energy in translation at the start: equipartition has to be reached, not inherited
-    sim = restart_with(base, PERFECTLY_ROUGH, base.state[2], base.state[3], np.zeros(base.n))
+    sim = restart_with(base, PERFECTLY_ROUGH, base.u, base.v, np.zeros(base.n))
     e0 = total_energy(sim)
     assert sim.temperatures()[2] == 0.0
     sim.run(collisions=100, chunk=10)

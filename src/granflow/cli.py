@@ -33,8 +33,18 @@ def _announce_compile():
 
 
 def _fail(err: Exception):
-    console.print(f"[red]error:[/red] {err}")
+    """One line, never wrapped, never a traceback; exit code 2."""
+    from rich.markup import escape
+
+    text = " ".join(str(err).split())
+    console.print(f"[red]error:[/red] {escape(text)}", soft_wrap=True, highlight=False)
     raise typer.Exit(2)
+
+
+def _log(message: str):
+    from rich.markup import escape
+
+    console.print(escape(message), soft_wrap=True, highlight=False)
 
 
 def _progress_bar(total_label="collisions per particle"):
@@ -66,7 +76,7 @@ def _run(config, outdir, resume, show_progress):
 
     _announce_compile()
     if not show_progress or not console.is_terminal:
-        return run_config(config, outdir, resume=resume, log=lambda m: console.print(m))
+        return run_config(config, outdir, resume=resume, log=_log)
     bar = _progress_bar()
     state = {"t": time.perf_counter(), "pairs": None, "task": None}
 
@@ -84,8 +94,7 @@ def _run(config, outdir, resume, show_progress):
                    rate=f"{rate:.2e} coll/s")  # fmt: skip
 
     with bar:
-        return run_config(config, outdir, resume=resume, progress=update,
-                          log=lambda m: console.print(m))  # fmt: skip
+        return run_config(config, outdir, resume=resume, progress=update, log=_log)
 
 
 @app.command()

@@ -197,12 +197,12 @@ class CouetteRun:
             sim._set_wall_grid(2.0 * y_new)
             ncell = int(sim.iprm[eg.IP_NX] * sim.iprm[eg.IP_NY])
             state = list(sim.state)
-            state[14] = np.full(ncell, -1, dtype=np.int32)
+            state[4] = np.full(ncell, -1, dtype=np.int32)  # the cell heads
             sim.state = tuple(state)
             sim.rebuild()
         # a slow piston: never faster than a fifth of the disks' r.m.s. normal velocity, so
         # the wall's own motion hardly changes the impulses it measures
-        v_rms = math.sqrt(float(np.mean(sim.state[3] ** 2)))
+        v_rms = math.sqrt(float(np.mean(sim.v**2)))
         velocity = (y_new - y_now) / duration
         cap = WALL_SPEED_LIMIT * v_rms
         if abs(velocity) > cap:
@@ -320,7 +320,7 @@ class CouetteRun:
     def _sample(self):
         pos = self.sim.positions()
         x, y = pos[:, 0], pos[:, 1]
-        u, v, w = self.sim.state[2], self.sim.state[3], self.sim.state[4]
+        u, v, w = self.sim.u, self.sim.v, self.sim.w
         h = self.height
         self.profiles.accumulate(x, y, u, v, w, self.length, h)
         snap = self.profiles.instantaneous(y, u, v, w, self.length, h)

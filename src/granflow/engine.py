@@ -99,6 +99,29 @@ DONE_EVENTS = 1  # reached the collision budget
 ERR_OVERLAP = 2  # an event found the disks overlapping beyond round-off
 ERR_ESCAPE = 3  # a disk left the walled cell
 
+# --- per-disk records: two cache lines a disk ------------------------------------------------
+# kin (float64, N x 8): what a neighbour scan reads, plus the disk's own collision slot;
+# column K_NXT holds the next disk in the cell list as an int64 (read through the int view)
+K_X = 0  # position x at time K_T (lazy: the disk is advanced only at its own events)
+K_Y = 1
+K_U = 2  # velocity
+K_V = 3
+K_T = 4  # time of the disk's last collision
+K_NXT = 5  # next disk in the same cell (int64 view), -1 at the end
+K_W = 6  # spin (counter-clockwise positive)
+K_TCOLL = 7  # time of the predicted collision
+K_SIZE = 8
+# aux (int64, N x 8): the rest of the event bookkeeping; D_TCROSS is float64 (float view)
+D_TCROSS = 0  # time of the next cell crossing (float view)
+D_NCOL = 1  # collisions so far
+D_PNCOL = 2  # partner's collision count when the collision was predicted
+D_PARTNER = 3  # partner disk, or WALL_LO / WALL_HI / NO_PARTNER
+D_CELLX = 4
+D_CELLY = 5
+D_PRV = 6  # previous disk in the same cell, -1 at the head
+D_DIR = 7  # direction of the next crossing
+D_SIZE = 8
+
 WALL_LO = -1
 WALL_HI = -2
 NO_PARTNER = -3
@@ -123,24 +146,26 @@ def cell_of(xp, yp, prm, iprm):
 
 
 @njit
-def _cell_unlink(i, c, head, nxt, prv):
-    a = prv[i]
-    b = nxt[i]
+def _cell_unlink(i, c, head, kini, aux):
+    """Take disk i out of the doubly linked list of cell c."""
+    a = aux[i, D_PRV]
+    b = kini[i, K_NXT]
     if a >= 0:
-        nxt[a] = b
+        kini[a, K_NXT] = b
     else:
         head[c] = b
     if b >= 0:
-        prv[b] = a
+        aux[b, D_PRV] = a
 
 
 @njit
-def _cell_link(i, c, head, nxt, prv):
+def _cell_link(i, c, head, kini, aux):
+    """Put disk i at the head of the list of cell c."""
     h = head[c]
-    nxt[i] = h
-    prv[i] = -1
+    kini[i, K_NXT] = h
+    aux[i, D_PRV] = -1
     if h >= 0:
-        prv[h] = i
+        aux[h, D_PRV] = i
     head[c] = i
 
 
@@ -150,27 +175,25 @@ def build_events(state, now, prm, iprm, counts, acc, strip_vir, angle_hist):
 
     Stored positions are shifted by whole periods so that each disk lies inside the cell at
     ``now``; the predictions run through the event loop's own code (``todo`` list)."""
-    x, y, u, v = state[:4]
-    t = state[5]
-    cellx, celly, head, nxt, prv, cal_t, cal_w = state[12:]
-    n = x.shape[0]
+    kin, kini, aux, auxf, head, cal = state
+    n = kin.shape[0]
     lx = prm[P_LX]
     ly = prm[P_LY]
     head[:] = -1
     for i in range(n):
-        dti = now - t[i]
-        x[i] -= lx * math.floor((x[i] + u[i] * dti) / lx)
+        dti = now - kin[i, K_T]
+        kin[i, K_X] -= lx * math.floor((kin[i, K_X] + kin[i, K_U] * dti) / lx)
         if iprm[IP_PERIODIC_Y] == 1:
-            y[i] -= ly * math.floor((y[i] + v[i] * dti) / ly)
-        c = cell_of(x[i] + u[i] * dti, y[i] + v[i] * dti, prm, iprm)
-        cellx[i] = c % iprm[IP_NX]
-        celly[i] = c // iprm[IP_NX]
-        _cell_link(i, c, head, nxt, prv)
-    cal_t[:] = math.inf
+            kin[i, K_Y] -= ly * math.floor((kin[i, K_Y] + kin[i, K_V] * dti) / ly)
+        c = cell_of(kin[i, K_X] + kin[i, K_U] * dti, kin[i, K_Y] + kin[i, K_V] * dti, prm, iprm)
+        aux[i, D_CELLX] = c % iprm[IP_NX]
+        aux[i, D_CELLY] = c // iprm[IP_NX]
+        _cell_link(i, c, head, kini, aux)
+    cal[:, 0] = math.inf
     for k in range(n, 2 * n):
-        cal_w[k] = k - n
+        cal[k, 1] = k - n
     for k in range(n - 1, 0, -1):
-        cal_w[k] = cal_w[2 * k]
+        cal[k, 1] = cal[2 * k, 1]
     todo = np.arange(n)
     run_events(state, now, now, 0, prm, iprm, counts, acc, strip_vir, angle_hist, todo)
 
@@ -190,9 +213,8 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
     The loop is one function on purpose: calls that pass many arrays cost more than the
     physics, so the re-prediction block below is the only copy of the prediction code.
     """
-    x, y, u, v, w, t, ncol, t_coll, partner, p_ncol, t_cross, cross_dir = state[:12]
-    cellx, celly, head, nxt, prv, cal_t, cal_w = state[12:]
-    n = x.shape[0]
+    kin, kini, aux, auxf, head, cal = state
+    n = kin.shape[0]
     nx = iprm[IP_NX]
     ny = iprm[IP_NY]
     periodic_y = iprm[IP_PERIODIC_Y] == 1
@@ -237,8 +259,8 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
             p0 = todo[next_todo]
             next_todo += 1
         else:
-            t_ev = cal_t[1]
-            i = cal_w[1]
+            t_ev = cal[1, 0]
+            i = int(cal[1, 1])
             if t_ev > t_stop:
                 return DONE_TIME, t_stop
             if t_ev == math.inf:
@@ -247,60 +269,60 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                 return DONE_EVENTS, now
             now = t_ev
             p0 = i
-            if t_cross[i] < t_coll[i]:
+            if auxf[i, D_TCROSS] < kin[i, K_TCOLL]:
                 # --- cell crossing ----------------------------------------------------------
                 counts[C_CROSS] += 1
-                cx = cellx[i]
-                cy = celly[i]
+                cx = aux[i, D_CELLX]
+                cy = aux[i, D_CELLY]
                 c = cy * nx + cx
-                d = cross_dir[i]
+                d = aux[i, D_DIR]
                 if d == X_PLUS:
                     dcx = 1
                     cx += 1
                     if cx == nx:
                         cx = 0
-                        x[i] -= lx
+                        kin[i, K_X] -= lx
                 elif d == X_MINUS:
                     dcx = -1
                     cx -= 1
                     if cx < 0:
                         cx = nx - 1
-                        x[i] += lx
+                        kin[i, K_X] += lx
                 elif d == Y_PLUS:
                     dcy = 1
                     cy += 1
                     if cy == ny:
                         cy = 0
-                        y[i] -= ly
+                        kin[i, K_Y] -= ly
                 else:
                     dcy = -1
                     cy -= 1
                     if cy < 0:
                         cy = ny - 1
-                        y[i] += ly
-                _cell_unlink(i, c, head, nxt, prv)
-                _cell_link(i, cy * nx + cx, head, nxt, prv)
-                cellx[i] = cx
-                celly[i] = cy
+                        kin[i, K_Y] += ly
+                _cell_unlink(i, c, head, kini, aux)
+                _cell_link(i, cy * nx + cx, head, kini, aux)
+                aux[i, D_CELLX] = cx
+                aux[i, D_CELLY] = cy
                 merge = True
             else:
-                j = partner[i]
-                if j >= 0 and ncol[j] != p_ncol[i]:
+                j = aux[i, D_PARTNER]
+                if j >= 0 and aux[j, D_NCOL] != aux[i, D_PNCOL]:
                     # --- stale: the partner has collided since this was predicted -----------
                     counts[C_STALE] += 1
                     new_cross = False
                 elif j >= 0:
                     # --- disk-disk collision ------------------------------------------------
-                    ti_last = t[i]
-                    tj_last = t[j]
-                    x[i] += u[i] * (now - ti_last)
-                    y[i] += v[i] * (now - ti_last)
-                    x[j] += u[j] * (now - tj_last)
-                    y[j] += v[j] * (now - tj_last)
-                    t[i] = now
-                    t[j] = now
-                    rx = x[j] - x[i]
-                    ry = y[j] - y[i]
+                    ti_last = kin[i, K_T]
+                    tj_last = kin[j, K_T]
+                    kin[i, K_X] += kin[i, K_U] * (now - ti_last)
+                    kin[i, K_Y] += kin[i, K_V] * (now - ti_last)
+                    kin[j, K_X] += kin[j, K_U] * (now - tj_last)
+                    kin[j, K_Y] += kin[j, K_V] * (now - tj_last)
+                    kin[i, K_T] = now
+                    kin[j, K_T] = now
+                    rx = kin[j, K_X] - kin[i, K_X]
+                    ry = kin[j, K_Y] - kin[i, K_Y]
                     # the image of j next to i across periodic edges
                     if rx > 0.5 * lx:
                         rx -= lx
@@ -328,19 +350,19 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                         b_eff = -1.0
                         counts[C_TC] += 1
                     ui, vi, wi, uj, vj, wj, p_n, p_t, g_n, g_t = collide_pair(
-                        u[i], v[i], w[i], u[j], v[j], w[j], nxu, nyu, r, e_eff, b_eff, mu, beta
+                        kin[i, K_U], kin[i, K_V], kin[i, K_W], kin[j, K_U], kin[j, K_V], kin[j, K_W], nxu, nyu, r, e_eff, b_eff, mu, beta
                     )
                     acc[A_DISS] -= (
                         p_n * g_n + p_n * p_n + p_t * g_t + p_t * p_t * (1.0 + beta) / beta
                     )
-                    u[i] = ui
-                    v[i] = vi
-                    w[i] = wi
-                    u[j] = uj
-                    v[j] = vj
-                    w[j] = wj
-                    ncol[i] += 1
-                    ncol[j] += 1
+                    kin[i, K_U] = ui
+                    kin[i, K_V] = vi
+                    kin[i, K_W] = wi
+                    kin[j, K_U] = uj
+                    kin[j, K_V] = vj
+                    kin[j, K_W] = wj
+                    aux[i, D_NCOL] += 1
+                    aux[j, D_NCOL] += 1
                     counts[C_PAIR] += 1
                     done += 2
                     # impulse on i and the collisional virial (r_i - r_j) J_i
@@ -352,9 +374,9 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     acc[A_VIR_YY] -= ry * jy
                     if nstrip > 0:
                         yhi = yhi0 + v_wall * (now - t_wall)
-                        _strip_virial(strip_vir, nstrip, ylo, yhi, y[i], ry, rx, jx, jy)
+                        _strip_virial(strip_vir, nstrip, ylo, yhi, kin[i, K_Y], ry, rx, jx, jy)
                     if nangle > 0:
-                        ymid = y[i] + 0.5 * ry
+                        ymid = kin[i, K_Y] + 0.5 * ry
                         if bulk_lo <= ymid <= bulk_hi:
                             th = math.atan2(ry, rx)
                             if th > 0.5 * math.pi:
@@ -368,31 +390,31 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     p1 = j
                 else:
                     # --- wall collision -----------------------------------------------------
-                    dti = now - t[i]
-                    x[i] += u[i] * dti
-                    y[i] += v[i] * dti
-                    t[i] = now
+                    dti = now - kin[i, K_T]
+                    kin[i, K_X] += kin[i, K_U] * dti
+                    kin[i, K_Y] += kin[i, K_V] * dti
+                    kin[i, K_T] = now
                     if j == WALL_LO:
                         nyw = -1.0
                         uw = 0.0
-                        gap_w = y[i] - r - ylo
+                        gap_w = kin[i, K_Y] - r - ylo
                     else:
                         nyw = 1.0
                         uw = u_wall
-                        gap_w = yhi0 + v_wall * (now - t_wall) - r - y[i]
+                        gap_w = yhi0 + v_wall * (now - t_wall) - r - kin[i, K_Y]
                     if gap_w < -overlap_tol:
                         return ERR_ESCAPE, now
                     if abs(gap_w) > acc[A_CONTACT_ERR]:
                         acc[A_CONTACT_ERR] = abs(gap_w)
-                    e0 = u[i] * u[i] + v[i] * v[i] + beta * r * r * w[i] * w[i]
+                    e0 = kin[i, K_U] * kin[i, K_U] + kin[i, K_V] * kin[i, K_V] + beta * r * r * kin[i, K_W] * kin[i, K_W]
                     vw = 0.0 if j == WALL_LO else v_wall
                     if wall_type == 1:
                         un, vn, wn, p_n, p_t = collide_wall_rough(
-                            u[i], v[i], w[i], 0.0, nyw, uw, vw, r, e_w, b_w, mu_w, beta
+                            kin[i, K_U], kin[i, K_V], kin[i, K_W], 0.0, nyw, uw, vw, r, e_w, b_w, mu_w, beta
                         )
                     else:
                         un, vn, wn, p_n, p_t = collide_wall_noslip(
-                            u[i], v[i], w[i], 0.0, nyw, uw, vw, e_w
+                            kin[i, K_U], kin[i, K_V], kin[i, K_W], 0.0, nyw, uw, vw, e_w
                         )
                     # impulse on the disk: P_n n + P_t t, n = (0, nyw), t = (-nyw, 0)
                     jx = -p_t * nyw
@@ -405,11 +427,11 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                         acc[A_HI_X] -= jx
                         acc[A_HI_Y] -= jy
                         counts[C_WALL_HI] += 1
-                    u[i] = un
-                    v[i] = vn
-                    w[i] = wn
+                    kin[i, K_U] = un
+                    kin[i, K_V] = vn
+                    kin[i, K_W] = wn
                     acc[A_WALL_WORK] += 0.5 * (un * un + vn * vn + beta * r * r * wn * wn - e0)
-                    ncol[i] += 1
+                    aux[i, D_NCOL] += 1
                     done += 1
 
         # --- re-prediction of p0 (and p1) ---------------------------------------------------
@@ -417,13 +439,13 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
             p = p0 if m == 0 else p1
             if p < 0:
                 break
-            tp = t[p]
-            up = u[p]
-            vp = v[p]
-            xp = x[p] + up * (now - tp)
-            yp = y[p] + vp * (now - tp)
-            cx = cellx[p]
-            cy = celly[p]
+            tp = kin[p, K_T]
+            up = kin[p, K_U]
+            vp = kin[p, K_V]
+            xp = kin[p, K_X] + up * (now - tp)
+            yp = kin[p, K_Y] + vp * (now - tp)
+            cx = aux[p, D_CELLX]
+            cy = aux[p, D_CELLY]
             best = math.inf
             who = NO_PARTNER
             if dcx == 0 and dcy == 0:
@@ -458,11 +480,11 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     while k >= 0:
                         # granflow.prediction.pair_contact_time, written out branch-light:
                         # sqrt and division only for pairs that approach and meet
-                        dtk = now - t[k]
-                        rx = x[k] + u[k] * dtk + sx - xp
-                        ry = y[k] + v[k] * dtk + sy - yp
-                        vx = u[k] - up
-                        vy = v[k] - vp
+                        dtk = now - kin[k, K_T]
+                        rx = kin[k, K_X] + kin[k, K_U] * dtk + sx - xp
+                        ry = kin[k, K_Y] + kin[k, K_V] * dtk + sy - yp
+                        vx = kin[k, K_U] - up
+                        vy = kin[k, K_V] - vp
                         bb = rx * vx + ry * vy
                         gap = rx * rx + ry * ry - sigma2
                         disc = bb * bb - (vx * vx + vy * vy) * gap
@@ -471,7 +493,7 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                             if tk < best:
                                 best = tk
                                 who = k
-                        k = nxt[k]
+                        k = kini[k, K_NXT]
             if not periodic_y:
                 if cy * ch <= ylo + r:
                     tk = now + wall_contact_time(yp - r - ylo, -vp)
@@ -484,54 +506,54 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     if tk < best:
                         best = tk
                         who = WALL_HI
-            if not merge or best < t_coll[p]:
-                t_coll[p] = best
-                partner[p] = who
-                p_ncol[p] = ncol[who] if who >= 0 else 0
+            if not merge or best < kin[p, K_TCOLL]:
+                kin[p, K_TCOLL] = best
+                aux[p, D_PARTNER] = who
+                aux[p, D_PNCOL] = aux[who, D_NCOL] if who >= 0 else 0
             if new_cross:
                 # next cell crossing, from the stored (lazy) position: a disk's cell changes
                 # only by crossing events, so round-off can never lose it
                 tx = math.inf
                 dx = -1
                 if up > 0.0:
-                    tx = tp + ((cx + 1) * cw - x[p]) / up
+                    tx = tp + ((cx + 1) * cw - kin[p, K_X]) / up
                     dx = X_PLUS
                 elif up < 0.0:
-                    tx = tp + (cx * cw - x[p]) / up
+                    tx = tp + (cx * cw - kin[p, K_X]) / up
                     dx = X_MINUS
                 if vp > 0.0:
                     if periodic_y or cy + 1 < ny:
-                        ty = tp + ((cy + 1) * ch - y[p]) / vp
+                        ty = tp + ((cy + 1) * ch - kin[p, K_Y]) / vp
                         if ty < tx:
                             tx = ty
                             dx = Y_PLUS
                 elif vp < 0.0:
                     if periodic_y or cy > 0:
-                        ty = tp + (cy * ch - y[p]) / vp
+                        ty = tp + (cy * ch - kin[p, K_Y]) / vp
                         if ty < tx:
                             tx = ty
                             dx = Y_MINUS
-                t_cross[p] = max(tx, now)
-                cross_dir[p] = dx
+                auxf[p, D_TCROSS] = max(tx, now)
+                aux[p, D_DIR] = dx
             # file the earlier of the two slots in the calendar (calendar_update, inline)
-            key = min(t_coll[p], t_cross[p])
+            key = min(kin[p, K_TCOLL], auxf[p, D_TCROSS])
             node = n + p
-            cal_t[node] = key
+            cal[node, 0] = key
             node >>= 1
             while node >= 1:
                 a = 2 * node
-                ta = cal_t[a]
-                tb = cal_t[a + 1]
+                ta = cal[a, 0]
+                tb = cal[a + 1, 0]
                 if ta <= tb:
                     tw = ta
-                    ww = cal_w[a]
+                    ww = cal[a, 1]
                 else:
                     tw = tb
-                    ww = cal_w[a + 1]
-                if cal_t[node] == tw and cal_w[node] == ww:
+                    ww = cal[a + 1, 1]
+                if cal[node, 0] == tw and cal[node, 1] == ww:
                     break
-                cal_t[node] = tw
-                cal_w[node] = ww
+                cal[node, 0] = tw
+                cal[node, 1] = ww
                 node >>= 1
 
 
@@ -575,15 +597,14 @@ def _strip_virial(strip_vir, nstrip, ylo, yhi, yi, ry, rx, jx, jy):
 def synchronized(state, now, lx, ly, periodic_y):
     """Positions of all disks at time ``now`` (wrapped into the cell), without touching the
     state."""
-    x, y, u, v = state[0], state[1], state[2], state[3]
-    t = state[5]
-    n = x.shape[0]
+    kin = state[0]
+    n = kin.shape[0]
     xs = np.empty(n)
     ys = np.empty(n)
     for i in range(n):
-        dti = now - t[i]
-        xx = x[i] + u[i] * dti
-        yy = y[i] + v[i] * dti
+        dti = now - kin[i, K_T]
+        xx = kin[i, K_X] + kin[i, K_U] * dti
+        yy = kin[i, K_Y] + kin[i, K_V] * dti
         xx -= lx * math.floor(xx / lx)
         if periodic_y:
             yy -= ly * math.floor(yy / ly)
@@ -603,8 +624,8 @@ def set_upper_wall_motion(state, now, velocity, y_reach, prm, iprm):
     control), never below ``y_reach`` before the event loop next returns (the caller stops the
     loop in time). Returns the disks whose events must be re-predicted (pass them to
     :func:`run_events` as ``todo``): those in rows the wall could reach, before or now."""
-    celly = state[13]
-    n = celly.shape[0]
+    aux = state[2]
+    n = aux.shape[0]
     ch = prm[P_CH]
     r = prm[P_R]
     y_now = prm[P_YHI] + prm[P_VWALL] * (now - prm[P_TWALL])
@@ -615,12 +636,12 @@ def set_upper_wall_motion(state, now, velocity, y_reach, prm, iprm):
     prm[P_YREACH] = min(y_reach, y_now)
     count = 0
     for i in range(n):
-        if (celly[i] + 1) * ch >= reach:
+        if (aux[i, D_CELLY] + 1) * ch >= reach:
             count += 1
     todo = np.empty(count, dtype=np.int64)
     count = 0
     for i in range(n):
-        if (celly[i] + 1) * ch >= reach:
+        if (aux[i, D_CELLY] + 1) * ch >= reach:
             todo[count] = i
             count += 1
     return todo

@@ -27,12 +27,9 @@ from granflow.errors import StateError
 from granflow.initial import maxwellian_velocities, random_box_positions, spatial_order
 from granflow.io import load_npz, save_npz
 
-STATE_FIELDS = (
-    "x", "y", "u", "v", "w", "t", "ncol", "t_coll", "partner", "p_ncol", "t_cross",
-    "cross_dir", "cellx", "celly", "head", "nxt", "prv", "cal_t", "cal_w",
-)  # fmt: skip
+STATE_FIELDS = ("kin", "aux", "head", "cal")  # the views kini, auxf are not stored
 OVERLAP_TOL = 1e-9  # relative to the diameter: what round-off may leave, never more
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 NOTHING_TO_DO = np.empty(0, dtype=np.int64)
 MATERIAL_FIELDS = tuple(Material.model_fields)
 
@@ -89,19 +86,17 @@ class Simulation:
         self.prm[eg.P_TC] = tc
         self.prm[eg.P_BULK_LO], self.prm[eg.P_BULK_HI] = bulk
 
-        f8 = np.float64
-        cal_t, cal_w = new_calendar(n)
         ncell = int(self.iprm[eg.IP_NX] * self.iprm[eg.IP_NY])
-        self.state = (
-            np.ascontiguousarray(x, dtype=f8), np.ascontiguousarray(y, dtype=f8),
-            np.ascontiguousarray(u, dtype=f8), np.ascontiguousarray(v, dtype=f8),
-            np.ascontiguousarray(w, dtype=f8), np.zeros(n), np.zeros(n, dtype=np.int64),
-            np.full(n, np.inf), np.full(n, eg.NO_PARTNER, dtype=np.int32),
-            np.zeros(n, dtype=np.int64), np.full(n, np.inf), np.zeros(n, dtype=np.int8),
-            np.zeros(n, dtype=np.int32), np.zeros(n, dtype=np.int32),
-            np.full(ncell, -1, dtype=np.int32),
-            np.full(n, -1, dtype=np.int32), np.full(n, -1, dtype=np.int32), cal_t, cal_w,
-        )  # fmt: skip
+        kin = np.zeros((n, eg.K_SIZE))
+        kin[:, eg.K_X] = x
+        kin[:, eg.K_Y] = y
+        kin[:, eg.K_U] = u
+        kin[:, eg.K_V] = v
+        kin[:, eg.K_W] = w
+        kin[:, eg.K_TCOLL] = np.inf
+        aux = np.zeros((n, eg.D_SIZE), dtype=np.int64)
+        aux[:, eg.D_PARTNER] = eg.NO_PARTNER
+        self.state = make_state(kin, aux, np.full(ncell, -1, dtype=np.int32), new_calendar(n))
         self.ids = np.arange(n, dtype=np.int64)
         self.now = 0.0
         self.counts = np.zeros(eg.C_SIZE, dtype=np.int64)
@@ -168,6 +163,40 @@ class Simulation:
     @property
     def n(self) -> int:
         return self.state[0].shape[0]
+
+    # the disks' columns, as views in engine order
+    @property
+    def x(self):
+        return self.state[0][:, eg.K_X]
+
+    @property
+    def y(self):
+        return self.state[0][:, eg.K_Y]
+
+    @property
+    def u(self):
+        """x velocities (a view into the engine state: do not write)."""
+        return self.state[0][:, eg.K_U]
+
+    @property
+    def v(self):
+        """y velocities (a view into the engine state: do not write)."""
+        return self.state[0][:, eg.K_V]
+
+    @property
+    def w(self):
+        """Spins (a view into the engine state: do not write)."""
+        return self.state[0][:, eg.K_W]
+
+    @property
+    def ncol(self):
+        """Each disk's collision count."""
+        return self.state[2][:, eg.D_NCOL]
+
+    def memory_bytes(self) -> int:
+        """Bytes held by the engine state and the disk ids."""
+        kin, _, aux, _, head, cal = self.state
+        return kin.nbytes + aux.nbytes + head.nbytes + cal.nbytes + self.ids.nbytes
 
     @property
     def collisions_per_particle(self) -> float:
@@ -245,11 +274,11 @@ class Simulation:
 
     def velocities(self):
         """Translational velocities ``(N, 2)``."""
-        return np.column_stack((self.state[2], self.state[3]))
+        return np.column_stack((self.u, self.v))
 
     def spins(self):
         """Angular velocities ``w`` (positive counter-clockwise)."""
-        return self.state[4].copy()
+        return self.w.copy()
 
     def min_gap(self):
         """Smallest surface gap between two disks and between a disk and a wall (the overlap
@@ -267,14 +296,14 @@ class Simulation:
 
     def kinetic_energy(self):
         """Translational and rotational kinetic energy per disk (m = R = 1)."""
-        u, v, w = self.state[2], self.state[3], self.state[4]
+        u, v, w = self.u, self.v, self.w
         beta = self.material.inertia
         return 0.5 * float(np.mean(u * u + v * v)), 0.5 * beta * float(np.mean(w * w))
 
     def temperatures(self):
         """``(T_u, T_v, T_w)``: ``<u'^2>``, ``<v'^2>``, ``beta R^2 <w'^2>`` over all disks
         (eq. 1 and 2 of the paper with one strip); their sum is T."""
-        u, v, w = self.state[2], self.state[3], self.state[4]
+        u, v, w = self.u, self.v, self.w
         beta = self.material.inertia
         return float(np.var(u)), float(np.var(v)), beta * float(np.var(w))
 
@@ -290,7 +319,7 @@ class Simulation:
 
     def kinetic_pressure(self):
         """Kinetic (streaming) pressure tensor ``sum m C C / A`` now, 2 x 2."""
-        u, v = self.state[2], self.state[3]
+        u, v = self.u, self.v
         cu = u - u.mean()
         cv = v - v.mean()
         return np.array([[cu @ cu, cu @ cv], [cv @ cu, cv @ cv]]) / self.area()
@@ -318,7 +347,8 @@ class Simulation:
     # ------------------------------------------------------------------------------ save/load
     def save(self, path):
         """Write the complete state (atomically) so that :meth:`load` continues exactly."""
-        arrays = {name: a for name, a in zip(STATE_FIELDS, self.state, strict=True)}
+        kin, _, aux, _, head, cal = self.state
+        arrays = {"kin": kin, "aux": aux, "head": head, "cal": cal}
         save_npz(
             path, format_version=np.array(FORMAT_VERSION), prm=self.prm, iprm=self.iprm,
             counts=self.counts, acc=self.acc, strip_vir=self.strip_vir,
@@ -342,7 +372,10 @@ class Simulation:
         self.iprm = d["iprm"].copy()
         self.lx = float(d["lx"])
         self.periodic_y = bool(d["periodic_y"])
-        self.state = tuple(np.ascontiguousarray(d[k]) for k in STATE_FIELDS)
+        try:
+            self.state = make_state(*(np.ascontiguousarray(d[k]) for k in STATE_FIELDS))
+        except (KeyError, ValueError) as err:
+            raise StateError(f"{path}: not a complete granflow state ({err})") from None
         self.counts = d["counts"].copy()
         self.acc = d["acc"].copy()
         self.strip_vir = d["strip_vir"].copy()
@@ -374,3 +407,16 @@ def next_multiple(cpp: float, every: float, n: int) -> float:
     control steps and checkpoints advance by at least one collision and never stall on
     round-off."""
     return (math.floor((cpp + 0.5 / n) / every) + 1) * every
+
+
+def make_state(kin, aux, head, cal):
+    """The engine state tuple: the two per-disk records with their int / float views, the cell
+    heads and the calendar (see :mod:`granflow.engine`)."""
+    n = kin.shape[0]
+    if kin.shape != (n, eg.K_SIZE) or kin.dtype != np.float64:
+        raise ValueError(f"kin must be float64 of shape (N, {eg.K_SIZE})")
+    if aux.shape != (n, eg.D_SIZE) or aux.dtype != np.int64:
+        raise ValueError(f"aux must be int64 of shape (N, {eg.D_SIZE})")
+    if cal.shape != (2 * n, 2):
+        raise ValueError("cal must have shape (2N, 2)")
+    return (kin, kin.view(np.int64), aux, aux.view(np.float64), head.astype(np.int32), cal)

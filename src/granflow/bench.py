@@ -379,8 +379,9 @@ def calendar_benchmark(
     For each N the tree is built from N uniform random keys; ``random`` then gives a random
     disk a new uniform key, ``hold`` re-files the earliest disk at its time plus an exponential
     step (the engine's pattern after every event), through
-    :func:`granflow.calendar.calendar_update` (the same walk the event loop carries inline). Random inputs are drawn before timing; each record is
-    the best of ``repeats`` timed runs of ``updates`` updates (default 2,000,000).
+    :func:`granflow.calendar.calendar_update` (the walk the event loop carries inline).
+    Random inputs are drawn before timing; each record is the best of ``repeats`` timed runs
+    of ``updates`` updates (default 2,000,000).
     """
     sizes = [int(n) for n in (CALENDAR_SIZES if sizes is None else sizes)]
     updates = int(CALENDAR_UPDATES if updates is None else updates)

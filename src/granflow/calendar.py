@@ -17,7 +17,7 @@ import numpy as np
 
 from granflow._jit import njit
 
-__all__ = ["new_calendar", "calendar_build", "calendar_update", "calendar_next"]
+__all__ = ["calendar_build", "calendar_next", "calendar_update", "new_calendar"]
 
 
 def new_calendar(n):

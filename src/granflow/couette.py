@@ -437,60 +437,77 @@ class CouetteRun:
         for name, (val, units, long_name) in scalars.items():
             ds[name] = ((), val, {"units": units, "long_name": long_name})
         # collisional stress per strip from the event loop (virial shared along the line of
-        # centres), as a pressure tensor in paper units
+        # centres), as a pressure tensor in paper units: P^c_ab = sum (r_i - r_j)_a J_b / (A t).
+        # For rough disks it is not symmetric (the spins take up the couple, section 3);
+        # P_yx, the flux of x momentum across planes of constant y, is what the walls feel.
         nstrip = self.profiles.nstrips
         area = length * mean_h / nstrip
         sv = sim.strip_vir[:nstrip] * STRESS_TO_PAPER / (area * tau)
-        ds["pc_xx"] = ("y", sv[:, 0], {"units": "rho_p U^2", "long_name": "collisional P_xx"})
-        ds["pc_xy"] = ("y", sv[:, 1], {"units": "rho_p U^2", "long_name": "collisional P_xy"})
-        ds["pc_yy"] = ("y", sv[:, 3], {"units": "rho_p U^2", "long_name": "collisional P_yy"})
+        for k, comp in enumerate(("xx", "xy", "yx", "yy")):
+            ds[f"pc_{comp}"] = ("y", sv[:, k], _attrs(f"collisional P_{comp}", "rho_p U^2"))
         for comp in ("xx", "xy", "yy"):
             ds[f"pk_{comp}"] = ds[f"pk_{comp}"] * STRESS_TO_PAPER
             ds[f"pk_{comp}"].attrs.update(units="rho_p U^2", long_name=f"kinetic P_{comp}")
 
         # the bulk stress tensor, kinetic plus collisional (section 5: the paper explains the
-        # gap to Jenkins & Savage at low nu by the kinetic part); sigma = -P for shear
+        # gap to Jenkins & Savage at low nu by the kinetic part); sigma_xy = -P_yx
         def bulk_avg(name):
             return float(np.nanmean(ds[name].values[bulk]))
 
-        for part in ("pk", "pc"):
-            ds[f"{part}_xy_bulk"] = (
-                (),
-                bulk_avg(f"{part}_xy"),
-                {
-                    "units": "rho_p U^2",
-                    "long_name": f"bulk {'kinetic' if part == 'pk' else 'collisional'} P_xy",
-                },
-            )
-            ds[f"{part}_yy_bulk"] = (
-                (),
-                bulk_avg(f"{part}_yy"),
-                {
-                    "units": "rho_p U^2",
-                    "long_name": f"bulk {'kinetic' if part == 'pk' else 'collisional'} P_yy",
-                },
-            )
-        sxy_bulk = -(ds["pk_xy_bulk"].item() + ds["pc_xy_bulk"].item())
-        syy_bulk = ds["pk_yy_bulk"].item() + ds["pc_yy_bulk"].item()
+        for part, kind, comps in (
+            ("pk", "kinetic", ("xy", "yy")),
+            ("pc", "collisional", ("xy", "yx", "yy")),
+        ):
+            for comp in comps:
+                ds[f"{part}_{comp}_bulk"] = (
+                    (),
+                    bulk_avg(f"{part}_{comp}"),
+                    _attrs(f"bulk {kind} P_{comp}", "rho_p U^2"),
+                )
+        # the momentum a mean drift <v> carries (rho <u><v>): zero in a steady state, but over
+        # a finite window the slow drift of the disks' centre of mass is not, and the walls
+        # feel the whole momentum flux
+        ds["pconv_xy"] = (
+            "y",
+            ds["nu"].values * ds["u"].values * ds["v"].values,
+            _attrs("convective momentum flux rho <u><v>", "rho_p U^2"),
+        )
+        ds["pconv_yy"] = (
+            "y",
+            ds["nu"].values * ds["v"].values ** 2,
+            _attrs("convective momentum flux rho <v><v>", "rho_p U^2"),
+        )
+        conv_xy = bulk_avg("pconv_xy")
+        conv_yy = bulk_avg("pconv_yy")
+        kin_xy = -ds["pk_xy_bulk"].item()
+        kin_yy = ds["pk_yy_bulk"].item()
+        sxy_bulk = kin_xy - ds["pc_yx_bulk"].item() - conv_xy
+        syy_bulk = kin_yy + ds["pc_yy_bulk"].item() + conv_yy
         ds["sigma_xy_bulk"] = (
             (),
             sxy_bulk,
-            {"units": "rho_p U^2", "long_name": "bulk shear stress -(P^k_xy + P^c_xy)"},
+            _attrs(
+                "bulk momentum flux -(P^k_xy + P^c_yx + rho <u><v>), balances the walls' sigma_xy",
+                "rho_p U^2",
+            ),
         )
         ds["sigma_yy_bulk"] = (
             (),
             syy_bulk,
-            {"units": "rho_p U^2", "long_name": "bulk normal stress P^k_yy + P^c_yy"},
+            _attrs(
+                "bulk momentum flux P^k_yy + P^c_yy + rho <v>^2, balances the walls' sigma_yy",
+                "rho_p U^2",
+            ),
         )
         ds["kinetic_fraction_xy"] = (
             (),
-            -ds["pk_xy_bulk"].item() / sxy_bulk,
-            {"units": "1", "long_name": "kinetic (streaming) share of the bulk shear stress"},
+            kin_xy / sxy_bulk,
+            _attrs("kinetic (streaming) share of the bulk shear stress", "1"),
         )
         ds["kinetic_fraction_yy"] = (
             (),
-            ds["pk_yy_bulk"].item() / syy_bulk,
-            {"units": "1", "long_name": "kinetic (streaming) share of the bulk normal stress"},
+            kin_yy / syy_bulk,
+            _attrs("kinetic (streaming) share of the bulk normal stress", "1"),
         )
         # figure 7 and 8: temperature partition scaled by the shear rate, scaled spin
         scale2 = (self.wall_speed / mean_h) ** 2  # (U R / H)^2 with R = 1
@@ -566,3 +583,7 @@ def load_checkpoint(path):
         raise ValueError(f"{path} is not a granflow checkpoint")
     run.sim._check_no_overlap()
     return run
+
+
+def _attrs(long_name, units):
+    return {"long_name": long_name, "units": units}

@@ -101,19 +101,19 @@ ERR_ESCAPE = 3  # a disk left the walled cell
 
 # --- per-disk records: two cache lines a disk ------------------------------------------------
 # kin (float64, N x 8): what a neighbour scan reads, plus the disk's own collision slot;
-# column K_NXT holds the next disk in the cell list as an int64 (read through the int view)
+# columns K_NXT and K_NCOL hold int64 values (read through the int view)
 K_X = 0  # position x at time K_T (lazy: the disk is advanced only at its own events)
 K_Y = 1
 K_U = 2  # velocity
 K_V = 3
 K_T = 4  # time of the disk's last collision
 K_NXT = 5  # next disk in the same cell (int64 view), -1 at the end
-K_W = 6  # spin (counter-clockwise positive)
+K_NCOL = 6  # collisions so far (int64 view): read with the partner's record
 K_TCOLL = 7  # time of the predicted collision
 K_SIZE = 8
-# aux (int64, N x 8): the rest of the event bookkeeping; D_TCROSS is float64 (float view)
+# aux (int64, N x 8): the rest of the event bookkeeping; D_TCROSS and D_W are float64
 D_TCROSS = 0  # time of the next cell crossing (float view)
-D_NCOL = 1  # collisions so far
+D_W = 1  # spin, counter-clockwise positive (float view)
 D_PNCOL = 2  # partner's collision count when the collision was predicted
 D_PARTNER = 3  # partner disk, or WALL_LO / WALL_HI / NO_PARTNER
 D_CELLX = 4
@@ -175,7 +175,7 @@ def build_events(state, now, prm, iprm, counts, acc, strip_vir, angle_hist):
 
     Stored positions are shifted by whole periods so that each disk lies inside the cell at
     ``now``; the predictions run through the event loop's own code (``todo`` list)."""
-    kin, kini, aux, auxf, head, cal = state
+    kin, kini, aux, _, head, cal = state
     n = kin.shape[0]
     lx = prm[P_LX]
     ly = prm[P_LY]
@@ -307,7 +307,7 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                 merge = True
             else:
                 j = aux[i, D_PARTNER]
-                if j >= 0 and aux[j, D_NCOL] != aux[i, D_PNCOL]:
+                if j >= 0 and kini[j, K_NCOL] != aux[i, D_PNCOL]:
                     # --- stale: the partner has collided since this was predicted -----------
                     counts[C_STALE] += 1
                     new_cross = False
@@ -350,19 +350,31 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                         b_eff = -1.0
                         counts[C_TC] += 1
                     ui, vi, wi, uj, vj, wj, p_n, p_t, g_n, g_t = collide_pair(
-                        kin[i, K_U], kin[i, K_V], kin[i, K_W], kin[j, K_U], kin[j, K_V], kin[j, K_W], nxu, nyu, r, e_eff, b_eff, mu, beta
+                        kin[i, K_U],
+                        kin[i, K_V],
+                        auxf[i, D_W],
+                        kin[j, K_U],
+                        kin[j, K_V],
+                        auxf[j, D_W],
+                        nxu,
+                        nyu,
+                        r,
+                        e_eff,
+                        b_eff,
+                        mu,
+                        beta,
                     )
                     acc[A_DISS] -= (
                         p_n * g_n + p_n * p_n + p_t * g_t + p_t * p_t * (1.0 + beta) / beta
                     )
                     kin[i, K_U] = ui
                     kin[i, K_V] = vi
-                    kin[i, K_W] = wi
+                    auxf[i, D_W] = wi
                     kin[j, K_U] = uj
                     kin[j, K_V] = vj
-                    kin[j, K_W] = wj
-                    aux[i, D_NCOL] += 1
-                    aux[j, D_NCOL] += 1
+                    auxf[j, D_W] = wj
+                    kini[i, K_NCOL] += 1
+                    kini[j, K_NCOL] += 1
                     counts[C_PAIR] += 1
                     done += 2
                     # impulse on i and the collisional virial (r_i - r_j) J_i
@@ -406,15 +418,30 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                         return ERR_ESCAPE, now
                     if abs(gap_w) > acc[A_CONTACT_ERR]:
                         acc[A_CONTACT_ERR] = abs(gap_w)
-                    e0 = kin[i, K_U] * kin[i, K_U] + kin[i, K_V] * kin[i, K_V] + beta * r * r * kin[i, K_W] * kin[i, K_W]
+                    e0 = (
+                        kin[i, K_U] * kin[i, K_U]
+                        + kin[i, K_V] * kin[i, K_V]
+                        + beta * r * r * auxf[i, D_W] * auxf[i, D_W]
+                    )
                     vw = 0.0 if j == WALL_LO else v_wall
                     if wall_type == 1:
                         un, vn, wn, p_n, p_t = collide_wall_rough(
-                            kin[i, K_U], kin[i, K_V], kin[i, K_W], 0.0, nyw, uw, vw, r, e_w, b_w, mu_w, beta
+                            kin[i, K_U],
+                            kin[i, K_V],
+                            auxf[i, D_W],
+                            0.0,
+                            nyw,
+                            uw,
+                            vw,
+                            r,
+                            e_w,
+                            b_w,
+                            mu_w,
+                            beta,
                         )
                     else:
                         un, vn, wn, p_n, p_t = collide_wall_noslip(
-                            kin[i, K_U], kin[i, K_V], kin[i, K_W], 0.0, nyw, uw, vw, e_w
+                            kin[i, K_U], kin[i, K_V], auxf[i, D_W], 0.0, nyw, uw, vw, e_w
                         )
                     # impulse on the disk: P_n n + P_t t, n = (0, nyw), t = (-nyw, 0)
                     jx = -p_t * nyw
@@ -429,9 +456,9 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                         counts[C_WALL_HI] += 1
                     kin[i, K_U] = un
                     kin[i, K_V] = vn
-                    kin[i, K_W] = wn
+                    auxf[i, D_W] = wn
                     acc[A_WALL_WORK] += 0.5 * (un * un + vn * vn + beta * r * r * wn * wn - e0)
-                    aux[i, D_NCOL] += 1
+                    kini[i, K_NCOL] += 1
                     done += 1
 
         # --- re-prediction of p0 (and p1) ---------------------------------------------------
@@ -509,7 +536,7 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
             if not merge or best < kin[p, K_TCOLL]:
                 kin[p, K_TCOLL] = best
                 aux[p, D_PARTNER] = who
-                aux[p, D_PNCOL] = aux[who, D_NCOL] if who >= 0 else 0
+                aux[p, D_PNCOL] = kini[who, K_NCOL] if who >= 0 else 0
             if new_cross:
                 # next cell crossing, from the stored (lazy) position: a disk's cell changes
                 # only by crossing events, so round-off can never lose it

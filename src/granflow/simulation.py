@@ -42,6 +42,7 @@ class Simulation:
     """
 
     radius = 1.0
+    cell_size = 2.0  # smallest cell side, in R; at least a diameter (2) for the 3 x 3 scan
 
     def __init__(self, x, y, u, v, w, *, lx, ly, periodic_y, material, wall_type=0,
                  y_lo=0.0, y_hi=None, wall_speed=0.0, tc=0.0, strips=0, angle_bins=0,
@@ -55,12 +56,12 @@ class Simulation:
         r = self.radius
         self.prm = np.zeros(eg.P_SIZE)
         self.iprm = np.zeros(eg.IP_SIZE, dtype=np.int64)
-        nxc = max(int(math.floor(lx / (2.0 * r))), 1)
+        nxc = max(int(math.floor(lx / (self.cell_size * r))), 1)
         self.prm[eg.P_LX] = lx
         self.prm[eg.P_CW] = lx / nxc
         self.iprm[eg.IP_NX] = nxc
         if periodic_y:
-            nyc = max(int(math.floor(ly / (2.0 * r))), 1)
+            nyc = max(int(math.floor(ly / (self.cell_size * r))), 1)
             self.prm[eg.P_LY] = ly
             self.prm[eg.P_CH] = ly / nyc
             self.iprm[eg.IP_NY] = nyc
@@ -92,10 +93,10 @@ class Simulation:
         kin[:, eg.K_Y] = y
         kin[:, eg.K_U] = u
         kin[:, eg.K_V] = v
-        kin[:, eg.K_W] = w
         kin[:, eg.K_TCOLL] = np.inf
         aux = np.zeros((n, eg.D_SIZE), dtype=np.int64)
         aux[:, eg.D_PARTNER] = eg.NO_PARTNER
+        aux.view(np.float64)[:, eg.D_W] = w
         self.state = make_state(kin, aux, np.full(ncell, -1, dtype=np.int32), new_calendar(n))
         self.ids = np.arange(n, dtype=np.int64)
         self.now = 0.0
@@ -112,7 +113,7 @@ class Simulation:
     # ------------------------------------------------------------------------------ building
     def _set_wall_grid(self, capacity):
         r = self.radius
-        nyc = max(int(math.floor(capacity / (2.0 * r))), 1)
+        nyc = max(int(math.floor(capacity / (self.cell_size * r))), 1)
         self.prm[eg.P_CH] = capacity / nyc
         self.prm[eg.P_LY] = capacity
         self.iprm[eg.IP_NY] = nyc
@@ -186,12 +187,12 @@ class Simulation:
     @property
     def w(self):
         """Spins (a view into the engine state: do not write)."""
-        return self.state[0][:, eg.K_W]
+        return self.state[3][:, eg.D_W]
 
     @property
     def ncol(self):
         """Each disk's collision count."""
-        return self.state[2][:, eg.D_NCOL]
+        return self.state[1][:, eg.K_NCOL]
 
     def memory_bytes(self) -> int:
         """Bytes held by the engine state and the disk ids."""

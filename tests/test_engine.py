@@ -277,8 +277,8 @@ def _corrupt(tmp_path, k):
     sim.run(collisions=5)
     sim.save(tmp_path / "good.npz")
     d = load_npz(tmp_path / "good.npz")
-    for column in (eg.K_X, eg.K_Y, eg.K_U, eg.K_V, eg.K_T):
-        d["kin"][k, column] = d["kin"][0, column]
+    for field in ("x", "y", "u", "v", "t"):
+        d[field][k] = d[field][0]
     bad = tmp_path / "bad.npz"
     save_npz(bad, **d)
     return bad

@@ -25,8 +25,8 @@ Memory per disk is the sum of ``nbytes`` over every array of the engine state pl
 divided by N (the cell heads, about ``pi / (4 nu)`` cells a disk, are included).
 
 :func:`calendar_benchmark` times the event calendar alone: key updates through
-:func:`granflow.calendar.calendar_update` (the walk the event loop carries inline), for two
-access patterns: ``random`` (a random disk gets a
+:func:`granflow.calendar.calendar_update` and through a copy of the inline update in
+:func:`granflow.engine.run_events`, for two access patterns: ``random`` (a random disk gets a
 random new key: the walk up the tree usually stops after a level or two) and ``hold`` (the
 earliest disk is re-filed later, as after every event of the engine: the walk goes all the way
 to the root, ``log2(2N)`` levels).
@@ -81,7 +81,7 @@ INELASTIC_WINDOW = (5.0, 10.0)  # collisions per particle per timed inelastic wi
 MEMORY_TARGET = 200.0  # bytes per disk
 CALENDAR_UPDATES = 2_000_000
 CALENDAR_PATTERNS = ("random", "hold")
-CALENDAR_VARIANTS = ("calendar_update",)
+CALENDAR_VARIANTS = ("calendar_update", "engine inline")
 
 Progress = Callable[[dict], object]
 
@@ -343,20 +343,79 @@ def _text_table(header, rows, left=()):
 
 # ---------------------------------------------------------------------------------- calendar
 @njit
-def _random_updates(cal, n, idx, keys):
+def _random_function(times, winners, n, idx, keys):
     for q in range(idx.shape[0]):
-        calendar_update(cal, n, idx[q], keys[q])
-    return cal[1, 0]
+        calendar_update(times, winners, n, idx[q], keys[q])
+    return times[1]
 
 
 @njit
-def _hold_updates(cal, n, steps):
+def _random_inline(cal_t, cal_w, n, idx, keys):
+    for q in range(idx.shape[0]):
+        p = idx[q]
+        key = keys[q]
+        # from here on as written out in granflow.engine.run_events
+        node = n + p
+        cal_t[node] = key
+        node >>= 1
+        while node >= 1:
+            a = 2 * node
+            ta = cal_t[a]
+            tb = cal_t[a + 1]
+            if ta <= tb:
+                tw = ta
+                ww = cal_w[a]
+            else:
+                tw = tb
+                ww = cal_w[a + 1]
+            if cal_t[node] == tw and cal_w[node] == ww:
+                break
+            cal_t[node] = tw
+            cal_w[node] = ww
+            node >>= 1
+    return cal_t[1]
+
+
+@njit
+def _hold_function(times, winners, n, steps):
     for q in range(steps.shape[0]):
-        calendar_update(cal, n, int(cal[1, 1]), cal[1, 0] + steps[q])
-    return cal[1, 0]
+        calendar_update(times, winners, n, winners[1], times[1] + steps[q])
+    return times[1]
 
 
-_KERNELS = {"random": _random_updates, "hold": _hold_updates}
+@njit
+def _hold_inline(cal_t, cal_w, n, steps):
+    for q in range(steps.shape[0]):
+        p = cal_w[1]
+        key = cal_t[1] + steps[q]
+        # from here on as written out in granflow.engine.run_events
+        node = n + p
+        cal_t[node] = key
+        node >>= 1
+        while node >= 1:
+            a = 2 * node
+            ta = cal_t[a]
+            tb = cal_t[a + 1]
+            if ta <= tb:
+                tw = ta
+                ww = cal_w[a]
+            else:
+                tw = tb
+                ww = cal_w[a + 1]
+            if cal_t[node] == tw and cal_w[node] == ww:
+                break
+            cal_t[node] = tw
+            cal_w[node] = ww
+            node >>= 1
+    return cal_t[1]
+
+
+_KERNELS = {
+    ("random", "calendar_update"): _random_function,
+    ("random", "engine inline"): _random_inline,
+    ("hold", "calendar_update"): _hold_function,
+    ("hold", "engine inline"): _hold_inline,
+}
 
 
 def _calendar_inputs(n, updates, rng):
@@ -378,32 +437,32 @@ def calendar_benchmark(
 
     For each N the tree is built from N uniform random keys; ``random`` then gives a random
     disk a new uniform key, ``hold`` re-files the earliest disk at its time plus an exponential
-    step (the engine's pattern after every event), through
-    :func:`granflow.calendar.calendar_update` (the walk the event loop carries inline).
-    Random inputs are drawn before timing; each record is the best of ``repeats`` timed runs
-    of ``updates`` updates (default 2,000,000).
+    step (the engine's pattern after every event). Variant ``calendar_update`` calls
+    :func:`granflow.calendar.calendar_update`; ``engine inline`` is the copy written out in
+    :func:`granflow.engine.run_events`. Random inputs are drawn before timing; each record is
+    the best of ``repeats`` timed runs of ``updates`` updates (default 2,000,000).
     """
     sizes = [int(n) for n in (CALENDAR_SIZES if sizes is None else sizes)]
     updates = int(CALENDAR_UPDATES if updates is None else updates)
     rng = np.random.default_rng(seed)
     # load or compile every kernel before timing
     keys0, inputs = _calendar_inputs(8, 16, rng)
-    for pattern, kernel in _KERNELS.items():
-        cal = new_calendar(8)
-        calendar_build(cal, keys0)
-        kernel(cal, 8, *inputs[pattern])
+    for (pattern, _), kernel in _KERNELS.items():
+        times, winners = new_calendar(8)
+        calendar_build(times, winners, keys0)
+        kernel(times, winners, 8, *inputs[pattern])
     records = []
     for n in sizes:
         keys0, inputs = _calendar_inputs(n, updates, rng)
         for pattern in CALENDAR_PATTERNS:
             for variant in CALENDAR_VARIANTS:
-                kernel = _KERNELS[pattern]
-                cal = new_calendar(n)
-                calendar_build(cal, keys0)
+                kernel = _KERNELS[pattern, variant]
+                times, winners = new_calendar(n)
+                calendar_build(times, winners, keys0)
                 best = math.inf
                 for _ in range(max(1, repeats)):
                     t0 = time.perf_counter()
-                    kernel(cal, n, *inputs[pattern])
+                    kernel(times, winners, n, *inputs[pattern])
                     best = min(best, time.perf_counter() - t0)
                 records.append({
                     "n": n,
@@ -413,7 +472,7 @@ def calendar_benchmark(
                     "seconds": best,
                     "ns_per_update": 1e9 * best / updates,
                     "levels": (2 * n - 1).bit_length() - 1,
-                    "bytes_per_disk": cal.nbytes / n,
+                    "bytes_per_disk": (times.nbytes + winners.nbytes) / n,
                 })  # fmt: skip
     return records
 
@@ -436,7 +495,7 @@ CALENDAR_NOTES = [
     "ns per key update (best of 3 runs); random: a random disk gets a random key (short "
     "walks); hold: the earliest disk is re-filed later, as after every engine event (walks "
     "to the root).",
-    "calendar_update: granflow.calendar (the event loop carries the same walk inline).",
+    "calendar_update: granflow.calendar; engine inline: the copy in engine.run_events.",
 ]
 
 

@@ -197,7 +197,7 @@ class CouetteRun:
             sim._set_wall_grid(2.0 * y_new)
             ncell = int(sim.iprm[eg.IP_NX] * sim.iprm[eg.IP_NY])
             state = list(sim.state)
-            state[4] = np.full(ncell, -1, dtype=np.int32)  # the cell heads
+            state[14] = np.full(ncell, -1, dtype=np.int32)  # the cell heads
             sim.state = tuple(state)
             sim.rebuild()
         # a slow piston: never faster than a fifth of the disks' r.m.s. normal velocity, so

@@ -99,29 +99,6 @@ DONE_EVENTS = 1  # reached the collision budget
 ERR_OVERLAP = 2  # an event found the disks overlapping beyond round-off
 ERR_ESCAPE = 3  # a disk left the walled cell
 
-# --- per-disk records: two cache lines a disk ------------------------------------------------
-# kin (float64, N x 8): what a neighbour scan reads, plus the disk's own collision slot;
-# columns K_NXT and K_NCOL hold int64 values (read through the int view)
-K_X = 0  # position x at time K_T (lazy: the disk is advanced only at its own events)
-K_Y = 1
-K_U = 2  # velocity
-K_V = 3
-K_T = 4  # time of the disk's last collision
-K_NXT = 5  # next disk in the same cell (int64 view), -1 at the end
-K_NCOL = 6  # collisions so far (int64 view): read with the partner's record
-K_TCOLL = 7  # time of the predicted collision
-K_SIZE = 8
-# aux (int64, N x 8): the rest of the event bookkeeping; D_TCROSS and D_W are float64
-D_TCROSS = 0  # time of the next cell crossing (float view)
-D_W = 1  # spin, counter-clockwise positive (float view)
-D_PNCOL = 2  # partner's collision count when the collision was predicted
-D_PARTNER = 3  # partner disk, or WALL_LO / WALL_HI / NO_PARTNER
-D_CELLX = 4
-D_CELLY = 5
-D_PRV = 6  # previous disk in the same cell, -1 at the head
-D_DIR = 7  # direction of the next crossing
-D_SIZE = 8
-
 WALL_LO = -1
 WALL_HI = -2
 NO_PARTNER = -3
@@ -146,26 +123,24 @@ def cell_of(xp, yp, prm, iprm):
 
 
 @njit
-def _cell_unlink(i, c, head, kini, aux):
-    """Take disk i out of the doubly linked list of cell c."""
-    a = aux[i, D_PRV]
-    b = kini[i, K_NXT]
+def _cell_unlink(i, c, head, nxt, prv):
+    a = prv[i]
+    b = nxt[i]
     if a >= 0:
-        kini[a, K_NXT] = b
+        nxt[a] = b
     else:
         head[c] = b
     if b >= 0:
-        aux[b, D_PRV] = a
+        prv[b] = a
 
 
 @njit
-def _cell_link(i, c, head, kini, aux):
-    """Put disk i at the head of the list of cell c."""
+def _cell_link(i, c, head, nxt, prv):
     h = head[c]
-    kini[i, K_NXT] = h
-    aux[i, D_PRV] = -1
+    nxt[i] = h
+    prv[i] = -1
     if h >= 0:
-        aux[h, D_PRV] = i
+        prv[h] = i
     head[c] = i
 
 
@@ -175,25 +150,27 @@ def build_events(state, now, prm, iprm, counts, acc, strip_vir, angle_hist):
 
     Stored positions are shifted by whole periods so that each disk lies inside the cell at
     ``now``; the predictions run through the event loop's own code (``todo`` list)."""
-    kin, kini, aux, _, head, cal = state
-    n = kin.shape[0]
+    x, y, u, v = state[:4]
+    t = state[5]
+    cellx, celly, head, nxt, prv, cal_t, cal_w = state[12:]
+    n = x.shape[0]
     lx = prm[P_LX]
     ly = prm[P_LY]
     head[:] = -1
     for i in range(n):
-        dti = now - kin[i, K_T]
-        kin[i, K_X] -= lx * math.floor((kin[i, K_X] + kin[i, K_U] * dti) / lx)
+        dti = now - t[i]
+        x[i] -= lx * math.floor((x[i] + u[i] * dti) / lx)
         if iprm[IP_PERIODIC_Y] == 1:
-            kin[i, K_Y] -= ly * math.floor((kin[i, K_Y] + kin[i, K_V] * dti) / ly)
-        c = cell_of(kin[i, K_X] + kin[i, K_U] * dti, kin[i, K_Y] + kin[i, K_V] * dti, prm, iprm)
-        aux[i, D_CELLX] = c % iprm[IP_NX]
-        aux[i, D_CELLY] = c // iprm[IP_NX]
-        _cell_link(i, c, head, kini, aux)
-    cal[:, 0] = math.inf
+            y[i] -= ly * math.floor((y[i] + v[i] * dti) / ly)
+        c = cell_of(x[i] + u[i] * dti, y[i] + v[i] * dti, prm, iprm)
+        cellx[i] = c % iprm[IP_NX]
+        celly[i] = c // iprm[IP_NX]
+        _cell_link(i, c, head, nxt, prv)
+    cal_t[:] = math.inf
     for k in range(n, 2 * n):
-        cal[k, 1] = k - n
+        cal_w[k] = k - n
     for k in range(n - 1, 0, -1):
-        cal[k, 1] = cal[2 * k, 1]
+        cal_w[k] = cal_w[2 * k]
     todo = np.arange(n)
     run_events(state, now, now, 0, prm, iprm, counts, acc, strip_vir, angle_hist, todo)
 
@@ -213,8 +190,9 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
     The loop is one function on purpose: calls that pass many arrays cost more than the
     physics, so the re-prediction block below is the only copy of the prediction code.
     """
-    kin, kini, aux, auxf, head, cal = state
-    n = kin.shape[0]
+    x, y, u, v, w, t, ncol, t_coll, partner, p_ncol, t_cross, cross_dir = state[:12]
+    cellx, celly, head, nxt, prv, cal_t, cal_w = state[12:]
+    n = x.shape[0]
     nx = iprm[IP_NX]
     ny = iprm[IP_NY]
     periodic_y = iprm[IP_PERIODIC_Y] == 1
@@ -259,8 +237,8 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
             p0 = todo[next_todo]
             next_todo += 1
         else:
-            t_ev = cal[1, 0]
-            i = int(cal[1, 1])
+            t_ev = cal_t[1]
+            i = cal_w[1]
             if t_ev > t_stop:
                 return DONE_TIME, t_stop
             if t_ev == math.inf:
@@ -269,60 +247,60 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                 return DONE_EVENTS, now
             now = t_ev
             p0 = i
-            if auxf[i, D_TCROSS] < kin[i, K_TCOLL]:
+            if t_cross[i] < t_coll[i]:
                 # --- cell crossing ----------------------------------------------------------
                 counts[C_CROSS] += 1
-                cx = aux[i, D_CELLX]
-                cy = aux[i, D_CELLY]
+                cx = cellx[i]
+                cy = celly[i]
                 c = cy * nx + cx
-                d = aux[i, D_DIR]
+                d = cross_dir[i]
                 if d == X_PLUS:
                     dcx = 1
                     cx += 1
                     if cx == nx:
                         cx = 0
-                        kin[i, K_X] -= lx
+                        x[i] -= lx
                 elif d == X_MINUS:
                     dcx = -1
                     cx -= 1
                     if cx < 0:
                         cx = nx - 1
-                        kin[i, K_X] += lx
+                        x[i] += lx
                 elif d == Y_PLUS:
                     dcy = 1
                     cy += 1
                     if cy == ny:
                         cy = 0
-                        kin[i, K_Y] -= ly
+                        y[i] -= ly
                 else:
                     dcy = -1
                     cy -= 1
                     if cy < 0:
                         cy = ny - 1
-                        kin[i, K_Y] += ly
-                _cell_unlink(i, c, head, kini, aux)
-                _cell_link(i, cy * nx + cx, head, kini, aux)
-                aux[i, D_CELLX] = cx
-                aux[i, D_CELLY] = cy
+                        y[i] += ly
+                _cell_unlink(i, c, head, nxt, prv)
+                _cell_link(i, cy * nx + cx, head, nxt, prv)
+                cellx[i] = cx
+                celly[i] = cy
                 merge = True
             else:
-                j = aux[i, D_PARTNER]
-                if j >= 0 and kini[j, K_NCOL] != aux[i, D_PNCOL]:
+                j = partner[i]
+                if j >= 0 and ncol[j] != p_ncol[i]:
                     # --- stale: the partner has collided since this was predicted -----------
                     counts[C_STALE] += 1
                     new_cross = False
                 elif j >= 0:
                     # --- disk-disk collision ------------------------------------------------
-                    ti_last = kin[i, K_T]
-                    tj_last = kin[j, K_T]
-                    kin[i, K_X] += kin[i, K_U] * (now - ti_last)
-                    kin[i, K_Y] += kin[i, K_V] * (now - ti_last)
-                    kin[j, K_X] += kin[j, K_U] * (now - tj_last)
-                    kin[j, K_Y] += kin[j, K_V] * (now - tj_last)
-                    kin[i, K_T] = now
-                    kin[j, K_T] = now
-                    rx = kin[j, K_X] - kin[i, K_X]
-                    ry = kin[j, K_Y] - kin[i, K_Y]
+                    ti_last = t[i]
+                    tj_last = t[j]
+                    x[i] += u[i] * (now - ti_last)
+                    y[i] += v[i] * (now - ti_last)
+                    x[j] += u[j] * (now - tj_last)
+                    y[j] += v[j] * (now - tj_last)
+                    t[i] = now
+                    t[j] = now
+                    rx = x[j] - x[i]
+                    ry = y[j] - y[i]
                     # the image of j next to i across periodic edges
                     if rx > 0.5 * lx:
                         rx -= lx
@@ -350,31 +328,19 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                         b_eff = -1.0
                         counts[C_TC] += 1
                     ui, vi, wi, uj, vj, wj, p_n, p_t, g_n, g_t = collide_pair(
-                        kin[i, K_U],
-                        kin[i, K_V],
-                        auxf[i, D_W],
-                        kin[j, K_U],
-                        kin[j, K_V],
-                        auxf[j, D_W],
-                        nxu,
-                        nyu,
-                        r,
-                        e_eff,
-                        b_eff,
-                        mu,
-                        beta,
+                        u[i], v[i], w[i], u[j], v[j], w[j], nxu, nyu, r, e_eff, b_eff, mu, beta
                     )
                     acc[A_DISS] -= (
                         p_n * g_n + p_n * p_n + p_t * g_t + p_t * p_t * (1.0 + beta) / beta
                     )
-                    kin[i, K_U] = ui
-                    kin[i, K_V] = vi
-                    auxf[i, D_W] = wi
-                    kin[j, K_U] = uj
-                    kin[j, K_V] = vj
-                    auxf[j, D_W] = wj
-                    kini[i, K_NCOL] += 1
-                    kini[j, K_NCOL] += 1
+                    u[i] = ui
+                    v[i] = vi
+                    w[i] = wi
+                    u[j] = uj
+                    v[j] = vj
+                    w[j] = wj
+                    ncol[i] += 1
+                    ncol[j] += 1
                     counts[C_PAIR] += 1
                     done += 2
                     # impulse on i and the collisional virial (r_i - r_j) J_i
@@ -386,9 +352,9 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     acc[A_VIR_YY] -= ry * jy
                     if nstrip > 0:
                         yhi = yhi0 + v_wall * (now - t_wall)
-                        _strip_virial(strip_vir, nstrip, ylo, yhi, kin[i, K_Y], ry, rx, jx, jy)
+                        _strip_virial(strip_vir, nstrip, ylo, yhi, y[i], ry, rx, jx, jy)
                     if nangle > 0:
-                        ymid = kin[i, K_Y] + 0.5 * ry
+                        ymid = y[i] + 0.5 * ry
                         if bulk_lo <= ymid <= bulk_hi:
                             th = math.atan2(ry, rx)
                             if th > 0.5 * math.pi:
@@ -402,46 +368,31 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     p1 = j
                 else:
                     # --- wall collision -----------------------------------------------------
-                    dti = now - kin[i, K_T]
-                    kin[i, K_X] += kin[i, K_U] * dti
-                    kin[i, K_Y] += kin[i, K_V] * dti
-                    kin[i, K_T] = now
+                    dti = now - t[i]
+                    x[i] += u[i] * dti
+                    y[i] += v[i] * dti
+                    t[i] = now
                     if j == WALL_LO:
                         nyw = -1.0
                         uw = 0.0
-                        gap_w = kin[i, K_Y] - r - ylo
+                        gap_w = y[i] - r - ylo
                     else:
                         nyw = 1.0
                         uw = u_wall
-                        gap_w = yhi0 + v_wall * (now - t_wall) - r - kin[i, K_Y]
+                        gap_w = yhi0 + v_wall * (now - t_wall) - r - y[i]
                     if gap_w < -overlap_tol:
                         return ERR_ESCAPE, now
                     if abs(gap_w) > acc[A_CONTACT_ERR]:
                         acc[A_CONTACT_ERR] = abs(gap_w)
-                    e0 = (
-                        kin[i, K_U] * kin[i, K_U]
-                        + kin[i, K_V] * kin[i, K_V]
-                        + beta * r * r * auxf[i, D_W] * auxf[i, D_W]
-                    )
+                    e0 = u[i] * u[i] + v[i] * v[i] + beta * r * r * w[i] * w[i]
                     vw = 0.0 if j == WALL_LO else v_wall
                     if wall_type == 1:
                         un, vn, wn, p_n, p_t = collide_wall_rough(
-                            kin[i, K_U],
-                            kin[i, K_V],
-                            auxf[i, D_W],
-                            0.0,
-                            nyw,
-                            uw,
-                            vw,
-                            r,
-                            e_w,
-                            b_w,
-                            mu_w,
-                            beta,
+                            u[i], v[i], w[i], 0.0, nyw, uw, vw, r, e_w, b_w, mu_w, beta
                         )
                     else:
                         un, vn, wn, p_n, p_t = collide_wall_noslip(
-                            kin[i, K_U], kin[i, K_V], auxf[i, D_W], 0.0, nyw, uw, vw, e_w
+                            u[i], v[i], w[i], 0.0, nyw, uw, vw, e_w
                         )
                     # impulse on the disk: P_n n + P_t t, n = (0, nyw), t = (-nyw, 0)
                     jx = -p_t * nyw
@@ -454,11 +405,11 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                         acc[A_HI_X] -= jx
                         acc[A_HI_Y] -= jy
                         counts[C_WALL_HI] += 1
-                    kin[i, K_U] = un
-                    kin[i, K_V] = vn
-                    auxf[i, D_W] = wn
+                    u[i] = un
+                    v[i] = vn
+                    w[i] = wn
                     acc[A_WALL_WORK] += 0.5 * (un * un + vn * vn + beta * r * r * wn * wn - e0)
-                    kini[i, K_NCOL] += 1
+                    ncol[i] += 1
                     done += 1
 
         # --- re-prediction of p0 (and p1) ---------------------------------------------------
@@ -466,13 +417,13 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
             p = p0 if m == 0 else p1
             if p < 0:
                 break
-            tp = kin[p, K_T]
-            up = kin[p, K_U]
-            vp = kin[p, K_V]
-            xp = kin[p, K_X] + up * (now - tp)
-            yp = kin[p, K_Y] + vp * (now - tp)
-            cx = aux[p, D_CELLX]
-            cy = aux[p, D_CELLY]
+            tp = t[p]
+            up = u[p]
+            vp = v[p]
+            xp = x[p] + up * (now - tp)
+            yp = y[p] + vp * (now - tp)
+            cx = cellx[p]
+            cy = celly[p]
             best = math.inf
             who = NO_PARTNER
             if dcx == 0 and dcy == 0:
@@ -507,11 +458,11 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     while k >= 0:
                         # granflow.prediction.pair_contact_time, written out branch-light:
                         # sqrt and division only for pairs that approach and meet
-                        dtk = now - kin[k, K_T]
-                        rx = kin[k, K_X] + kin[k, K_U] * dtk + sx - xp
-                        ry = kin[k, K_Y] + kin[k, K_V] * dtk + sy - yp
-                        vx = kin[k, K_U] - up
-                        vy = kin[k, K_V] - vp
+                        dtk = now - t[k]
+                        rx = x[k] + u[k] * dtk + sx - xp
+                        ry = y[k] + v[k] * dtk + sy - yp
+                        vx = u[k] - up
+                        vy = v[k] - vp
                         bb = rx * vx + ry * vy
                         gap = rx * rx + ry * ry - sigma2
                         disc = bb * bb - (vx * vx + vy * vy) * gap
@@ -520,7 +471,7 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                             if tk < best:
                                 best = tk
                                 who = k
-                        k = kini[k, K_NXT]
+                        k = nxt[k]
             if not periodic_y:
                 if cy * ch <= ylo + r:
                     tk = now + wall_contact_time(yp - r - ylo, -vp)
@@ -533,54 +484,54 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     if tk < best:
                         best = tk
                         who = WALL_HI
-            if not merge or best < kin[p, K_TCOLL]:
-                kin[p, K_TCOLL] = best
-                aux[p, D_PARTNER] = who
-                aux[p, D_PNCOL] = kini[who, K_NCOL] if who >= 0 else 0
+            if not merge or best < t_coll[p]:
+                t_coll[p] = best
+                partner[p] = who
+                p_ncol[p] = ncol[who] if who >= 0 else 0
             if new_cross:
                 # next cell crossing, from the stored (lazy) position: a disk's cell changes
                 # only by crossing events, so round-off can never lose it
                 tx = math.inf
                 dx = -1
                 if up > 0.0:
-                    tx = tp + ((cx + 1) * cw - kin[p, K_X]) / up
+                    tx = tp + ((cx + 1) * cw - x[p]) / up
                     dx = X_PLUS
                 elif up < 0.0:
-                    tx = tp + (cx * cw - kin[p, K_X]) / up
+                    tx = tp + (cx * cw - x[p]) / up
                     dx = X_MINUS
                 if vp > 0.0:
                     if periodic_y or cy + 1 < ny:
-                        ty = tp + ((cy + 1) * ch - kin[p, K_Y]) / vp
+                        ty = tp + ((cy + 1) * ch - y[p]) / vp
                         if ty < tx:
                             tx = ty
                             dx = Y_PLUS
                 elif vp < 0.0:
                     if periodic_y or cy > 0:
-                        ty = tp + (cy * ch - kin[p, K_Y]) / vp
+                        ty = tp + (cy * ch - y[p]) / vp
                         if ty < tx:
                             tx = ty
                             dx = Y_MINUS
-                auxf[p, D_TCROSS] = max(tx, now)
-                aux[p, D_DIR] = dx
+                t_cross[p] = max(tx, now)
+                cross_dir[p] = dx
             # file the earlier of the two slots in the calendar (calendar_update, inline)
-            key = min(kin[p, K_TCOLL], auxf[p, D_TCROSS])
+            key = min(t_coll[p], t_cross[p])
             node = n + p
-            cal[node, 0] = key
+            cal_t[node] = key
             node >>= 1
             while node >= 1:
                 a = 2 * node
-                ta = cal[a, 0]
-                tb = cal[a + 1, 0]
+                ta = cal_t[a]
+                tb = cal_t[a + 1]
                 if ta <= tb:
                     tw = ta
-                    ww = cal[a, 1]
+                    ww = cal_w[a]
                 else:
                     tw = tb
-                    ww = cal[a + 1, 1]
-                if cal[node, 0] == tw and cal[node, 1] == ww:
+                    ww = cal_w[a + 1]
+                if cal_t[node] == tw and cal_w[node] == ww:
                     break
-                cal[node, 0] = tw
-                cal[node, 1] = ww
+                cal_t[node] = tw
+                cal_w[node] = ww
                 node >>= 1
 
 
@@ -624,14 +575,15 @@ def _strip_virial(strip_vir, nstrip, ylo, yhi, yi, ry, rx, jx, jy):
 def synchronized(state, now, lx, ly, periodic_y):
     """Positions of all disks at time ``now`` (wrapped into the cell), without touching the
     state."""
-    kin = state[0]
-    n = kin.shape[0]
+    x, y, u, v = state[0], state[1], state[2], state[3]
+    t = state[5]
+    n = x.shape[0]
     xs = np.empty(n)
     ys = np.empty(n)
     for i in range(n):
-        dti = now - kin[i, K_T]
-        xx = kin[i, K_X] + kin[i, K_U] * dti
-        yy = kin[i, K_Y] + kin[i, K_V] * dti
+        dti = now - t[i]
+        xx = x[i] + u[i] * dti
+        yy = y[i] + v[i] * dti
         xx -= lx * math.floor(xx / lx)
         if periodic_y:
             yy -= ly * math.floor(yy / ly)
@@ -651,8 +603,8 @@ def set_upper_wall_motion(state, now, velocity, y_reach, prm, iprm):
     control), never below ``y_reach`` before the event loop next returns (the caller stops the
     loop in time). Returns the disks whose events must be re-predicted (pass them to
     :func:`run_events` as ``todo``): those in rows the wall could reach, before or now."""
-    aux = state[2]
-    n = aux.shape[0]
+    celly = state[13]
+    n = celly.shape[0]
     ch = prm[P_CH]
     r = prm[P_R]
     y_now = prm[P_YHI] + prm[P_VWALL] * (now - prm[P_TWALL])
@@ -663,12 +615,12 @@ def set_upper_wall_motion(state, now, velocity, y_reach, prm, iprm):
     prm[P_YREACH] = min(y_reach, y_now)
     count = 0
     for i in range(n):
-        if (aux[i, D_CELLY] + 1) * ch >= reach:
+        if (celly[i] + 1) * ch >= reach:
             count += 1
     todo = np.empty(count, dtype=np.int64)
     count = 0
     for i in range(n):
-        if (aux[i, D_CELLY] + 1) * ch >= reach:
+        if (celly[i] + 1) * ch >= reach:
             todo[count] = i
             count += 1
     return todo

@@ -68,39 +68,36 @@ def min_gap(sim):
 
 
 @njit
-def _cells_consistent(kin, kini, aux, head, now, cw, ch, nx, tol):
-    n = kin.shape[0]
+def _cells_consistent(x, y, u, v, t, cellx, celly, head, nxt, now, cw, ch, nx, tol):
+    n = x.shape[0]
     seen = np.zeros(n, dtype=np.int64)
     for c in range(head.shape[0]):
         k = head[c]
         steps = 0
         while k >= 0:
-            if k >= n or aux[k, eg.D_CELLY] * nx + aux[k, eg.D_CELLX] != c:
+            if k >= n or celly[k] * nx + cellx[k] != c:
                 return False
             seen[k] += 1
             steps += 1
             if steps > n:
                 return False
-            k = kini[k, eg.K_NXT]
+            k = nxt[k]
     for i in range(n):
         if seen[i] != 1:
             return False
-        dt = now - kin[i, eg.K_T]
-        xi = kin[i, eg.K_X] + kin[i, eg.K_U] * dt
-        yi = kin[i, eg.K_Y] + kin[i, eg.K_V] * dt
-        cx = aux[i, eg.D_CELLX]
-        cy = aux[i, eg.D_CELLY]
-        if xi < cx * cw - tol or xi > (cx + 1) * cw + tol:
+        xi = x[i] + u[i] * (now - t[i])
+        yi = y[i] + v[i] * (now - t[i])
+        if xi < cellx[i] * cw - tol or xi > (cellx[i] + 1) * cw + tol:
             return False
-        if yi < cy * ch - tol or yi > (cy + 1) * ch + tol:
+        if yi < celly[i] * ch - tol or yi > (celly[i] + 1) * ch + tol:
             return False
     return True
 
 
 def cells_consistent(sim, tol=1e-9):
     """True if the engine's cell lists match the disks' positions."""
-    kin, kini, aux, _, head, _ = sim.state
+    st = sim.state
     return bool(_cells_consistent(
-        kin, kini, aux, head, sim.now, float(sim.prm[eg.P_CW]), float(sim.prm[eg.P_CH]),
-        int(sim.iprm[eg.IP_NX]), tol,
+        st[0], st[1], st[2], st[3], st[5], st[12], st[13], st[14], st[15], sim.now,
+        float(sim.prm[eg.P_CW]), float(sim.prm[eg.P_CH]), int(sim.iprm[eg.IP_NX]), tol,
     ))  # fmt: skip

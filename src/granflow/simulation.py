@@ -27,9 +27,12 @@ from granflow.errors import StateError
 from granflow.initial import maxwellian_velocities, random_box_positions, spatial_order
 from granflow.io import load_npz, save_npz
 
-STATE_FIELDS = ("kin", "aux", "head", "cal")  # the views kini, auxf are not stored
+STATE_FIELDS = (
+    "x", "y", "u", "v", "w", "t", "ncol", "t_coll", "partner", "p_ncol", "t_cross",
+    "cross_dir", "cellx", "celly", "head", "nxt", "prv", "cal_t", "cal_w",
+)  # fmt: skip
 OVERLAP_TOL = 1e-9  # relative to the diameter: what round-off may leave, never more
-FORMAT_VERSION = 2
+FORMAT_VERSION = 1
 NOTHING_TO_DO = np.empty(0, dtype=np.int64)
 MATERIAL_FIELDS = tuple(Material.model_fields)
 
@@ -88,16 +91,20 @@ class Simulation:
         self.prm[eg.P_BULK_LO], self.prm[eg.P_BULK_HI] = bulk
 
         ncell = int(self.iprm[eg.IP_NX] * self.iprm[eg.IP_NY])
-        kin = np.zeros((n, eg.K_SIZE))
-        kin[:, eg.K_X] = x
-        kin[:, eg.K_Y] = y
-        kin[:, eg.K_U] = u
-        kin[:, eg.K_V] = v
-        kin[:, eg.K_TCOLL] = np.inf
-        aux = np.zeros((n, eg.D_SIZE), dtype=np.int64)
-        aux[:, eg.D_PARTNER] = eg.NO_PARTNER
-        aux.view(np.float64)[:, eg.D_W] = w
-        self.state = make_state(kin, aux, np.full(ncell, -1, dtype=np.int32), new_calendar(n))
+        f8 = np.float64
+        cal_t, cal_w = new_calendar(n)
+        # structure of arrays: a neighbour scan streams x, y, u, v, t (measured faster than
+        # one record per disk, at N = 10^4 by a quarter and no slower at 10^6)
+        self.state = (
+            np.ascontiguousarray(x, dtype=f8), np.ascontiguousarray(y, dtype=f8),
+            np.ascontiguousarray(u, dtype=f8), np.ascontiguousarray(v, dtype=f8),
+            np.ascontiguousarray(w, dtype=f8), np.zeros(n), np.zeros(n, dtype=np.int64),
+            np.full(n, np.inf), np.full(n, eg.NO_PARTNER, dtype=np.int32),
+            np.zeros(n, dtype=np.int64), np.full(n, np.inf), np.zeros(n, dtype=np.int8),
+            np.zeros(n, dtype=np.int32), np.zeros(n, dtype=np.int32),
+            np.full(ncell, -1, dtype=np.int32),
+            np.full(n, -1, dtype=np.int32), np.full(n, -1, dtype=np.int32), cal_t, cal_w,
+        )  # fmt: skip
         self.ids = np.arange(n, dtype=np.int64)
         self.now = 0.0
         self.counts = np.zeros(eg.C_SIZE, dtype=np.int64)
@@ -167,37 +174,28 @@ class Simulation:
 
     # the disks' columns, as views in engine order
     @property
-    def x(self):
-        return self.state[0][:, eg.K_X]
-
-    @property
-    def y(self):
-        return self.state[0][:, eg.K_Y]
-
-    @property
     def u(self):
-        """x velocities (a view into the engine state: do not write)."""
-        return self.state[0][:, eg.K_U]
+        """x velocities (the engine's own array: do not write)."""
+        return self.state[2]
 
     @property
     def v(self):
-        """y velocities (a view into the engine state: do not write)."""
-        return self.state[0][:, eg.K_V]
+        """y velocities (the engine's own array: do not write)."""
+        return self.state[3]
 
     @property
     def w(self):
-        """Spins (a view into the engine state: do not write)."""
-        return self.state[3][:, eg.D_W]
+        """Spins (the engine's own array: do not write)."""
+        return self.state[4]
 
     @property
     def ncol(self):
         """Each disk's collision count."""
-        return self.state[1][:, eg.K_NCOL]
+        return self.state[6]
 
     def memory_bytes(self) -> int:
         """Bytes held by the engine state and the disk ids."""
-        kin, _, aux, _, head, cal = self.state
-        return kin.nbytes + aux.nbytes + head.nbytes + cal.nbytes + self.ids.nbytes
+        return sum(a.nbytes for a in self.state) + self.ids.nbytes
 
     @property
     def collisions_per_particle(self) -> float:
@@ -348,8 +346,7 @@ class Simulation:
     # ------------------------------------------------------------------------------ save/load
     def save(self, path):
         """Write the complete state (atomically) so that :meth:`load` continues exactly."""
-        kin, _, aux, _, head, cal = self.state
-        arrays = {"kin": kin, "aux": aux, "head": head, "cal": cal}
+        arrays = {name: a for name, a in zip(STATE_FIELDS, self.state, strict=True)}
         save_npz(
             path, format_version=np.array(FORMAT_VERSION), prm=self.prm, iprm=self.iprm,
             counts=self.counts, acc=self.acc, strip_vir=self.strip_vir,
@@ -374,9 +371,9 @@ class Simulation:
         self.lx = float(d["lx"])
         self.periodic_y = bool(d["periodic_y"])
         try:
-            self.state = make_state(*(np.ascontiguousarray(d[k]) for k in STATE_FIELDS))
-        except (KeyError, ValueError) as err:
-            raise StateError(f"{path}: not a complete granflow state ({err})") from None
+            self.state = tuple(np.ascontiguousarray(d[k]) for k in STATE_FIELDS)
+        except KeyError as err:
+            raise StateError(f"{path}: not a complete granflow state (no {err})") from None
         self.counts = d["counts"].copy()
         self.acc = d["acc"].copy()
         self.strip_vir = d["strip_vir"].copy()
@@ -410,14 +407,3 @@ def next_multiple(cpp: float, every: float, n: int) -> float:
     return (math.floor((cpp + 0.5 / n) / every) + 1) * every
 
 
-def make_state(kin, aux, head, cal):
-    """The engine state tuple: the two per-disk records with their int / float views, the cell
-    heads and the calendar (see :mod:`granflow.engine`)."""
-    n = kin.shape[0]
-    if kin.shape != (n, eg.K_SIZE) or kin.dtype != np.float64:
-        raise ValueError(f"kin must be float64 of shape (N, {eg.K_SIZE})")
-    if aux.shape != (n, eg.D_SIZE) or aux.dtype != np.int64:
-        raise ValueError(f"aux must be int64 of shape (N, {eg.D_SIZE})")
-    if cal.shape != (2 * n, 2):
-        raise ValueError("cal must have shape (2N, 2)")
-    return (kin, kin.view(np.int64), aux, aux.view(np.float64), head.astype(np.int32), cal)

@@ -183,11 +183,16 @@ def bench(
     from granflow import bench as bm
 
     _announce_compile()
-    records = bm.run_benchmarks(quick=quick, progress=None if as_json else console.print)
+
+    def report(r):
+        console.print(f"{r['case']:>15}  N = {r['n']:>9,}  nu = {r['nu']:.1f}  "
+                      f"{r['collisions_per_second']:.3g} collisions/s")  # fmt: skip
+
+    records = bm.run_benchmarks(quick=quick, progress=report)
     if as_json:
         sys.stdout.write(json.dumps(records, indent=1) + "\n")
     else:
-        Console().print(bm.format_table(records))
+        sys.stdout.write(bm.format_table(records) + "\n")
 
 
 def main():  # pragma: no cover

@@ -28,7 +28,7 @@ CONFIG = {
     "run": {"seed": 2, "settle": 60, "average": 60, "strips": 10},
     "output": {"checkpoint_every": 25},
 }  # fmt: skip
-TIME_LIMIT = 120  # seconds for one small run (a stalled run fails instead of hanging)
+TIME_LIMIT = 300  # seconds for one small run, compiling included (a stalled run fails)
 
 PROFILES = ["nu", "u", "v", "omega", "uu", "vv", "ww", "T"]
 SCALARS = ["H", "sigma_yy", "sigma_xy", "f_xy", "f_yy", "friction", "S", "S_prime",
@@ -257,7 +257,7 @@ def test_check_prints_a_config_that_loads(config_file):
     printed = load_config(tomllib.loads(result.stdout))
     assert printed == load_config(config_file, ["run.average=70"])
     # every default is filled in
-    assert tomllib.loads(result.stdout)["run"]["control_gain"] == 0.1
+    assert tomllib.loads(result.stdout)["run"]["control_gain"] == 2.0
 
 
 def _columns(row):

@@ -93,7 +93,7 @@ OUT_OF_RANGE = [
     ("box", "run.strips", [0, 10_001, 2.5]),
     ("box", "run.tc", [-0.1]),
     ("box", "run.control_every", [0.0]),
-    ("box", "run.control_gain", [0.0, 1.1]),
+    ("box", "run.control_gain", [0.0, 101.0]),
     ("box", "run.control_memory", [0.0, -1.0]),
     ("box", "run.progress", [1, "yes"]),
     ("box", "output.gsd_every", [-1.0]),
@@ -197,10 +197,11 @@ def test_too_many_disks_for_a_fixed_gap():
     del data["cell"]["normal_stress"]
     err = error_of(data)
     assert err.key == "cell.gap" and "close packing" in str(err)
-    # Below close packing, but a square-lattice start cannot hold them (at most 30 x 30 = 900).
+    # Below close packing, but a square-lattice start cannot hold them: at most 29 x 29 = 841
+    # (30 columns would sit exactly a diameter apart, which the start's 1e-9 margin refuses).
     data["cell"]["gap"] = 60.0
     err = error_of(data)
-    assert err.key == "cell.gap" and "at most 900" in str(err)
+    assert err.key == "cell.gap" and "at most 841" in str(err)
     data["cell"]["gap"] = 80.0
     assert load_config(data).cell.start_height == 80.0
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 import pickle
+import re
 import shutil
 import warnings
 from pathlib import Path
@@ -104,7 +105,8 @@ class Recorder:
             return
         self.n_samples = run.profiles.n_samples
         pos = sim.positions()
-        u, v, w = sim.state[2], sim.state[3], sim.state[4]
+        vel = sim.velocities()
+        u, v, w = vel[:, 0], vel[:, 1], sim.spins()
         h = run.height
         snap = run.profiles.instantaneous(pos[:, 1], u, v, w, run.length, h)
         yh = run.profiles.y_over_H
@@ -186,10 +188,10 @@ def test_type_b_velocity_is_linear_with_no_slip(type_b):
     slope, intercept = np.polyfit(yh[bulk], u[bulk], 1)
     residual = u[bulk] - (intercept + slope * yh[bulk])
     # Linear in y: the strip means scatter about the straight line by their sampling error,
-    # about 0.005 U here (measured: largest residual 0.003-0.006 U over seeds 1-6); "within a
+    # about 0.005 U here (measured: largest residual 0.003-0.006 U over seeds 1-4); "within a
     # few per cent of U" is 0.02 U, four times that.
     assert np.max(np.abs(residual)) < 0.02, residual
-    # No slip: the line extrapolated to the walls meets the walls' velocities. Over seeds 1-6
+    # No slip: the line extrapolated to the walls meets the walls' velocities. Over seeds 1-4
     # u(0) = 0.002-0.034 U and u(H) = 0.975-0.992 U: the bulk shear rate is 0.94-0.99 U/H and
     # the thin layers next to the walls take up the rest; a slip of 0.05 U is what is excluded.
     assert abs(intercept) < 0.05
@@ -205,7 +207,7 @@ def test_type_b_velocity_is_linear_with_no_slip(type_b):
 def test_type_b_spin_is_half_the_shear_rate(type_b):
     _, ds, _, _ = type_b
     scaled = ds["omega"].values * float(ds["H"])  # <w> / (U/H)
-    # Figure 8: "scattered about a mean value of roughly -U/2H". Over seeds 1-6 the mean over
+    # Figure 8: "scattered about a mean value of roughly -U/2H". Over seeds 1-4 the mean over
     # the strips is -0.47 to -0.48 (strip-to-strip scatter 0.03); the paper's "roughly" is
     # taken as 0.1.
     assert np.mean(scaled) == pytest.approx(-0.5, abs=0.1)
@@ -231,7 +233,7 @@ def test_type_b_example_converges(type_b):
     _, ds, _, convergence = type_b
     converged = float(ds["converged_at"])
     # the paper's runs converge in about 500 collisions per particle; the example is judged
-    # steady within its 500 collisions per particle of settling (seeds 1-6: 317-448)
+    # steady within its 500 collisions per particle of settling (seeds 1-4: 317-358)
     assert math.isfinite(converged)
     assert 0.0 < converged <= 500.0
     assert convergence == []
@@ -271,7 +273,7 @@ def test_type_a_slips_at_both_walls(type_a, type_b):
     yh = ds["y_over_H"].values
     u = ds["u"].values
     # A no-slip profile would give u = U y/H at the strip centres (0.025 and 0.975). Type-A
-    # walls leave a slip there of 0.09-0.11 U (seeds 1-4), against -0.004 to 0.000 U with
+    # walls leave a slip there of 0.088-0.110 U (seeds 1-4), against -0.004 to -0.001 U with
     # type-B walls; the strip means have sampling errors below 0.005 U. "Well above 0" and
     # "well below U": more than 0.05 U of slip.
     slip_lower = u[0] - yh[0]
@@ -295,9 +297,9 @@ def test_type_a_has_dilute_hot_layers_at_the_walls(type_a, type_b):
         )
     nu_a, t_a = ratios["A"]
     nu_b, t_b = ratios["B"]
-    # Measured over seeds 1-4: type-A wall strips hold 0.58-0.72 of the centre's solid
-    # fraction and are 2.2-3.3 times as hot; type B, 0.81-0.86 (the wall itself excludes part
-    # of a strip one diameter thick) and 0.9-1.3 times. The sampling errors are about 2 %
+    # Measured over seeds 1-4: type-A wall strips hold 0.62-0.72 of the centre's solid
+    # fraction and are 2.15-3.3 times as hot; type B, 0.81-0.86 (the wall itself excludes part
+    # of a strip one diameter thick) and 0.94-1.3 times. The sampling errors are about 2 %
     # (nu) and 6 % (T) of a strip.
     assert np.all(nu_a < 0.75), nu_a
     assert np.all(t_a > 2.0), t_a
@@ -336,7 +338,7 @@ def test_stress_control_reaches_sigma_N(start):
     # the walls must move to the steady gap (about 58 R) and hold sigma_N. 1500 collisions
     # per particle of settling are three times the paper's 500; the loose start needs about
     # 1100 to close its gap. Over 1000 collisions per particle the block standard error of
-    # the wall stress is 1.5-2 % (10 blocks), so here the mean must agree within three
+    # the wall stress is 1-1.6 % (10 blocks of 100), so here the mean must agree within three
     # standard errors; the 1 % requirement needs the longer run of the slow test below.
     config = example(cell={"start_solid_fraction": start}, run={"settle": 1500, "average": 1000})
     _stress_check(config, tolerance_sigmas=3.0, max_error=0.03)
@@ -346,8 +348,8 @@ def test_stress_control_reaches_sigma_N(start):
 @pytest.mark.parametrize("start", [0.7, 0.5, 0.25], ids=["dense", "moderate", "loose"])
 def test_stress_control_holds_sigma_N_within_one_percent(start):
     # 1 % needs a long window: block averages of the wall impulses (10 blocks of 1000
-    # collisions per particle) give a standard error of 0.2-0.3 % over 10^4 collisions per
-    # particle (2.5-3 % over 500; the control's pull-back makes the error fall faster than
+    # collisions per particle) give a standard error of 0.27-0.33 % over 10^4 collisions per
+    # particle (2.8-3.6 % over 500; the control's pull-back makes the error fall faster than
     # 1/sqrt(window)). The test insists on an error below 0.35 %, so that 1 % is three
     # standard errors.
     config = example(cell={"start_solid_fraction": start}, run={"settle": 2000, "average": 10000})
@@ -363,8 +365,8 @@ def test_example_stress_within_its_statistical_error(type_b):
 
 
 CONTROLS = {
-    "default": {"control_gain": 0.1, "control_every": 1.0, "control_memory": 20.0},
-    "other": {"control_gain": 0.5, "control_every": 2.0, "control_memory": 5.0},
+    "default": {"control_gain": 2.0, "control_every": 1.0, "control_memory": 20.0},
+    "other": {"control_gain": 6.0, "control_every": 2.0, "control_memory": 5.0},
 }
 
 
@@ -380,22 +382,27 @@ def _compare_controls(average, blocks=10):
         }
         # the recorder's bulk solid fraction is the one results() reports
         assert rec.sample_mean(4)[0] == pytest.approx(float(ds["nu_bulk"]), rel=1e-9)
+    # equal within three combined standard errors (block averages of each run)
+    differ = []
     for key in ("sigma_yy", "H", "nu_bulk"):
         (a, ea), (b, eb) = out["default"][key], out["other"][key]
-        # equal within three combined standard errors (block averages of each run)
-        assert abs(a - b) < 3.0 * math.hypot(ea, eb), (key, out)
+        if not abs(a - b) < 3.0 * math.hypot(ea, eb):
+            differ.append(f"{key}: {a:.6g} +- {ea:.2g} (default), {b:.6g} +- {eb:.2g}")
+    assert not differ, f"with {CONTROLS['other']}: " + "; ".join(differ)
     return out
 
 
 def test_results_do_not_depend_on_the_control_parameters():
-    # gain 0.1 -> 0.5, interval 1 -> 2, memory 20 -> 5 collisions per particle; 1000
-    # collisions per particle of averaging each: errors about 1.5 % (sigma), 0.3 % (H, nu)
+    # gain 2 -> 6, interval 1 -> 2, memory 20 -> 5 collisions per particle; 1000
+    # collisions per particle of averaging each: block errors 1.5-1.6 % (sigma), 0.12-0.19 %
+    # (H), 0.25-0.32 % (nu_bulk)
     _compare_controls(1000)
 
 
 @pytest.mark.slow
 def test_results_do_not_depend_on_the_control_parameters_long():
-    # the same over 10^4 collisions per particle: errors about 0.3 % (sigma), 0.05 % (H)
+    # the same over 10^4 collisions per particle: block errors about 0.3 % (sigma), 0.09 %
+    # (H), 0.12 % (nu_bulk)
     _compare_controls(10_000)
 
 
@@ -458,6 +465,23 @@ def test_short_settle_warns_that_the_run_has_not_converged():
     assert math.isnan(float(run.results()["converged_at"]))
 
 
+def test_convergence_is_not_claimed_far_from_the_target_stress():
+    # From the dense start the gap must open from 45 R to about 58 R. Whenever the run says
+    # it has converged, the averages that follow must be near the steady state: here the
+    # normal stress over the next 100 collisions per particle within a factor 1.5 of sigma_N
+    # (its statistical error over 100 collisions per particle is about 6 %).
+    config = example(cell={"start_solid_fraction": 0.7}, run={"settle": 500, "average": 100})
+    _, ds, _, convergence = run_recorded(config)
+    ratio = float(ds["sigma_yy"]) / TARGET
+    if convergence:  # warned: the user was told that the averages may not be steady
+        assert math.isnan(float(ds["converged_at"]))
+        return
+    assert 1.0 / 1.5 < ratio < 1.5, (
+        f"judged converged at {float(ds['converged_at']):.0f} collisions per particle, but "
+        f"sigma_yy / sigma_N = {ratio:.3f} and H = {float(ds['H']):.2f} afterwards"
+    )
+
+
 # ============================================================== exact restarts
 
 
@@ -476,7 +500,8 @@ def test_resumed_run_is_bit_identical(tmp_path, stop_at):
     config = load_config(SMALL)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
-        whole = CouetteRun(config).run(callback=Recorder()).results()
+        whole_run = CouetteRun(config).run(callback=Recorder())
+        whole = whole_run.results()
 
         ckpt = tmp_path / "checkpoint.pkl"
         guard = Recorder()
@@ -497,6 +522,12 @@ def test_resumed_run_is_bit_identical(tmp_path, stop_at):
     xr.testing.assert_identical(resumed, whole)
     for name in whole.variables:
         assert np.array_equal(resumed[name].values, whole[name].values, equal_nan=True), name
+    # and the disks end where they did in the uninterrupted run, to the last bit
+    a, b = whole_run.sim, resumed_run.sim
+    assert a.now == b.now and a.collisions_per_particle == b.collisions_per_particle
+    assert np.array_equal(a.positions(), b.positions())
+    assert np.array_equal(a.velocities(), b.velocities())
+    assert np.array_equal(a.spins(), b.spins())
 
 
 def test_run_config_resume_is_bit_identical(tmp_path):
@@ -522,7 +553,16 @@ def test_run_config_resume_is_bit_identical(tmp_path):
     sb = np.load(tmp_path / "cut" / "state.npz")
     assert sorted(sa.files) == sorted(sb.files)
     for key in sa.files:
-        assert np.array_equal(sa[key], sb[key], equal_nan=True), key
+        x, y = sa[key], sb[key]
+        if x.ndim == 2 and x.shape == y.shape:
+            differ = [
+                k
+                for k in range(x.shape[1])
+                if not np.array_equal(x[:, k].view(np.int64), y[:, k].view(np.int64))
+            ]  # bitwise, any dtype view
+        else:
+            differ = "all"
+        assert np.array_equal(x, y, equal_nan=True), f"state.npz[{key!r}] columns {differ}"
 
 
 def test_checkpoint_round_trip_preserves_the_experiment(tmp_path):
@@ -566,6 +606,16 @@ def test_bad_input_raises_config_error_naming_the_setting(overrides, key):
     assert info.value.key == key
     assert "\n" not in message
     assert message.startswith(key)
+
+
+def test_fixed_gap_capacity_message_is_consistent():
+    # 600 disks in L = 60 need a 30-column start lattice at spacing exactly 2R, which the
+    # start check refuses; the message must then not claim that the lattice holds 600
+    with pytest.raises(ConfigError) as info:
+        load_config(TYPE_B, ["cell.normal_stress=none", "cell.gap=41"])
+    found = re.search(r"holds at most (\d+)", str(info.value))
+    if found:
+        assert int(found.group(1)) < 600, str(info.value)
 
 
 def _one_line_error(result, key):

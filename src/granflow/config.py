@@ -319,7 +319,8 @@ class CouetteCell(_CellBase):
             if nu > CLOSE_PACKING:
                 why = f"that is solid fraction {nu:.4g}, above close packing {CLOSE_PACKING:.4f}"
             else:
-                cap = math.floor(length / 2.0) * math.floor(self.gap / 2.0)
+                side = 2.0 * (1.0 + 1e-9)  # a lattice site per diameter, with the margin above
+                cap = math.floor(length / side) * math.floor(self.gap / side)
                 why = f"a square-lattice start holds at most {cap} (solid fraction {nu:.4g})"
             raise _custom(
                 "cell.gap",
@@ -457,10 +458,13 @@ class Run(_Section):
         description="Collisions per particle between normal-stress control steps.",
     )
     control_gain: float = Field(
-        0.1,
+        2.0,
         gt=0.0,
-        le=1.0,
-        description="Fraction of the relative normal-stress error applied to H per control step.",
+        le=100.0,
+        description=(
+            "Upper-wall speed per relative normal-stress error, in units of the disks' r.m.s. "
+            "normal velocity (V = gain v_rms (sigma/sigma_N - 1), clipped to [-0.2, 1] v_rms)."
+        ),
     )
     control_memory: float = Field(
         20.0,

@@ -11,18 +11,18 @@ wall are compared with sigma_N, and the walls are moved in or out accordingly". 
 ``run.control_every`` collisions per particle the normal stress on the upper wall, averaged
 with a memory of ``run.control_memory`` collisions per particle (an exponentially weighted
 ratio of impulse to time: few disks strike a wall in one interval, so the last interval alone
-is too noisy), sets the new gap
+is too noisy), sets the upper wall's speed until the next step,
 
-    H' = H (1 + g (sigma / sigma_N - 1)),   the factor clipped to [0.98, 1.02],
+    V = v_rms g (sigma / sigma_N - 1),   clipped to [-0.5 v_rms, +1.0 v_rms],
 
-with the gain ``g = run.control_gain``. The update acts on log H like an integral controller,
-so in steady state the mean stress equals sigma_N. The upper wall then moves at constant speed
-to H' over about one control interval (the lower wall defines y = 0). A moving wall is a
-piston: its impacts push the disks (the collision rules take the wall's velocity), so it
-compresses a gas steadily, where an instantaneous jump could not pass the topmost disk. Its speed
-is capped at a fifth of the disks' r.m.s. normal velocity, so the piston stays quasi-static and
-hardly changes the impulses it measures; the clip keeps it from outrunning the disks when it
-retreats.
+with the gain ``g = run.control_gain`` and ``v_rms`` the disks' r.m.s. normal velocity (the
+lower wall defines y = 0). The gap integrates the error, so in steady state the time-averaged
+stress equals sigma_N; the response is linear for the small errors of steady flow (a control
+that saturated there would hold the *median* of a skewed stress at the target, not its mean).
+A moving wall is a piston: its impacts push the disks (the collision rules take the wall's
+velocity), so it compresses steadily where an instantaneous jump could not pass the topmost
+disk. Inward it never exceeds half the disks' own speed, so it never slams into them; outward
+it may retreat as fast as they can follow.
 
 We chose this over a massive wall under a constant load because it is the paper's own method,
 because a wall whose velocity changes at every impact would invalidate the wall predictions of
@@ -60,9 +60,9 @@ from granflow.simulation import Simulation, next_multiple
 __all__ = ["ConvergenceWarning", "CouetteRun", "couette_simulation"]
 
 STRESS_TO_PAPER = math.pi  # sigma / (rho_p U^2) per (m U^2 / R^2) with m = R = 1
-CONTROL_CLIP = 0.02  # largest relative change of H per control step
 CONTACT_TOL = 0.1  # pairs within this gap (in R) count as "in contact" for g(theta)
-WALL_SPEED_LIMIT = 0.2  # of the disks' r.m.s. y velocity
+WALL_SPEED_OUT = 1.0  # fastest outward wall speed, in units of the disks' r.m.s. y velocity
+WALL_SPEED_IN = 0.5  # fastest inward wall speed, likewise
 START_PERTURBATION = 0.1  # r.m.s. of the random start velocities about u = U y / H, in U
 
 
@@ -179,39 +179,36 @@ class CouetteRun:
         self._ema_impulse = keep * self._ema_impulse + impulse
         self._ema_time = keep * self._ema_time + dt
         sigma_avg = STRESS_TO_PAPER * self._ema_impulse / (self.length * self._ema_time)
-        factor = 1.0 + run.control_gain * (sigma_avg / self.target - 1.0)
-        factor = min(max(factor, 1.0 - CONTROL_CLIP), 1.0 + CONTROL_CLIP)
-        # move there at constant speed over about one control interval
-        self._set_wall_motion(self.height * factor, dt)
+        error = sigma_avg / self.target - 1.0
+        # the wall's speed is proportional to the stress error, in units of the disks' r.m.s.
+        # normal velocity, and saturates: out at that velocity, in at half of it (a slow
+        # piston never slams into the disks)
+        v_rms = math.sqrt(float(np.mean(self.sim.v**2)))
+        speed = min(max(run.control_gain * error, -WALL_SPEED_IN), WALL_SPEED_OUT)
+        self._set_wall_motion(speed * v_rms, dt)
 
-    def _set_wall_motion(self, new_height, duration):
+    def _set_wall_motion(self, velocity, duration):
+        """Move the upper wall at ``velocity`` for at most twice ``duration`` (about two control
+        intervals: the next step normally comes first)."""
         sim = self.sim
         y_now = sim.upper_wall
-        y_new = sim.prm[eg.P_YLO] + new_height
-        if y_new > sim.prm[eg.P_LY]:
+        horizon = 2.0 * duration
+        y_end = y_now + velocity * horizon
+        if y_end > sim.prm[eg.P_LY]:
             # the cells cover the gap with room to spare; grow them when H outgrows that
             sim.prm[eg.P_YHI] = y_now
             sim.prm[eg.P_TWALL] = sim.now
             sim.prm[eg.P_VWALL] = 0.0
             sim.prm[eg.P_YREACH] = y_now
-            sim._set_wall_grid(2.0 * y_new)
+            sim._set_wall_grid(2.0 * y_end)
             ncell = int(sim.iprm[eg.IP_NX] * sim.iprm[eg.IP_NY])
             state = list(sim.state)
             state[14] = np.full(ncell, -1, dtype=np.int32)  # the cell heads
             sim.state = tuple(state)
             sim.rebuild()
-        # a slow piston: never faster than a fifth of the disks' r.m.s. normal velocity, so
-        # the wall's own motion hardly changes the impulses it measures
-        v_rms = math.sqrt(float(np.mean(sim.v**2)))
-        velocity = (y_new - y_now) / duration
-        cap = WALL_SPEED_LIMIT * v_rms
-        if abs(velocity) > cap:
-            velocity = math.copysign(cap, velocity)
-            y_new = y_now + velocity * duration
-            new_height = y_new - sim.prm[eg.P_YLO]
-        reach = min(y_now, y_new) - 1e-9 * new_height
+        reach = min(y_now, y_end) - 1e-9 * y_now
         todo = eg.set_upper_wall_motion(sim.state, sim.now, velocity, reach, sim.prm, sim.iprm)
-        self.wall_stop = sim.now + duration
+        self.wall_stop = sim.now + horizon
         sim.process(todo)
 
     def _stop_wall(self):
@@ -222,9 +219,11 @@ class CouetteRun:
         sim.process(todo)
 
     def _converged(self):
-        """Kinetic energy and H steady: the means of the two halves of the last window (a
-        fifth of the settling phase, at least 20 collisions per particle) agree within their
-        scatter (three standard errors) or within 2 % (energy) and 0.5 % (H)."""
+        """Kinetic energy and H steady over the last window (a fifth of the settling phase, at
+        least 20 collisions per particle): the drift across the window of a straight-line fit
+        is below three of its standard errors, or below 2 % (energy) and 0.5 % (H); under
+        stress control the wall stress over the window must also be within 10 % of sigma_N (a
+        slow creep of H from far away is not a steady state)."""
         cpp = np.asarray(self.history.cpp)
         if cpp.size < 8:
             return False
@@ -232,15 +231,21 @@ class CouetteRun:
         if cpp[-1] - cpp[0] < span:
             return False
         sel = cpp >= cpp[-1] - span
+        x = cpp[sel]
         for series, rel in ((self.history.energy, 0.02), (self.history.height, 0.005)):
-            s = np.asarray(series)[sel]
-            half = s.size // 2
-            a, b = s[:half], s[half:]
-            if a.size < 2 or b.size < 2:
+            values = np.asarray(series)[sel]
+            if values.size < 4 or np.ptp(x) == 0:
                 return False
-            diff = abs(a.mean() - b.mean())
-            err = 3.0 * math.sqrt(a.var(ddof=1) / a.size + b.var(ddof=1) / b.size)
-            if diff > max(err, rel * abs(b.mean())):
+            slope, intercept = np.polyfit(x, values, 1)
+            resid = values - (slope * x + intercept)
+            se = math.sqrt(resid.var(ddof=2) / (values.size * x.var())) if x.var() > 0 else 0
+            drift = abs(slope) * np.ptp(x)
+            if drift > max(3.0 * se * np.ptp(x), rel * abs(values.mean())):
+                return False
+        if self.target is not None:
+            stress = np.asarray(self.history.stress)[sel]
+            stress = stress[np.isfinite(stress)]
+            if stress.size == 0 or abs(stress.mean() / self.target - 1.0) > 0.1:
                 return False
         return True
 

@@ -405,5 +405,3 @@ def next_multiple(cpp: float, every: float, n: int) -> float:
     control steps and checkpoints advance by at least one collision and never stall on
     round-off."""
     return (math.floor((cpp + 0.5 / n) / every) + 1) * every
-
-

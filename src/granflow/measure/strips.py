@@ -52,7 +52,9 @@ def segment_fraction(h, radius):
         return 0.0
     if t >= 1.0:
         return 1.0
-    return (np.arccos(-t) + t * np.sqrt(1.0 - t * t)) / np.pi
+    f = (np.arccos(-t) + t * np.sqrt(1.0 - t * t)) / np.pi
+    # near t = -1 the two terms cancel and round-off can leave f a few ulp outside [0, 1]
+    return min(max(f, 0.0), 1.0)
 
 
 @njit

@@ -545,8 +545,10 @@ class CollisionAngleHistogram:
         }
         return xr.Dataset(data_vars, coords=coords, attrs=attrs)
 
-    def plot(self, ax=None):
-        """Plot P(theta) in degrees, with the isotropic value 1/pi."""
+    def plot(self, ax=None, s=None, s_prime=None):
+        """Plot P(theta) in degrees, with the isotropic value 1/pi and, given the shear
+        parameters S and S' (eq. 4, 5), Savage & Jeffrey's curve: eq. (10) for collisions,
+        eq. (9) for contacts (theta counter-clockwise, as measured here)."""
         import matplotlib.pyplot as plt
 
         if ax is None:
@@ -554,6 +556,17 @@ class CollisionAngleHistogram:
         deg = np.degrees(self.bin_centers)
         ax.errorbar(deg, self.P, yerr=self.P_err, fmt="o-", markersize=3, label="measured")
         ax.axhline(1.0 / np.pi, color="k", linestyle=":", label=r"isotropic $1/\pi$")
+        if s_prime is not None:
+            from granflow import theory
+
+            th = np.linspace(-0.5 * np.pi, 0.5 * np.pi, 361)
+            if self.kind == "collision":
+                curve = theory.savage_jeffrey_p(th, s, s_prime)
+                label = "Savage & Jeffrey, eq. (10)"
+            else:
+                curve = theory.savage_jeffrey_g(th, s_prime)
+                label = "Savage & Jeffrey, eq. (9)"
+            ax.plot(np.degrees(th), curve, "k-", label=label)
         ax.set_xlabel(r"$\theta$ (degrees)")
         ax.set_ylabel(r"$P(\theta)$" if self.kind == "collision" else r"$g(\theta)$")
         ax.set_xlim(-90.0, 90.0)

@@ -257,7 +257,7 @@ def test_check_prints_a_config_that_loads(config_file):
     printed = load_config(tomllib.loads(result.stdout))
     assert printed == load_config(config_file, ["run.average=70"])
     # every default is filled in
-    assert tomllib.loads(result.stdout)["run"]["control_gain"] == 2.0
+    assert tomllib.loads(result.stdout)["run"]["control_gain"] == 1.0
 
 
 def _columns(row):

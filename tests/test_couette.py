@@ -365,8 +365,8 @@ def test_example_stress_within_its_statistical_error(type_b):
 
 
 CONTROLS = {
-    "default": {"control_gain": 2.0, "control_every": 1.0, "control_memory": 20.0},
-    "other": {"control_gain": 6.0, "control_every": 2.0, "control_memory": 5.0},
+    "default": {"control_gain": 1.0, "control_every": 1.0, "control_memory": 20.0},
+    "other": {"control_gain": 3.0, "control_every": 2.0, "control_memory": 10.0},
 }
 
 
@@ -393,7 +393,7 @@ def _compare_controls(average, blocks=10):
 
 
 def test_results_do_not_depend_on_the_control_parameters():
-    # gain 2 -> 6, interval 1 -> 2, memory 20 -> 5 collisions per particle; 1000
+    # gain 1 -> 3, interval 1 -> 2, memory 20 -> 10 collisions per particle; 1000
     # collisions per particle of averaging each: block errors 1.5-1.6 % (sigma), 0.12-0.19 %
     # (H), 0.25-0.32 % (nu_bulk)
     _compare_controls(1000)

@@ -458,12 +458,12 @@ class Run(_Section):
         description="Collisions per particle between normal-stress control steps.",
     )
     control_gain: float = Field(
-        2.0,
+        1.0,
         gt=0.0,
         le=100.0,
         description=(
             "Upper-wall speed per relative normal-stress error, in units of the disks' r.m.s. "
-            "normal velocity (V = gain v_rms (sigma/sigma_N - 1), clipped to [-0.2, 1] v_rms)."
+            "normal velocity (V = gain v_rms (sigma/sigma_N - 1), clipped to +-v_rms)."
         ),
     )
     control_memory: float = Field(

@@ -13,7 +13,7 @@ with a memory of ``run.control_memory`` collisions per particle (an exponentiall
 ratio of impulse to time: few disks strike a wall in one interval, so the last interval alone
 is too noisy), sets the upper wall's speed until the next step,
 
-    V = v_rms g (sigma / sigma_N - 1),   clipped to [-0.5 v_rms, +1.0 v_rms],
+    V = v_rms g (sigma / sigma_N - 1),   clipped to [-v_rms, +v_rms],
 
 with the gain ``g = run.control_gain`` and ``v_rms`` the disks' r.m.s. normal velocity (the
 lower wall defines y = 0). The gap integrates the error, so in steady state the time-averaged
@@ -21,8 +21,9 @@ stress equals sigma_N; the response is linear for the small errors of steady flo
 that saturated there would hold the *median* of a skewed stress at the target, not its mean).
 A moving wall is a piston: its impacts push the disks (the collision rules take the wall's
 velocity), so it compresses steadily where an instantaneous jump could not pass the topmost
-disk. Inward it never exceeds half the disks' own speed, so it never slams into them; outward
-it may retreat as fast as they can follow.
+disk. It never moves faster than the disks' own r.m.s. speed, so it neither slams into them
+nor leaves them behind; the clip is the same both ways, since a lopsided one would bias a
+noisy stress.
 
 We chose this over a massive wall under a constant load because it is the paper's own method,
 because a wall whose velocity changes at every impact would invalidate the wall predictions of
@@ -61,8 +62,7 @@ __all__ = ["ConvergenceWarning", "CouetteRun", "couette_simulation"]
 
 STRESS_TO_PAPER = math.pi  # sigma / (rho_p U^2) per (m U^2 / R^2) with m = R = 1
 CONTACT_TOL = 0.1  # pairs within this gap (in R) count as "in contact" for g(theta)
-WALL_SPEED_OUT = 1.0  # fastest outward wall speed, in units of the disks' r.m.s. y velocity
-WALL_SPEED_IN = 0.5  # fastest inward wall speed, likewise
+WALL_SPEED = 1.0  # fastest wall speed, in units of the disks' r.m.s. y velocity
 START_PERTURBATION = 0.1  # r.m.s. of the random start velocities about u = U y / H, in U
 
 
@@ -181,10 +181,10 @@ class CouetteRun:
         sigma_avg = STRESS_TO_PAPER * self._ema_impulse / (self.length * self._ema_time)
         error = sigma_avg / self.target - 1.0
         # the wall's speed is proportional to the stress error, in units of the disks' r.m.s.
-        # normal velocity, and saturates: out at that velocity, in at half of it (a slow
-        # piston never slams into the disks)
+        # normal velocity, and saturates at that velocity, alike in and out (the piston never
+        # outruns the disks; a clip that differed in and out would bias a noisy stress)
         v_rms = math.sqrt(float(np.mean(self.sim.v**2)))
-        speed = min(max(run.control_gain * error, -WALL_SPEED_IN), WALL_SPEED_OUT)
+        speed = min(max(run.control_gain * error, -WALL_SPEED), WALL_SPEED)
         self._set_wall_motion(speed * v_rms, dt)
 
     def _set_wall_motion(self, velocity, duration):

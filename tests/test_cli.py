@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import re
 import tomllib
+from pathlib import Path
 
 import gsd.hoomd
 import matplotlib.image
@@ -318,3 +319,23 @@ def test_gsd_trajectory_is_written_and_readable(tmp_path, config_file, time_limi
             assert np.all(frame.particles.diameter == 2.0)
             steps.append(frame.configuration.step)
         assert steps == sorted(steps) and len(set(steps)) == len(steps)
+
+
+def test_every_results_variable_has_units_and_a_long_name(tmp_path):
+    # results.nc is self-describing: units and long_name on every variable and coordinate
+    import xarray as xr
+
+    from granflow.config import load_config
+    from granflow.runner import run_config
+
+    example = Path(__file__).resolve().parents[1] / "examples" / "couette_typeB.toml"
+    cfg = load_config(example, ["run.settle=20", "run.average=20", "output.snapshot=false"])
+    run_config(cfg, tmp_path / "out", log=lambda message: None)
+    with xr.open_dataset(tmp_path / "out" / "results.nc", engine="h5netcdf") as ds:
+        missing = [
+            name
+            for name in [*ds.data_vars, *ds.coords]
+            if not {"units", "long_name"} <= set(ds[name].attrs)
+        ]
+        assert not missing
+        assert ds.attrs["config.cell.wall"] == "B"

@@ -118,14 +118,29 @@ def run(
     _summary(results, output)
 
 
+SUMMARY = (
+    "H", "nu_bulk", "sigma_yy", "sigma_xy", "friction", "f_yy", "f_xy", "shear_rate", "S",
+    "S_prime", "T_bulk", "uu_scaled", "vv_scaled", "ww_scaled", "spin_scaled_bulk",
+    "kinetic_fraction_xy", "sigma_xy_bulk", "sigma_yy_bulk", "converged_at",
+    "collisions_per_particle", "tc_elastic_collisions", "compressibility", "T", "pressure",
+    "collision_rate",
+)  # fmt: skip
+
+
 def _summary(results, output):
-    table = Table(title=f"results in {output}", show_header=True)
+    """The main scalars (all of them are in results.nc)."""
+    table = Table(title=f"results in {output} (all variables: results.nc)", show_header=True)
     table.add_column("quantity")
     table.add_column("value", justify="right")
     table.add_column("units")
-    for name, var in results.data_vars.items():
-        if var.ndim == 0:
-            table.add_row(name, f"{float(var):.6g}", var.attrs.get("units", ""))
+    table.add_column("meaning")
+    for name in SUMMARY:
+        if name in results.data_vars and results[name].ndim == 0:
+            var = results[name]
+            table.add_row(name, f"{float(var):.6g}", var.attrs.get("units", ""),
+                          var.attrs.get("long_name", ""))  # fmt: skip
+    if "run_seconds" in results.attrs:
+        table.caption = f"run time {results.attrs['run_seconds']:.1f} s"
     Console().print(table)
 
 

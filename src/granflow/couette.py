@@ -537,17 +537,17 @@ class CouetteRun:
             {"units": "1", "long_name": "bulk -omega H / U"},
         )
         # section 4, 6: distributions, collision angles, pair correlations
-        ds = xr.merge([ds, self.velocity.to_dataset().drop_attrs()], compat="override")
+        ds = xr.merge([ds, self.velocity.to_dataset().drop_attrs(deep=False)], compat="override")
         self.angles.reset().accumulate(sim.angle_hist)
         if self.angles.counts.sum() > 0:
             ang = self.angles.to_dataset().rename(counts="P_counts")
-            ds = xr.merge([ds, ang.drop_attrs()], compat="override")
+            ds = xr.merge([ds, ang.drop_attrs(deep=False)], compat="override")
             if self.contacts.counts.sum() > 0:
                 con = self.contacts.to_dataset().rename(counts="g_counts")
-                ds = xr.merge([ds, con.drop_attrs()], compat="override")
+                ds = xr.merge([ds, con.drop_attrs(deep=False)], compat="override")
         if self.pairs.n_samples > 0:
             pairs = self.pairs.to_dataset().rename(n="pair_n", n_test="pair_n_test")
-            ds = xr.merge([ds, pairs.drop_attrs()], compat="override")
+            ds = xr.merge([ds, pairs.drop_attrs(deep=False)], compat="override")
         h = self.history
         for name, values, units, long_name in (
             ("settle_cpp", h.cpp, "1", "collisions per disk at control step"),

@@ -102,6 +102,8 @@ class _History:
     energy: list = field(default_factory=list)
     height: list = field(default_factory=list)
     stress: list = field(default_factory=list)
+    impulse: list = field(default_factory=list)  # normal impulse on the upper wall
+    duration: list = field(default_factory=list)  # time of the interval
 
 
 class CouetteRun:
@@ -169,6 +171,8 @@ class CouetteRun:
         self.history.energy.append(sum(self.sim.kinetic_energy()))
         self.history.height.append(self.height)
         self.history.stress.append(sigma)
+        self.history.impulse.append(impulse)
+        self.history.duration.append(dt)
         if self.target is None or dt <= 0:
             return
         # the stress the control sees: impulse over time, both exponentially weighted with a
@@ -243,9 +247,14 @@ class CouetteRun:
             if drift > max(3.0 * se * np.ptp(x), rel * abs(values.mean())):
                 return False
         if self.target is not None:
-            stress = np.asarray(self.history.stress)[sel]
-            stress = stress[np.isfinite(stress)]
-            if stress.size == 0 or abs(stress.mean() / self.target - 1.0) > 0.1:
+            # impulse over time across the window (a ratio of sums: the stress of single
+            # intervals is too skewed to average)
+            impulse = np.asarray(self.history.impulse)[sel].sum()
+            duration = np.asarray(self.history.duration)[sel].sum()
+            if duration <= 0:
+                return False
+            sigma = STRESS_TO_PAPER * impulse / (self.length * duration)
+            if abs(sigma / self.target - 1.0) > 0.1:
                 return False
         return True
 

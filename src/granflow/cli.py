@@ -109,8 +109,9 @@ def run(
     from granflow.config import load_config
 
     try:
-        if not config.exists():
-            raise GranflowError(f"config file {config} does not exist")
+        if not config.is_file():
+            what = "is a directory" if config.is_dir() else "does not exist"
+            raise GranflowError(f"config file {config} {what}")
         cfg = load_config(config, set_)
         results = _run(cfg, output, resume, progress and cfg.run.progress)
     except (GranflowError, ValueError, OSError) as err:
@@ -173,8 +174,9 @@ def check(
     from granflow.config import load_config
 
     try:
-        if not config.exists():
-            raise GranflowError(f"config file {config} does not exist")
+        if not config.is_file():
+            what = "is a directory" if config.is_dir() else "does not exist"
+            raise GranflowError(f"config file {config} {what}")
         cfg = load_config(config, set_)
     except (GranflowError, ValueError, OSError) as err:
         _fail(err)

@@ -63,10 +63,10 @@ def test_run_benchmarks_records():
 
 def test_calendar_benchmark_records():
     records = calendar_benchmark([200, 1000], updates=2000, repeats=1)
-    assert len(records) == 2 * 2 * 2
+    assert len(records) == 2 * 2  # sizes x patterns
     for rec in records:
         assert rec["pattern"] in ("random", "hold")
-        assert rec["variant"] in ("calendar_update", "engine inline")
+        assert rec["variant"] == "calendar_update"
         assert isinstance(rec["ns_per_update"], float) and rec["ns_per_update"] > 0.0
         assert rec["bytes_per_disk"] == 24.0
     assert "1,000" in format_calendar_table(records)

@@ -25,8 +25,8 @@ Memory per disk is the sum of ``nbytes`` over every array of the engine state pl
 divided by N (the cell heads, about ``pi / (4 nu)`` cells a disk, are included).
 
 :func:`calendar_benchmark` times the event calendar alone: key updates through
-:func:`granflow.calendar.calendar_update` and through a copy of the inline update in
-:func:`granflow.engine.run_events`, for two access patterns: ``random`` (a random disk gets a
+:func:`granflow.calendar.calendar_update` (the walk the event loop carries inline), for two
+access patterns: ``random`` (a random disk gets a
 random new key: the walk up the tree usually stops after a level or two) and ``hold`` (the
 earliest disk is re-filed later, as after every event of the engine: the walk goes all the way
 to the root, ``log2(2N)`` levels).
@@ -81,7 +81,7 @@ INELASTIC_WINDOW = (5.0, 10.0)  # collisions per particle per timed inelastic wi
 MEMORY_TARGET = 200.0  # bytes per disk
 CALENDAR_UPDATES = 2_000_000
 CALENDAR_PATTERNS = ("random", "hold")
-CALENDAR_VARIANTS = ("calendar_update", "engine inline")
+CALENDAR_VARIANTS = ("calendar_update",)
 
 Progress = Callable[[dict], object]
 
@@ -343,79 +343,20 @@ def _text_table(header, rows, left=()):
 
 # ---------------------------------------------------------------------------------- calendar
 @njit
-def _random_function(times, winners, n, idx, keys):
+def _random_updates(times, winners, n, idx, keys):
     for q in range(idx.shape[0]):
         calendar_update(times, winners, n, idx[q], keys[q])
     return times[1]
 
 
 @njit
-def _random_inline(cal_t, cal_w, n, idx, keys):
-    for q in range(idx.shape[0]):
-        p = idx[q]
-        key = keys[q]
-        # from here on as written out in granflow.engine.run_events
-        node = n + p
-        cal_t[node] = key
-        node >>= 1
-        while node >= 1:
-            a = 2 * node
-            ta = cal_t[a]
-            tb = cal_t[a + 1]
-            if ta <= tb:
-                tw = ta
-                ww = cal_w[a]
-            else:
-                tw = tb
-                ww = cal_w[a + 1]
-            if cal_t[node] == tw and cal_w[node] == ww:
-                break
-            cal_t[node] = tw
-            cal_w[node] = ww
-            node >>= 1
-    return cal_t[1]
-
-
-@njit
-def _hold_function(times, winners, n, steps):
+def _hold_updates(times, winners, n, steps):
     for q in range(steps.shape[0]):
         calendar_update(times, winners, n, winners[1], times[1] + steps[q])
     return times[1]
 
 
-@njit
-def _hold_inline(cal_t, cal_w, n, steps):
-    for q in range(steps.shape[0]):
-        p = cal_w[1]
-        key = cal_t[1] + steps[q]
-        # from here on as written out in granflow.engine.run_events
-        node = n + p
-        cal_t[node] = key
-        node >>= 1
-        while node >= 1:
-            a = 2 * node
-            ta = cal_t[a]
-            tb = cal_t[a + 1]
-            if ta <= tb:
-                tw = ta
-                ww = cal_w[a]
-            else:
-                tw = tb
-                ww = cal_w[a + 1]
-            if cal_t[node] == tw and cal_w[node] == ww:
-                break
-            cal_t[node] = tw
-            cal_w[node] = ww
-            node >>= 1
-    return cal_t[1]
-
-
-_KERNELS = {
-    ("random", "calendar_update"): _random_function,
-    ("random", "engine inline"): _random_inline,
-    ("hold", "calendar_update"): _hold_function,
-    ("hold", "engine inline"): _hold_inline,
-}
+_KERNELS = {"random": _random_updates, "hold": _hold_updates}
 
 
 def _calendar_inputs(n, updates, rng):
@@ -437,17 +378,17 @@ def calendar_benchmark(
 
     For each N the tree is built from N uniform random keys; ``random`` then gives a random
     disk a new uniform key, ``hold`` re-files the earliest disk at its time plus an exponential
-    step (the engine's pattern after every event). Variant ``calendar_update`` calls
-    :func:`granflow.calendar.calendar_update`; ``engine inline`` is the copy written out in
-    :func:`granflow.engine.run_events`. Random inputs are drawn before timing; each record is
-    the best of ``repeats`` timed runs of ``updates`` updates (default 2,000,000).
+    step (the engine's pattern after every event), through
+    :func:`granflow.calendar.calendar_update` (the walk the event loop carries inline).
+    Random inputs are drawn before timing; each record is the best of ``repeats`` timed runs
+    of ``updates`` updates (default 2,000,000).
     """
     sizes = [int(n) for n in (CALENDAR_SIZES if sizes is None else sizes)]
     updates = int(CALENDAR_UPDATES if updates is None else updates)
     rng = np.random.default_rng(seed)
     # load or compile every kernel before timing
     keys0, inputs = _calendar_inputs(8, 16, rng)
-    for (pattern, _), kernel in _KERNELS.items():
+    for pattern, kernel in _KERNELS.items():
         times, winners = new_calendar(8)
         calendar_build(times, winners, keys0)
         kernel(times, winners, 8, *inputs[pattern])
@@ -456,7 +397,7 @@ def calendar_benchmark(
         keys0, inputs = _calendar_inputs(n, updates, rng)
         for pattern in CALENDAR_PATTERNS:
             for variant in CALENDAR_VARIANTS:
-                kernel = _KERNELS[pattern, variant]
+                kernel = _KERNELS[pattern]
                 times, winners = new_calendar(n)
                 calendar_build(times, winners, keys0)
                 best = math.inf
@@ -495,7 +436,7 @@ CALENDAR_NOTES = [
     "ns per key update (best of 3 runs); random: a random disk gets a random key (short "
     "walks); hold: the earliest disk is re-filed later, as after every engine event (walks "
     "to the root).",
-    "calendar_update: granflow.calendar; engine inline: the copy in engine.run_events.",
+    "calendar_update: granflow.calendar (the event loop carries the same walk inline).",
 ]
 
 

@@ -19,12 +19,12 @@ import numpy as np
 import xarray as xr
 
 from granflow import engine as eg
-from granflow.simulation import next_multiple
+from granflow.experiment import Experiment
 
 __all__ = ["BoxRun", "measure_box"]
 
 
-class BoxRun:
+class BoxRun(Experiment):
     """A box experiment from a config: settle (equilibrate) for ``run.settle`` collisions per
     particle, then average for ``run.average`` with a sample every ``run.sample_every``. Same
     interface as :class:`granflow.couette.CouetteRun` (``run``, ``results``, checkpoints)."""
@@ -43,36 +43,15 @@ class BoxRun:
         self.temps = np.zeros(3)
         self.samples = 0
 
-    @property
-    def cpp(self):
-        return self.sim.collisions_per_particle
+    def _stops(self):
+        return [self.next_sample] if self.phase == "average" else []
 
-    def run(self, callback=None, checkpoint=None, checkpoint_every=None):
-        every = self.config.run.sample_every
-        next_checkpoint = (
-            math.inf if checkpoint is None else
-            next_multiple(self.cpp, checkpoint_every, self.sim.n)
-        )  # fmt: skip
-        while self.cpp < self.average_end - 0.5 / self.sim.n:
-            if self.phase == "settle" and self.cpp >= self.settle_end - 0.5 / self.sim.n:
-                self._start_averaging()
-            stop = self.settle_end if self.phase == "settle" else self.next_sample
-            stop = min(stop, self.average_end)
-            step = max(stop - self.cpp, 0.5 / self.sim.n)
-            self.sim.run(collisions=step, chunk=step)
-            if self.phase == "average" and self.cpp >= self.next_sample - 0.5 / self.sim.n:
-                self.pk += self.sim.kinetic_pressure()
-                self.temps += np.array(self.sim.temperatures())
-                self.samples += 1
-                self.next_sample = next_multiple(self.cpp, every, self.sim.n)
-            if callback is not None:
-                callback(self)
-            if self.cpp >= next_checkpoint - 0.5 / self.sim.n:
-                checkpoint(self)
-                next_checkpoint = next_multiple(self.cpp, checkpoint_every, self.sim.n)
-        if self.phase == "settle":
-            self._start_averaging()
-        return self
+    def _after_step(self):
+        if self.phase == "average" and self.reached(self.next_sample):
+            self.pk += self.sim.kinetic_pressure()
+            self.temps += np.array(self.sim.temperatures())
+            self.samples += 1
+            self.next_sample = self.next_mark(self.config.run.sample_every)
 
     def _start_averaging(self):
         self.phase = "average"
@@ -84,8 +63,7 @@ class BoxRun:
             "pair": int(sim.counts[eg.C_PAIR]),
             "energy": sum(sim.kinetic_energy()),
         }
-        every = self.config.run.sample_every
-        self.next_sample = next_multiple(self.cpp, every, self.sim.n)
+        self.next_sample = self.next_mark(self.config.run.sample_every)
 
     def results(self) -> xr.Dataset:
         if self.window is None or self.samples == 0:
@@ -97,11 +75,6 @@ class BoxRun:
                           self.samples, self.cpp - w["cpp"])  # fmt: skip
         ds.attrs.update({f"config.{k}": v for k, v in self.config.flat().items()})
         return ds
-
-    def save_checkpoint(self, path):
-        from granflow.couette import save_pickle
-
-        save_pickle(self, path)
 
 
 def measure_box(sim, collisions: float, sample_every: float = 0.5, callback=None) -> xr.Dataset:

@@ -40,7 +40,6 @@ f_ij = sigma_ij / (R du/dy / U)^2 (eq. 7).
 from __future__ import annotations
 
 import math
-import pickle
 import warnings
 from dataclasses import dataclass, field
 
@@ -48,7 +47,7 @@ import numpy as np
 import xarray as xr
 
 from granflow import engine as eg
-from granflow.io import atomic_write
+from granflow.experiment import Experiment
 from granflow.measure.distributions import (
     CollisionAngleHistogram,
     VelocityDistribution,
@@ -56,7 +55,7 @@ from granflow.measure.distributions import (
 )
 from granflow.measure.paircorr import PairCorrelation
 from granflow.measure.strips import StripProfiles
-from granflow.simulation import Simulation, next_multiple
+from granflow.simulation import Simulation
 
 __all__ = ["ConvergenceWarning", "CouetteRun", "couette_simulation"]
 
@@ -106,7 +105,7 @@ class _History:
     duration: list = field(default_factory=list)  # time of the interval
 
 
-class CouetteRun:
+class CouetteRun(Experiment):
     """A Couette experiment: settle, then average (each counted in collisions per particle).
 
     ``run()`` advances through both phases (it can be called again after loading a
@@ -149,10 +148,6 @@ class CouetteRun:
     def height(self) -> float:
         """The gap H now."""
         return self.sim.upper_wall - float(self.sim.prm[eg.P_YLO])
-
-    @property
-    def cpp(self) -> float:
-        return self.sim.collisions_per_particle
 
     def _wall_totals(self):
         a = self.sim.acc
@@ -259,43 +254,31 @@ class CouetteRun:
         return True
 
     # ------------------------------------------------------------------ running
+    def _stops(self):
+        stops = [self.next_control]
+        if self.phase == "average":
+            stops.append(self.next_sample)
+        return stops
+
+    def _advance(self, step):
+        self.sim.run(collisions=step, time_span=self.wall_stop - self.sim.now, chunk=step)
+
+    def _after_step(self):
+        if self.sim.now >= self.wall_stop:
+            self._stop_wall()
+        if self.reached(self.next_control):
+            self._control()
+            if self.phase == "average":
+                self._set_bulk_window()
+            if self.phase == "settle" and math.isnan(self.converged_at) and self._converged():
+                self.converged_at = self.cpp
+            self.next_control = self.next_mark(self.config.run.control_every)
+        if self.phase == "average" and self.reached(self.next_sample):
+            self._sample()
+            self.next_sample = self.next_mark(self.config.run.sample_every)
+
     def run(self, callback=None, checkpoint=None, checkpoint_every=None):
-        """Run both phases to the end. ``callback(self)`` is called after every step (progress
-        bars); ``checkpoint(self)`` every ``checkpoint_every`` collisions per particle."""
-        run = self.config.run
-        next_checkpoint = (
-            math.inf if checkpoint is None else
-            next_multiple(self.cpp, checkpoint_every, self.sim.n)
-        )  # fmt: skip
-        while self.cpp < self.average_end - 0.5 / self.sim.n:
-            if self.phase == "settle" and self.cpp >= self.settle_end - 0.5 / self.sim.n:
-                self._start_averaging()
-            stops = [self.next_control, self.average_end]
-            if self.phase == "settle":
-                stops.append(self.settle_end)
-            else:
-                stops.append(self.next_sample)
-            step = max(min(stops) - self.cpp, 0.5 / self.sim.n)
-            self.sim.run(collisions=step, time_span=self.wall_stop - self.sim.now, chunk=step)
-            if self.sim.now >= self.wall_stop:
-                self._stop_wall()
-            if self.cpp >= self.next_control - 0.5 / self.sim.n:
-                self._control()
-                if self.phase == "average":
-                    self._set_bulk_window()
-                if self.phase == "settle" and math.isnan(self.converged_at) and self._converged():
-                    self.converged_at = self.cpp
-                self.next_control = next_multiple(self.cpp, run.control_every, self.sim.n)
-            if self.phase == "average" and self.cpp >= self.next_sample - 0.5 / self.sim.n:
-                self._sample()
-                self.next_sample = next_multiple(self.cpp, run.sample_every, self.sim.n)
-            if callback is not None:
-                callback(self)
-            if self.cpp >= next_checkpoint - 0.5 / self.sim.n:
-                checkpoint(self)
-                next_checkpoint = next_multiple(self.cpp, checkpoint_every, self.sim.n)
-        if self.phase == "settle":
-            self._start_averaging()
+        super().run(callback, checkpoint, checkpoint_every)
         self.stats_at_end = self.sim.stats()
         return self
 
@@ -321,7 +304,7 @@ class CouetteRun:
         sim.iprm[eg.IP_NANGLE] = self.config.measure.angle_bins
         sim.angle_hist = np.zeros(self.config.measure.angle_bins, dtype=np.int64)
         self._set_bulk_window()
-        self.next_sample = next_multiple(self.cpp, self.config.run.sample_every, self.sim.n)
+        self.next_sample = self.next_mark(self.config.run.sample_every)
 
     def _set_bulk_window(self):
         """Collision angles are counted in the bulk: midpoints at least bulk_margin H from
@@ -576,27 +559,6 @@ class CouetteRun:
             **{f"config.{k}": v for k, v in self.config.flat().items()},
         }
         return ds
-
-    # ------------------------------------------------------------------ checkpoints
-    def save_checkpoint(self, path):
-        """Everything needed to continue exactly (atomic)."""
-        save_pickle(self, path)
-
-
-def save_pickle(run, path):
-    """Write an experiment (simulation state, accumulators, controller) atomically."""
-    with atomic_write(path, "wb") as fh:
-        pickle.dump(run, fh, protocol=pickle.HIGHEST_PROTOCOL)
-
-
-def load_checkpoint(path):
-    """Read an experiment written by ``save_checkpoint`` and check its state."""
-    with open(path, "rb") as fh:
-        run = pickle.load(fh)
-    if not hasattr(run, "sim") or not hasattr(run, "config"):
-        raise ValueError(f"{path} is not a granflow checkpoint")
-    run.sim._check_no_overlap()
-    return run
 
 
 def _attrs(long_name, units):

@@ -16,39 +16,19 @@ import numpy as np
 
 from granflow import engine as eg
 from granflow._jit import njit
-from granflow.measure._cells import build_cells
+from granflow.measure._cells import pairs_within
 
 __all__ = ["cells_consistent", "min_gap"]
 
 
 @njit
 def _min_pair_gap(x, y, lx, ly, periodic_y, radius):
-    sigma = 2.0 * radius
-    ncx, ncy, _, _, start, order, cell_of = build_cells(x, y, lx, ly, periodic_y, sigma)
+    # pairs up to a diameter and a half apart: enough to see every overlap and the gap of
+    # pairs near contact
+    _, _, dx, dy = pairs_within(x, y, lx, ly, periodic_y, 3.0 * radius)
     gap = math.inf
-    reach_x = 1 if ncx >= 3 else 0
-    reach_y = 1 if (ncy >= 3 or not periodic_y) else 0
-    for i in range(x.shape[0]):
-        cx = cell_of[i] % ncx
-        cy = cell_of[i] // ncx
-        for oy in range(-reach_y, reach_y + 1):
-            ky = cy + oy
-            if periodic_y:
-                ky = ky % ncy
-            elif ky < 0 or ky >= ncy:
-                continue
-            for ox in range(-reach_x, reach_x + 1):
-                c = ky * ncx + (cx + ox) % ncx
-                for s in range(start[c], start[c + 1]):
-                    j = order[s]
-                    if j <= i:
-                        continue
-                    dx = x[j] - x[i]
-                    dx -= lx * np.round(dx / lx)
-                    dy = y[j] - y[i]
-                    if periodic_y:
-                        dy -= ly * np.round(dy / ly)
-                    gap = min(gap, math.sqrt(dx * dx + dy * dy) - sigma)
+    for k in range(dx.shape[0]):
+        gap = min(gap, math.sqrt(dx[k] * dx[k] + dy[k] * dy[k]) - 2.0 * radius)
     return gap
 
 

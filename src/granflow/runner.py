@@ -45,7 +45,7 @@ def run_config(config, outdir, *, resume=False, progress=None, log=print):
     ``progress`` is a callable ``progress(run)`` called as the run advances (the CLI passes a
     progress bar); ``log`` receives one-line messages.
     """
-    from granflow.couette import load_checkpoint
+    from granflow.experiment import load_checkpoint
 
     config = load_config(config)
     outdir = Path(outdir)

@@ -65,3 +65,57 @@ def build_cells(x, y, lx, ly, periodic_y, cell_min):
         order[fill[c]] = i
         fill[c] += 1
     return ncx, ncy, y_origin, cell_height, start, order, cell_of
+
+
+@njit
+def _visit_pairs(x, y, lx, ly, periodic_y, cutoff, out_i, out_j, out_dx, out_dy, fill):
+    """Walk every pair closer than ``cutoff`` once (minimum image); count them, and when
+    ``fill`` store them. Returns the number of pairs."""
+    ncx, ncy, _, _, start, order, cell_of = build_cells(x, y, lx, ly, periodic_y, cutoff)
+    reach_x = 1 if ncx >= 3 else 0
+    reach_y = 1 if (ncy >= 3 or not periodic_y) else 0
+    cut2 = cutoff * cutoff
+    m = 0
+    for i in range(x.shape[0]):
+        cx = cell_of[i] % ncx
+        cy = cell_of[i] // ncx
+        for oy in range(-reach_y, reach_y + 1):
+            ky = cy + oy
+            if periodic_y:
+                ky = ky % ncy
+            elif ky < 0 or ky >= ncy:
+                continue
+            for ox in range(-reach_x, reach_x + 1):
+                c = ky * ncx + (cx + ox) % ncx
+                for s in range(start[c], start[c + 1]):
+                    j = order[s]
+                    if j <= i:
+                        continue
+                    dx = x[j] - x[i]
+                    dx -= lx * np.round(dx / lx)
+                    dy = y[j] - y[i]
+                    if periodic_y:
+                        dy -= ly * np.round(dy / ly)
+                    if dx * dx + dy * dy < cut2:
+                        if fill:
+                            out_i[m] = i
+                            out_j[m] = j
+                            out_dx[m] = dx
+                            out_dy[m] = dy
+                        m += 1
+    return m
+
+
+@njit
+def pairs_within(x, y, lx, ly, periodic_y, cutoff):
+    """Every pair of centres closer than ``cutoff`` (minimum image in x, and in y if periodic):
+    ``(i, j, dx, dy)`` with i < j and (dx, dy) from i to j."""
+    empty_i = np.empty(0, dtype=np.int64)
+    empty_f = np.empty(0)
+    m = _visit_pairs(x, y, lx, ly, periodic_y, cutoff, empty_i, empty_i, empty_f, empty_f, False)
+    out_i = np.empty(m, dtype=np.int64)
+    out_j = np.empty(m, dtype=np.int64)
+    out_dx = np.empty(m)
+    out_dy = np.empty(m)
+    _visit_pairs(x, y, lx, ly, periodic_y, cutoff, out_i, out_j, out_dx, out_dy, True)
+    return out_i, out_j, out_dx, out_dy

@@ -27,7 +27,7 @@ import numpy as np
 import xarray as xr
 
 from granflow._jit import njit
-from granflow.measure._cells import build_cells
+from granflow.measure._cells import pairs_within
 from granflow.measure.strips import (
     StripSnapshot,
     _as_float_array,
@@ -576,33 +576,12 @@ class CollisionAngleHistogram:
 
 @njit
 def _contact_angle_counts(x, y, lx, ly, periodic_y, contact, tol, nbins):
-    ncx, ncy, _, _, start, order, cell_of = build_cells(x, y, lx, ly, periodic_y, contact + tol)
+    _, _, dx, dy = pairs_within(x, y, lx, ly, periodic_y, contact + tol)
     counts = np.zeros(nbins, dtype=np.int64)
-    reach_x = 1 if ncx >= 3 else 0
-    reach_y = 1 if (ncy >= 3 or not periodic_y) else 0
-    for i in range(x.shape[0]):
-        cx = cell_of[i] % ncx
-        cy = cell_of[i] // ncx
-        for oy in range(-reach_y, reach_y + 1):
-            ky = cy + oy
-            if periodic_y:
-                ky = ky % ncy
-            elif ky < 0 or ky >= ncy:
-                continue
-            for ox in range(-reach_x, reach_x + 1):
-                c = ky * ncx + (cx + ox) % ncx
-                for s in range(start[c], start[c + 1]):
-                    j = order[s]
-                    if j <= i:
-                        continue
-                    dx = x[j] - x[i]
-                    dx -= lx * np.round(dx / lx)
-                    dy = y[j] - y[i]
-                    if periodic_y:
-                        dy -= ly * np.round(dy / ly)
-                    r = math.sqrt(dx * dx + dy * dy)
-                    if abs(r - contact) <= tol:
-                        counts[angle_bin(collision_angle(dx, dy), nbins)] += 1
+    for k in range(dx.shape[0]):
+        r = math.sqrt(dx[k] * dx[k] + dy[k] * dy[k])
+        if abs(r - contact) <= tol:
+            counts[angle_bin(collision_angle(dx[k], dy[k]), nbins)] += 1
     return counts
 
 

@@ -500,6 +500,14 @@ class Measure(_Section):
 
     _section: ClassVar[tuple[str, ...]] = ("measure",)
 
+    every: float = Field(
+        1.0,
+        gt=0.0,
+        description=(
+            "Collisions per particle between samples of the distributions and pair "
+            "correlations (the profiles are sampled every run.sample_every)."
+        ),
+    )
     velocity_bins: int = Field(40, ge=1, description="Bins of each velocity distribution.")
     velocity_x_max: float = Field(
         4.0,

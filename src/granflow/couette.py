@@ -135,6 +135,7 @@ class CouetteRun(Experiment):
         self.phase = "settle"
         self.next_control = run.control_every
         self.next_sample = self.settle_end + run.sample_every
+        self.next_distribution = self.next_sample
         self.window = None  # accumulators at the start of the averaging window
         self.heights = []
         self._last_control = self._wall_totals()
@@ -305,6 +306,7 @@ class CouetteRun(Experiment):
         sim.angle_hist = np.zeros(self.config.measure.angle_bins, dtype=np.int64)
         self._set_bulk_window()
         self.next_sample = self.next_mark(self.config.run.sample_every)
+        self.next_distribution = self.next_sample
 
     def _set_bulk_window(self):
         """Collision angles are counted in the bulk: midpoints at least bulk_margin H from
@@ -320,6 +322,11 @@ class CouetteRun(Experiment):
         u, v, w = self.sim.u, self.sim.v, self.sim.w
         h = self.height
         self.profiles.accumulate(x, y, u, v, w, self.length, h)
+        self.heights.append(h)
+        if not self.reached(self.next_distribution):
+            return
+        # the distributions and pair correlations, sampled every measure.every
+        self.next_distribution = self.next_mark(self.config.measure.every)
         snap = self.profiles.instantaneous(y, u, v, w, self.length, h)
         self.velocity.accumulate_strips(y, u, v, w, snap)
         self.pairs.accumulate(x, y, self.length, h)
@@ -331,7 +338,6 @@ class CouetteRun(Experiment):
                     x[bulk], y[bulk], self.length, self.contacts.bins, CONTACT_TOL
                 ).counts
             )
-        self.heights.append(h)
 
     # ------------------------------------------------------------------ results
     def results(self) -> xr.Dataset:

@@ -25,7 +25,7 @@ Memory per disk is the sum of ``nbytes`` over every array of the engine state pl
 divided by N (the cell heads, about ``pi / (4 nu)`` cells a disk, are included).
 
 :func:`calendar_benchmark` times the event calendar alone: key updates through
-:func:`granflow.calendar.calendar_update` (the walk the event loop carries inline), for two
+:func:`granflow.calendar.calendar_update` (the walk the event loop uses), for two
 access patterns: ``random`` (a random disk gets a
 random new key: the walk up the tree usually stops after a level or two) and ``hold`` (the
 earliest disk is re-filed later, as after every event of the engine: the walk goes all the way
@@ -379,7 +379,7 @@ def calendar_benchmark(
     For each N the tree is built from N uniform random keys; ``random`` then gives a random
     disk a new uniform key, ``hold`` re-files the earliest disk at its time plus an exponential
     step (the engine's pattern after every event), through
-    :func:`granflow.calendar.calendar_update` (the walk the event loop carries inline).
+    :func:`granflow.calendar.calendar_update` (the walk the event loop uses).
     Random inputs are drawn before timing; each record is the best of ``repeats`` timed runs
     of ``updates`` updates (default 2,000,000).
     """
@@ -436,7 +436,7 @@ CALENDAR_NOTES = [
     "ns per key update (best of 3 runs); random: a random disk gets a random key (short "
     "walks); hold: the earliest disk is re-filed later, as after every engine event (walks "
     "to the root).",
-    "calendar_update: granflow.calendar (the event loop carries the same walk inline).",
+    "calendar_update: granflow.calendar (the walk the event loop uses).",
 ]
 
 

@@ -33,8 +33,9 @@ import math
 import numpy as np
 
 from granflow._jit import njit
+from granflow.calendar import calendar_update
 from granflow.collisions import collide_pair, collide_wall_noslip, collide_wall_rough
-from granflow.prediction import wall_contact_time
+from granflow.prediction import pair_contact_time, wall_contact_time
 
 # --- integer settings (iprm) -------------------------------------------------------------
 IP_NX = 0  # cells in x
@@ -187,8 +188,9 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
     ``strip_vir`` (collisional virial per strip) and ``angle_hist`` (collision angles in the
     bulk). The budget counts collisions per disk involved: 2 for a pair, 1 for a wall.
 
-    The loop is one function on purpose: calls that pass many arrays cost more than the
-    physics, so the re-prediction block below is the only copy of the prediction code.
+    The re-prediction block is written into the loop on purpose: a call that passes the many
+    state arrays costs more than the physics (measured), while the small kernels it uses,
+    the pair predictor and the calendar walk, are called at no measurable cost.
     """
     x, y, u, v, w, t, ncol, t_coll, partner, p_ncol, t_cross, cross_dir = state[:12]
     cellx, celly, head, nxt, prv, cal_t, cal_w = state[12:]
@@ -456,18 +458,15 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                         sx = lx
                     k = head[ccy * nx + ccx]
                     while k >= 0:
-                        # granflow.prediction.pair_contact_time, written out branch-light:
-                        # sqrt and division only for pairs that approach and meet
                         dtk = now - t[k]
-                        rx = x[k] + u[k] * dtk + sx - xp
-                        ry = y[k] + v[k] * dtk + sy - yp
-                        vx = u[k] - up
-                        vy = v[k] - vp
-                        bb = rx * vx + ry * vy
-                        gap = rx * rx + ry * ry - sigma2
-                        disc = bb * bb - (vx * vx + vy * vy) * gap
-                        if bb < 0.0 and disc > 0.0 and k != p:
-                            tk = now + max(gap, 0.0) / (math.sqrt(disc) - bb)
+                        if k != p:
+                            tk = now + pair_contact_time(
+                                x[k] + u[k] * dtk + sx - xp,
+                                y[k] + v[k] * dtk + sy - yp,
+                                u[k] - up,
+                                v[k] - vp,
+                                sigma2,
+                            )
                             if tk < best:
                                 best = tk
                                 who = k
@@ -513,26 +512,8 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                             dx = Y_MINUS
                 t_cross[p] = max(tx, now)
                 cross_dir[p] = dx
-            # file the earlier of the two slots in the calendar (calendar_update, inline)
-            key = min(t_coll[p], t_cross[p])
-            node = n + p
-            cal_t[node] = key
-            node >>= 1
-            while node >= 1:
-                a = 2 * node
-                ta = cal_t[a]
-                tb = cal_t[a + 1]
-                if ta <= tb:
-                    tw = ta
-                    ww = cal_w[a]
-                else:
-                    tw = tb
-                    ww = cal_w[a + 1]
-                if cal_t[node] == tw and cal_w[node] == ww:
-                    break
-                cal_t[node] = tw
-                cal_w[node] = ww
-                node >>= 1
+            # file the earlier of the two slots in the calendar
+            calendar_update(cal_t, cal_w, n, p, min(t_coll[p], t_cross[p]))
 
 
 @njit

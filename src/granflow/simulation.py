@@ -111,7 +111,6 @@ class Simulation:
         self.acc = np.zeros(eg.A_SIZE)
         self.strip_vir = np.zeros((max(strips, 1), 4))
         self.angle_hist = np.zeros(max(angle_bins, 1), dtype=np.int64)
-        self.collision_budget_done = 0  # sum of per-disk collision increments
         self.wall_seconds = 0.0
         self.rebuild()
         if check:
@@ -380,7 +379,6 @@ class Simulation:
         self.angle_hist = d["angle_hist"].copy()
         self.ids = d["ids"].copy()
         self.now = float(d["now"])
-        self.collision_budget_done = 0
         self.wall_seconds = 0.0
         try:
             self._check_no_overlap()

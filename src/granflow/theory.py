@@ -216,10 +216,11 @@ def _sj_p_unnormalised(theta, s, s_prime, clockwise: bool):
     return erfc(a_s / SQRT2) * (np.exp(-0.5 * a**2) - a * erfc(a / SQRT2))
 
 
-@lru_cache(maxsize=1024)
-def _sj_p_norm(s: float, s_prime: float) -> float:
+def _inverse_integral(density, *args) -> float:
+    """1 / integral of ``density(theta, *args)`` over (-pi/2, pi/2]: the normalising
+    constant of an angular distribution."""
     integral, _ = quad(
-        lambda t: float(_sj_p_unnormalised(t, s, s_prime, False)),
+        lambda t: float(density(t, *args)),
         -0.5 * math.pi,
         0.5 * math.pi,
         epsabs=1e-13,
@@ -227,6 +228,11 @@ def _sj_p_norm(s: float, s_prime: float) -> float:
         limit=200,
     )
     return 1.0 / integral
+
+
+@lru_cache(maxsize=1024)
+def _sj_p_norm(s: float, s_prime: float) -> float:
+    return _inverse_integral(_sj_p_unnormalised, s, s_prime, False)
 
 
 def savage_jeffrey_p(theta, s, s_prime, *, clockwise: bool = False):
@@ -269,15 +275,7 @@ def _flux_unnormalised(theta, s_prime, clockwise: bool):
 
 @lru_cache(maxsize=1024)
 def _flux_norm(s_prime: float) -> float:
-    integral, _ = quad(
-        lambda t: float(_flux_unnormalised(t, s_prime, False)),
-        -0.5 * math.pi,
-        0.5 * math.pi,
-        epsabs=1e-13,
-        epsrel=1e-12,
-        limit=200,
-    )
-    return 1.0 / integral
+    return _inverse_integral(_flux_unnormalised, s_prime, False)
 
 
 def shear_collision_angle_pdf(theta, s_prime, *, clockwise: bool = False):

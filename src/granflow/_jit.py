@@ -18,7 +18,7 @@ if os.environ.get("GRANFLOW_DISABLE_JIT", "0") not in ("", "0"):
 
 import numba
 
-__all__ = ["JIT_DISABLED", "njit"]
+__all__ = ["JIT_DISABLED", "njit", "prefetch"]
 
 JIT_DISABLED = os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0")
 
@@ -31,3 +31,41 @@ def njit(*args, **kwargs):
     if args and callable(args[0]) and len(args) == 1 and not kwargs.get("_sig"):
         return numba.njit(**kwargs)(args[0])
     return numba.njit(*args, **kwargs)
+
+
+if JIT_DISABLED:
+
+    def prefetch(array, index):
+        """Hint that ``array[index]`` will be read soon (a no-op without the compiler)."""
+
+else:
+    from llvmlite import ir
+    from numba import types
+    from numba.core import cgutils
+    from numba.extending import intrinsic
+
+    @intrinsic
+    def prefetch(typingctx, array, index):
+        """Hint that ``array[index]`` will be read soon: LLVM's ``prefetch`` of its cache line
+        into all cache levels. It never faults, so a stale index is harmless; the engine uses
+        it to fetch the data of the events that come next while it works on this one."""
+        if not isinstance(array, types.Array) or not isinstance(index, types.Integer):
+            return None
+
+        def codegen(context, builder, signature, args):
+            aryty = signature.args[0]
+            ary = context.make_array(aryty)(context, builder, args[0])
+            ptr = cgutils.get_item_pointer(
+                context, builder, aryty, ary, [args[1]], wraparound=False
+            )
+            i8p = ir.IntType(8).as_pointer()
+            i32 = ir.IntType(32)
+            fnty = ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32])
+            fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.prefetch.p0i8")
+            # read (0), high temporal locality (3), data cache (1)
+            args_ = [builder.bitcast(ptr, i8p), ir.Constant(i32, 0), ir.Constant(i32, 3),
+                     ir.Constant(i32, 1)]  # fmt: skip
+            builder.call(fn, args_)
+            return context.get_dummy_value()
+
+        return types.void(array, index), codegen

@@ -32,8 +32,17 @@ import math
 
 import numpy as np
 
-from granflow._jit import njit
-from granflow.calendar import calendar_update
+from granflow._jit import njit, prefetch
+from granflow.calendar import (
+    QF_WIDTH,
+    QI_CUR,
+    QI_DEFER,
+    QI_INBOX,
+    QI_NEAR,
+    queue_push,
+    queue_rebuild,
+    queue_top,
+)
 from granflow.collisions import collide_pair, collide_wall_noslip, collide_wall_rough
 from granflow.prediction import pair_contact_time, wall_contact_time
 
@@ -104,6 +113,12 @@ WALL_LO = -1
 WALL_HI = -2
 NO_PARTNER = -3
 
+# memory look-ahead (see run_events): how many events ahead the data is fetched
+PREFETCH = True
+WIDE = True
+AHEAD_FAR = 4
+AHEAD_NEAR = 2
+
 # crossing directions
 X_MINUS = 0
 X_PLUS = 1
@@ -153,7 +168,10 @@ def build_events(state, now, prm, iprm, counts, acc, strip_vir, angle_hist):
     ``now``; the predictions run through the event loop's own code (``todo`` list)."""
     x, y, u, v = state[:4]
     t = state[5]
-    cellx, celly, head, nxt, prv, cal_t, cal_w = state[12:]
+    cellx, celly, head, nxt, prv = state[12:17]
+    t_coll = state[7]
+    t_cross = state[10]
+    q = state[17:]
     n = x.shape[0]
     lx = prm[P_LX]
     ly = prm[P_LY]
@@ -167,13 +185,11 @@ def build_events(state, now, prm, iprm, counts, acc, strip_vir, angle_hist):
         cellx[i] = c % iprm[IP_NX]
         celly[i] = c // iprm[IP_NX]
         _cell_link(i, c, head, nxt, prv)
-    cal_t[:] = math.inf
-    for k in range(n, 2 * n):
-        cal_w[k] = k - n
-    for k in range(n - 1, 0, -1):
-        cal_w[k] = cal_w[2 * k]
+    # predict every disk, then file them all in the calendar at once
+    q[-2][QI_DEFER] = 1
     todo = np.arange(n)
     run_events(state, now, now, 0, prm, iprm, counts, acc, strip_vir, angle_hist, todo)
+    queue_rebuild(q, t_coll, t_cross, now, 0.0)
 
 
 @njit
@@ -193,8 +209,11 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
     the pair predictor and the calendar walk, are called at no measurable cost.
     """
     x, y, u, v, w, t, ncol, t_coll, partner, p_ncol, t_cross, cross_dir = state[:12]
-    cellx, celly, head, nxt, prv, cal_t, cal_w = state[12:]
-    n = x.shape[0]
+    cellx, celly, head, nxt, prv = state[12:17]
+    q = state[17:]
+    near_t, near_i, in_t, in_i, qi, qf = q[5:]
+    ncell = head.shape[0]
+    inbox = in_t.shape[0]
     nx = iprm[IP_NX]
     ny = iprm[IP_NY]
     periodic_y = iprm[IP_PERIODIC_Y] == 1
@@ -239,15 +258,76 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
             p0 = todo[next_todo]
             next_todo += 1
         else:
-            t_ev = cal_t[1]
-            i = cal_w[1]
+            # the calendar's earliest live entry (calendar.queue_top's fast path, written out:
+            # a call passing the queue's arrays costs more than this, measured)
+            m = qi[QI_NEAR]
+            i = -1
+            t_ev = math.inf
+            while m > 0:
+                i = near_i[m - 1]
+                t_ev = near_t[m - 1]
+                if t_ev == min(t_coll[i], t_cross[i]):
+                    break
+                m -= 1
+            qi[QI_NEAR] = m
+            if m == 0:
+                t_ev, i = queue_top(q, t_coll, t_cross, now)
             if t_ev > t_stop:
                 return DONE_TIME, t_stop
             if t_ev == math.inf:
                 return DONE_TIME, now  # nothing will ever happen again
             if done >= max_collisions:
                 return DONE_EVENTS, now
+            qi[QI_NEAR] -= 1  # pop it
             now = t_ev
+            if PREFETCH:
+                # fetch the data of the events after this one while it is worked on: first
+                # the disk's own, then (once that has arrived) its partner's and its cells'
+                m = qi[QI_NEAR]
+                if m > AHEAD_FAR:
+                    a = near_i[m - 1 - AHEAD_FAR]
+                    prefetch(t_coll, a)
+                    prefetch(t_cross, a)
+                    prefetch(partner, a)
+                    prefetch(cellx, a)
+                    prefetch(celly, a)
+                    prefetch(x, a)
+                    prefetch(y, a)
+                    prefetch(u, a)
+                    prefetch(v, a)
+                    prefetch(w, a)
+                    prefetch(t, a)
+                    prefetch(ncol, a)
+                    prefetch(p_ncol, a)
+                    prefetch(cross_dir, a)
+                    if WIDE:
+                        lo = max(a - 8, 0)
+                        hi = min(a + 8, x.shape[0] - 1)
+                        for arr in (x, y, u, v, t):
+                            prefetch(arr, lo)
+                            prefetch(arr, hi)
+                        prefetch(nxt, lo)
+                        prefetch(nxt, hi)
+                if m > AHEAD_NEAR:
+                    a = near_i[m - 1 - AHEAD_NEAR]
+                    jj = partner[a]
+                    if jj >= 0:
+                        prefetch(x, jj)
+                        prefetch(y, jj)
+                        prefetch(u, jj)
+                        prefetch(v, jj)
+                        prefetch(w, jj)
+                        prefetch(t, jj)
+                        prefetch(ncol, jj)
+                        if WIDE:
+                            cj = celly[jj] * nx + cellx[jj]
+                            prefetch(head, max(cj - nx - 1, 0))
+                            prefetch(head, cj - 1 if cj > 0 else 0)
+                            prefetch(head, min(cj + nx + 1, ncell - 1))
+                    cc = celly[a] * nx + cellx[a]
+                    prefetch(head, max(cc - nx - 1, 0))
+                    prefetch(head, cc - 1 if cc > 0 else 0)
+                    prefetch(head, min(cc + nx + 1, ncell - 1))
             p0 = i
             if t_cross[i] < t_coll[i]:
                 # --- cell crossing ----------------------------------------------------------
@@ -512,8 +592,17 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                             dx = Y_MINUS
                 t_cross[p] = max(tx, now)
                 cross_dir[p] = dx
-            # file the earlier of the two slots in the calendar
-            calendar_update(cal_t, cal_w, n, p, min(t_coll[p], t_cross[p]))
+            # file the earlier of the two slots in the calendar (calendar.queue_push's
+            # common case written out: into the inbox, when not in the current bucket)
+            key = min(t_coll[p], t_cross[p])
+            mb = qi[QI_INBOX]
+            z = key / qf[QF_WIDTH]
+            if qi[QI_CUR] + 1 <= z < math.inf and mb < inbox and qi[QI_DEFER] == 0:
+                in_t[mb] = key
+                in_i[mb] = p
+                qi[QI_INBOX] = mb + 1
+            else:
+                queue_push(q, p, key, now, t_coll, t_cross)
 
 
 @njit

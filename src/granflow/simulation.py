@@ -21,7 +21,7 @@ import numpy as np
 
 from granflow import engine as eg
 from granflow import invariants
-from granflow.calendar import new_calendar
+from granflow.calendar import new_queue, queue_rebuild
 from granflow.config import Material
 from granflow.errors import StateError
 from granflow.initial import maxwellian_velocities, random_box_positions, spatial_order
@@ -29,7 +29,7 @@ from granflow.io import load_npz, save_npz
 
 STATE_FIELDS = (
     "x", "y", "u", "v", "w", "t", "ncol", "t_coll", "partner", "p_ncol", "t_cross",
-    "cross_dir", "cellx", "celly", "head", "nxt", "prv", "cal_t", "cal_w",
+    "cross_dir", "cellx", "celly", "head", "nxt", "prv",
 )  # fmt: skip
 OVERLAP_TOL = 1e-9  # relative to the diameter: what round-off may leave, never more
 FORMAT_VERSION = 1
@@ -92,7 +92,6 @@ class Simulation:
 
         ncell = int(self.iprm[eg.IP_NX] * self.iprm[eg.IP_NY])
         f8 = np.float64
-        cal_t, cal_w = new_calendar(n)
         # structure of arrays: a neighbour scan streams x, y, u, v, t (measured faster than
         # one record per disk, at N = 10^4 by a quarter and no slower at 10^6)
         self.state = (
@@ -103,7 +102,7 @@ class Simulation:
             np.zeros(n, dtype=np.int64), np.full(n, np.inf), np.zeros(n, dtype=np.int8),
             np.zeros(n, dtype=np.int32), np.zeros(n, dtype=np.int32),
             np.full(ncell, -1, dtype=np.int32),
-            np.full(n, -1, dtype=np.int32), np.full(n, -1, dtype=np.int32), cal_t, cal_w,
+            np.full(n, -1, dtype=np.int32), np.full(n, -1, dtype=np.int32), *new_queue(n),
         )  # fmt: skip
         self.ids = np.arange(n, dtype=np.int64)
         self.now = 0.0
@@ -345,7 +344,8 @@ class Simulation:
     # ------------------------------------------------------------------------------ save/load
     def save(self, path):
         """Write the complete state (atomically) so that :meth:`load` continues exactly."""
-        arrays = {name: a for name, a in zip(STATE_FIELDS, self.state, strict=True)}
+        # the calendar is not saved: it is rebuilt from the disks' keys, in the same order
+        arrays = dict(zip(STATE_FIELDS, self.state[: len(STATE_FIELDS)], strict=True))
         save_npz(
             path, format_version=np.array(FORMAT_VERSION), prm=self.prm, iprm=self.iprm,
             counts=self.counts, acc=self.acc, strip_vir=self.strip_vir,
@@ -370,9 +370,10 @@ class Simulation:
         self.lx = float(d["lx"])
         self.periodic_y = bool(d["periodic_y"])
         try:
-            self.state = tuple(np.ascontiguousarray(d[k]) for k in STATE_FIELDS)
+            fields = tuple(np.ascontiguousarray(d[k]) for k in STATE_FIELDS)
         except KeyError as err:
             raise StateError(f"{path}: not a complete granflow state (no {err})") from None
+        self.state = (*fields, *new_queue(fields[0].shape[0]))
         self.counts = d["counts"].copy()
         self.acc = d["acc"].copy()
         self.strip_vir = d["strip_vir"].copy()
@@ -388,6 +389,9 @@ class Simulation:
             # a valid state whose cell lists were not saved with it (edited by hand):
             # file every disk afresh
             self.rebuild()
+        else:
+            queue_rebuild(self.state[len(STATE_FIELDS):], self.state[7], self.state[10],
+                          self.now, 0.0)  # fmt: skip
         return self
 
 

@@ -52,7 +52,9 @@ __all__ = [
 ]
 
 CHUNK = 8  # entries a chunk: 64 bytes of times, one cache line
-OCCUPANCY = 32  # entries a bucket the width aims at
+OCCUPANCY = 16  # entries a bucket the width aims at (below BIG disks)
+OCCUPANCY_BIG = 32  # ... and from BIG disks on, where fewer, larger buckets win (measured)
+BIG = 100_000
 WINDOW = 4  # ring buckets a disk over OCCUPANCY: about 4 mean times to the next event
 POOL = 2.5  # pool entries a disk (live entries are about 1.6 a disk in a dense gas)
 INBOX = 1024  # most events filed since the last bucket change, not yet in their buckets
@@ -68,7 +70,8 @@ QI_DEFER = 6  # 1: pushes are ignored (the caller rebuilds from the keys afterwa
 QI_REBUILDS = 7  # rebuilds so far (diagnostic)
 QI_STEPS = 8  # buckets moved on since the width was last judged
 QI_INBOX = 9  # entries in the inbox
-QI_SIZE = 10
+QI_OCC = 10  # entries a bucket the width aims at
+QI_SIZE = 11
 # float state (qf)
 QF_WIDTH = 0  # bucket width dt
 QF_SIZE = 1
@@ -87,12 +90,14 @@ def new_queue(n):
     bucket; ``b_first``: each bucket's first chunk and ``b_tail`` its next free slot (-1:
     empty), for the ``nb`` ring buckets and then the overflow list; ``near_*``: the current
     bucket, sorted; ``in_*``: the inbox; ``qi``, ``qf``: the ``QI_*`` and ``QF_*`` scalars."""
+    occupancy = OCCUPANCY_BIG if n >= BIG else OCCUPANCY
     nb = 16
-    while nb < WINDOW * n // OCCUPANCY:
+    while nb < WINDOW * n // occupancy:
         nb *= 2
-    nchunk = int(POOL * n) // CHUNK + nb + 16
+    nchunk = int(POOL * n) // CHUNK + 16
     qi = np.zeros(QI_SIZE, dtype=np.int64)
     qi[QI_FREE] = -1
+    qi[QI_OCC] = occupancy
     return (
         np.empty(nchunk * CHUNK), np.empty(nchunk * CHUNK, dtype=np.int32),
         np.empty(nchunk, dtype=np.int32),
@@ -242,7 +247,7 @@ def queue_push(q, i, t, now, t_coll, t_cross):
 @njit
 def queue_rebuild(q, t_coll, t_cross, now, width):
     """Empty the queue and file every disk's key afresh with bucket width ``width``
-    (``<= 0``: estimated from the keys, :data:`OCCUPANCY` events a bucket)."""
+    (``<= 0``: estimated from the keys, ``qi[QI_OCC]`` events a bucket)."""
     q_t, q_i, q_next, b_first, b_tail, near_t, near_i, _, _, qi, qf = q
     n = t_coll.shape[0]
     if width <= 0.0 or not math.isfinite(width):
@@ -254,7 +259,7 @@ def queue_rebuild(q, t_coll, t_cross, now, width):
             if k < math.inf:
                 s += k - now
                 nf += 1
-        width = OCCUPANCY * s / (nf * nf) if nf > 0 and s > 0.0 else 1.0
+        width = qi[QI_OCC] * s / (nf * nf) if nf > 0 and s > 0.0 else 1.0
         # a width far below the time resolution would make empty buckets endless
         width = max(width, 1e-12 * max(abs(now), 1.0))
     qf[QF_WIDTH] = width
@@ -291,8 +296,10 @@ def queue_rebuild(q, t_coll, t_cross, now, width):
             far_t[nfar] = t
             far_i[nfar] = i
             nfar += 1
-    # the pool holds N entries plus a chunk a bucket: never full here
-    _file_batch(q_t, q_i, q_next, b_first, b_tail, qi, qf, far_t, far_i, nfar)
+    if _file_batch(q_t, q_i, q_next, b_first, b_tail, qi, qf, far_t, far_i, nfar) < nfar:
+        # partly filled chunks in too many buckets: wider buckets need fewer chunks
+        queue_rebuild(q, t_coll, t_cross, now, 2.0 * width)
+        return
     qi[QI_NEAR] = m
     _near_sort(near_t, near_i, qi)
 
@@ -357,50 +364,39 @@ def _drain(q, s, t_coll, t_cross, now, into_near):
 
 
 @njit
-def _advance(q, t_coll, t_cross, now):
-    """Move the near list on to the next bucket; False if the queue holds nothing at all."""
-    b_first, qi, qf = q[Q_FIRST], q[Q_QI], q[Q_QF]
-    nb = b_first.shape[0] - 1
-    if qi[QI_INBOX] > 0:
-        _flush(q, t_coll, t_cross, now)
-    if qi[QI_INB] == 0:
-        if qi[QI_NOVF] == 0:
-            return False
-        # the ring is empty but the overflow is not: the width is far too small
-        queue_rebuild(q, t_coll, t_cross, now, 0.0)
-        return True
-    cur = qi[QI_CUR] + 1
-    qi[QI_CUR] = cur
-    qi[QI_STEPS] += 1
-    s = cur & (nb - 1)
-    if s == 0:
-        # a new lap: judge the width over at least half a lap of buckets (a rebuild restarts
-        # the count), then bring in the overflow entries the ring now covers
-        if 2 * qi[QI_STEPS] >= nb:
-            per_bucket = qi[QI_LAP] / qi[QI_STEPS]
-            qi[QI_LAP] = 0
-            qi[QI_STEPS] = 0
-            if per_bucket > 4 * OCCUPANCY or per_bucket < OCCUPANCY / 4:
-                f = min(max(OCCUPANCY / max(per_bucket, 1e-3), 0.125), 8.0)
-                queue_rebuild(q, t_coll, t_cross, now, qf[QF_WIDTH] * f)
-                return True
-        if qi[QI_NOVF] > 0:
-            qi[QI_NOVF] = 0
-            if _drain(q, nb, t_coll, t_cross, now, False)[0] < 0:
-                return True
-    live, total = _drain(q, s, t_coll, t_cross, now, True)
-    qi[QI_INB] -= total
-    qi[QI_LAP] += live
-    _near_sort(q[Q_NEAR_T], q[Q_NEAR_I], qi)
-    return True
+def _new_lap(q, t_coll, t_cross, now):
+    """At the start of a lap of the ring: judge the width over at least half a lap of buckets
+    (a rebuild restarts the count), then bring in the overflow entries the ring now covers.
+    Returns True if the queue was rebuilt."""
+    qi, qf = q[Q_QI], q[Q_QF]
+    nb = q[Q_FIRST].shape[0] - 1
+    if 2 * qi[QI_STEPS] >= nb:
+        per_bucket = qi[QI_LAP] / qi[QI_STEPS]
+        qi[QI_LAP] = 0
+        qi[QI_STEPS] = 0
+        occupancy = qi[QI_OCC]
+        if per_bucket > 4 * occupancy or per_bucket < occupancy / 4:
+            f = min(max(occupancy / max(per_bucket, 1e-3), 0.125), 8.0)
+            queue_rebuild(q, t_coll, t_cross, now, qf[QF_WIDTH] * f)
+            return True
+    if qi[QI_NOVF] > 0:
+        qi[QI_NOVF] = 0
+        if _drain(q, nb, t_coll, t_cross, now, False)[0] < 0:
+            return True
+    return False
 
 
 @njit
 def queue_top(q, t_coll, t_cross, now):
     """``(time, disk)`` of the earliest pending event, without removing it; ``(inf, -1)`` if
-    there is none. Stale entries met on the way are dropped; when the near list runs out, the
-    inbox is filed and the next bucket becomes the near list."""
-    near_t, near_i, qi = q[Q_NEAR_T], q[Q_NEAR_I], q[Q_QI]
+    there is none. Stale entries met on the way are dropped. When the near list runs out, the
+    inbox is filed and the next bucket becomes the near list, sorted.
+
+    The common path (file the inbox, drain the next bucket, sort it) is written out in this one
+    function: each call passing arrays costs numba reference counts, and this runs once a
+    bucket."""
+    q_t, q_i, q_next, b_first, b_tail, near_t, near_i, in_t, in_i, qi, qf = q
+    nb = b_first.shape[0] - 1
     while True:
         m = qi[QI_NEAR]
         while m > 0:
@@ -411,8 +407,64 @@ def queue_top(q, t_coll, t_cross, now):
                 return t, i
             m -= 1
         qi[QI_NEAR] = 0
-        if not _advance(q, t_coll, t_cross, now):
-            return math.inf, -1
+        # file the inbox
+        mi = qi[QI_INBOX]
+        if mi > 0:
+            qi[QI_INBOX] = 0
+            if _file_batch(q_t, q_i, q_next, b_first, b_tail, qi, qf, in_t, in_i, mi) < mi:
+                queue_rebuild(q, t_coll, t_cross, now, qf[QF_WIDTH])
+                continue
+        if qi[QI_INB] == 0:
+            if qi[QI_NOVF] == 0:
+                return math.inf, -1
+            # the ring is empty but the overflow is not: the width is far too small
+            queue_rebuild(q, t_coll, t_cross, now, 0.0)
+            continue
+        cur = qi[QI_CUR] + 1
+        qi[QI_CUR] = cur
+        qi[QI_STEPS] += 1
+        s = cur & (nb - 1)
+        if s == 0 and _new_lap(q, t_coll, t_cross, now):
+            continue
+        # drain bucket s into the near list, dropping stale entries
+        c = b_first[s]
+        if c < 0:
+            continue
+        tail = b_tail[s]
+        b_first[s] = -1
+        b_tail[s] = -1
+        last = (tail - 1) // CHUNK
+        m = 0
+        while c >= 0:
+            end = tail if c == last else (c + 1) * CHUNK
+            qi[QI_INB] -= end - c * CHUNK
+            for a in range(c * CHUNK, end):
+                t = q_t[a]
+                i = q_i[a]
+                if t == min(t_coll[i], t_cross[i]):
+                    near_t[m] = t  # the near list holds N + 16: all live entries fit
+                    near_i[m] = i
+                    m += 1
+            nc = q_next[c]
+            q_next[c] = qi[QI_FREE]
+            qi[QI_FREE] = c
+            c = nc
+        qi[QI_LAP] += m
+        qi[QI_NEAR] = m
+        if m > 64:
+            _near_sort(near_t, near_i, qi)
+            continue
+        # insertion sort by decreasing (t, i): a bucket holds a few dozen entries
+        for a in range(1, m):
+            t = near_t[a]
+            i = near_i[a]
+            k = a
+            while k > 0 and (near_t[k - 1] < t or (near_t[k - 1] == t and near_i[k - 1] < i)):
+                near_t[k] = near_t[k - 1]
+                near_i[k] = near_i[k - 1]
+                k -= 1
+            near_t[k] = t
+            near_i[k] = i
 
 
 @njit

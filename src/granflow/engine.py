@@ -113,9 +113,9 @@ WALL_LO = -1
 WALL_HI = -2
 NO_PARTNER = -3
 
-# memory look-ahead (see run_events): how many events ahead the data is fetched
-PREFETCH = True
-WIDE = True
+# memory look-ahead (see run_events): how many events ahead the data is fetched, from how
+# many disks on (below, the data sits in cache and the look-ahead only costs, measured)
+PREFETCH_MIN_N = 100_000
 AHEAD_FAR = 4
 AHEAD_NEAR = 2
 
@@ -214,6 +214,7 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
     near_t, near_i, in_t, in_i, qi, qf = q[5:]
     ncell = head.shape[0]
     inbox = in_t.shape[0]
+    prefetching = x.shape[0] >= PREFETCH_MIN_N
     nx = iprm[IP_NX]
     ny = iprm[IP_NY]
     periodic_y = iprm[IP_PERIODIC_Y] == 1
@@ -280,7 +281,7 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                 return DONE_EVENTS, now
             qi[QI_NEAR] -= 1  # pop it
             now = t_ev
-            if PREFETCH:
+            if prefetching:
                 # fetch the data of the events after this one while it is worked on: first
                 # the disk's own, then (once that has arrived) its partner's and its cells'
                 m = qi[QI_NEAR]
@@ -300,14 +301,13 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     prefetch(ncol, a)
                     prefetch(p_ncol, a)
                     prefetch(cross_dir, a)
-                    if WIDE:
-                        lo = max(a - 8, 0)
-                        hi = min(a + 8, x.shape[0] - 1)
-                        for arr in (x, y, u, v, t):
-                            prefetch(arr, lo)
-                            prefetch(arr, hi)
-                        prefetch(nxt, lo)
-                        prefetch(nxt, hi)
+                    lo = max(a - 8, 0)
+                    hi = min(a + 8, x.shape[0] - 1)
+                    for arr in (x, y, u, v, t):
+                        prefetch(arr, lo)
+                        prefetch(arr, hi)
+                    prefetch(nxt, lo)
+                    prefetch(nxt, hi)
                 if m > AHEAD_NEAR:
                     a = near_i[m - 1 - AHEAD_NEAR]
                     jj = partner[a]
@@ -319,11 +319,10 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                         prefetch(w, jj)
                         prefetch(t, jj)
                         prefetch(ncol, jj)
-                        if WIDE:
-                            cj = celly[jj] * nx + cellx[jj]
-                            prefetch(head, max(cj - nx - 1, 0))
-                            prefetch(head, cj - 1 if cj > 0 else 0)
-                            prefetch(head, min(cj + nx + 1, ncell - 1))
+                        cj = celly[jj] * nx + cellx[jj]
+                        prefetch(head, max(cj - nx - 1, 0))
+                        prefetch(head, cj - 1 if cj > 0 else 0)
+                        prefetch(head, min(cj + nx + 1, ncell - 1))
                     cc = celly[a] * nx + cellx[a]
                     prefetch(head, max(cc - nx - 1, 0))
                     prefetch(head, cc - 1 if cc > 0 else 0)
@@ -360,8 +359,23 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     if cy < 0:
                         cy = ny - 1
                         y[i] += ly
-                _cell_unlink(i, c, head, nxt, prv)
-                _cell_link(i, cy * nx + cx, head, nxt, prv)
+                # move i from cell c to its new cell (_cell_unlink, _cell_link written out: a
+                # call passing the three arrays costs more than the pointer updates, measured)
+                pa = prv[i]
+                pb = nxt[i]
+                if pa >= 0:
+                    nxt[pa] = pb
+                else:
+                    head[c] = pb
+                if pb >= 0:
+                    prv[pb] = pa
+                c = cy * nx + cx
+                h = head[c]
+                nxt[i] = h
+                prv[i] = -1
+                if h >= 0:
+                    prv[h] = i
+                head[c] = i
                 cellx[i] = cx
                 celly[i] = cy
                 merge = True

@@ -1,0 +1,166 @@
+"""The event calendar: the bucket queue gives the events in the order of ``(key, disk)``."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from granflow import calendar as cal
+from granflow.config import load_config
+from granflow.couette import ConvergenceWarning, CouetteRun
+from granflow.simulation import STATE_FIELDS, Simulation
+
+
+def _expected(keys):
+    """The reference: the smallest finite key, ties to the smaller disk."""
+    finite = np.flatnonzero(np.isfinite(keys))
+    if finite.size == 0:
+        return np.inf, -1
+    k = finite[np.lexsort((finite, keys[finite]))[0]]
+    return keys[k], int(k)
+
+
+def _hold(n, steps, rng, *, tie_every=0, reset_every=0, scale_at=None, others=0):
+    """Pop the earliest event and re-file its disk later, as the engine does, checking every
+    pop against the reference; returns the queue."""
+    keys = rng.exponential(1.0, n)
+    keys[rng.random(n) < 0.05] = np.inf
+    inf = np.full(n, np.inf)
+    q = cal.new_queue(n)
+    cal.queue_rebuild(q, keys, inf, 0.0, 0.0)
+    now = 0.0
+    scale = 1.0
+    for step in range(steps):
+        t, i = cal.queue_top(q, keys, inf, now)
+        assert (t, i) == _expected(keys), step
+        if i < 0:
+            break
+        cal.queue_pop(q)
+        now = t
+        if scale_at is not None and step == scale_at:
+            scale = 1000.0  # the gas cooled: events a thousand times further apart
+        if tie_every and step % tie_every == 0:
+            new = now  # a collision at once (dt = 0)
+        elif rng.random() < 0.02:
+            new = np.inf
+        else:
+            new = now + scale * rng.exponential(1.0)
+        keys[i] = new
+        cal.queue_push(q, i, new, now, keys, inf)
+        for _ in range(others):
+            # another disk re-predicted without an event of its own (its old entry goes stale)
+            j = int(rng.integers(n))
+            if np.isfinite(keys[j]) or rng.random() < 0.5:
+                keys[j] = now + scale * rng.exponential(1.0)
+                cal.queue_push(q, j, keys[j], now, keys, inf)
+        if reset_every and step % reset_every == reset_every - 1:
+            # a restart: rebuilt from the keys alone, it must continue identically
+            q = cal.new_queue(n)
+            cal.queue_rebuild(q, keys, inf, now, 0.0)
+        assert cal.queue_consistent(q, keys, inf)
+    return q
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    n=st.integers(1, 120),
+    seed=st.integers(0, 2**31),
+    tie_every=st.sampled_from([0, 3, 17]),
+    others=st.integers(0, 2),
+)
+def test_pops_follow_key_then_disk_order(n, seed, tie_every, others):
+    _hold(n, 300, np.random.default_rng(seed), tie_every=tie_every, others=others)
+
+
+def test_rebuilt_queue_continues_identically():
+    _hold(200, 2000, np.random.default_rng(3), reset_every=150, others=1)
+
+
+def test_width_follows_a_change_of_time_scale():
+    q = _hold(300, 6000, np.random.default_rng(4), scale_at=2000)
+    assert q[cal.Q_QI][cal.QI_REBUILDS] > 1  # the width was re-estimated, order kept
+
+
+def test_stale_entries_filling_the_pool_force_a_rebuild():
+    # re-filing disks without ever popping leaves old entries behind until the pool is full
+    n = 64
+    rng = np.random.default_rng(5)
+    keys = 1.0 + rng.random(n)
+    inf = np.full(n, np.inf)
+    q = cal.new_queue(n)
+    cal.queue_rebuild(q, keys, inf, 0.0, 0.0)
+    rebuilds = q[cal.Q_QI][cal.QI_REBUILDS]
+    for _ in range(20 * n):
+        j = int(rng.integers(n))
+        keys[j] = 1.0 + rng.random()
+        cal.queue_push(q, j, keys[j], 0.0, keys, inf)
+    cal.queue_top(q, keys, inf, 0.0)  # files the inbox
+    assert q[cal.Q_QI][cal.QI_REBUILDS] > rebuilds
+    assert cal.queue_consistent(q, keys, inf)
+    got = []
+    for _ in range(n):
+        t, i = cal.queue_top(q, keys, inf, 0.0)
+        assert (t, i) == _expected(keys)
+        cal.queue_pop(q)
+        keys[i] = np.inf
+        got.append(i)
+    assert sorted(got) == list(range(n))
+    assert cal.queue_top(q, keys, inf, 0.0) == (np.inf, -1)
+
+
+def test_bucket_queue_agrees_with_the_tree():
+    n = 500
+    rng = np.random.default_rng(6)
+    keys = rng.exponential(1.0, n)
+    inf = np.full(n, np.inf)
+    q = cal.new_queue(n)
+    cal.queue_rebuild(q, keys, inf, 0.0, 0.0)
+    times, winners = cal.new_calendar(n)
+    cal.calendar_build(times, winners, keys)
+    for _ in range(3000):
+        t, i = cal.queue_top(q, keys, inf, 0.0)
+        t2, i2 = cal.calendar_next(times, winners)
+        assert (t, i) == (t2, i2)
+        cal.queue_pop(q)
+        keys[i] = t + rng.exponential(1.0)
+        cal.queue_push(q, i, keys[i], t, keys, inf)
+        cal.calendar_update(times, winners, n, i, keys[i])
+
+
+def _engine_queue_ok(sim):
+    k = len(STATE_FIELDS)
+    return cal.queue_consistent(sim.state[k:], sim.state[7], sim.state[10])
+
+
+@pytest.mark.parametrize("n", [50, 2000])
+def test_engine_keeps_every_disk_filed(n):
+    sim = Simulation.box(n, 0.5, seed=2)
+    assert _engine_queue_ok(sim)
+    for _ in range(3):
+        sim.run(collisions=5)
+        assert _engine_queue_ok(sim)
+        assert sim.min_gap()[0] > -1e-9
+
+
+def test_engine_keeps_every_disk_filed_in_the_couette_cell():
+    # the moving upper wall re-predicts the disks near it at every control step
+    config = load_config({
+        "cell": {"kind": "couette", "particles": 150, "length": 30.0, "wall": "B",
+                 "normal_stress": 0.005, "start_solid_fraction": 0.5},
+        "run": {"seed": 3, "settle": 20, "average": 10, "strips": 10},
+        "output": {"snapshot": False},
+    })  # fmt: skip
+    checked = []
+
+    def check(run):
+        assert _engine_queue_ok(run.sim)
+        checked.append(run.cpp)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        CouetteRun(config).run(callback=check)
+    assert len(checked) > 5

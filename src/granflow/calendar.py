@@ -55,7 +55,7 @@ CHUNK = 8  # entries a chunk: 64 bytes of times, one cache line
 OCCUPANCY = 16  # entries a bucket the width aims at (below BIG disks)
 OCCUPANCY_BIG = 32  # ... and from BIG disks on, where fewer, larger buckets win (measured)
 BIG = 100_000
-WINDOW = 4  # ring buckets a disk over OCCUPANCY: about 4 mean times to the next event
+WINDOW = 2  # ring buckets a disk over OCCUPANCY: about 2 mean times to the next event
 POOL = 2.5  # pool entries a disk (live entries are about 1.6 a disk in a dense gas)
 INBOX = 1024  # most events filed since the last bucket change, not yet in their buckets
 
@@ -94,7 +94,7 @@ def new_queue(n):
     nb = 16
     while nb < WINDOW * n // occupancy:
         nb *= 2
-    nchunk = int(POOL * n) // CHUNK + 16
+    nchunk = int(POOL * n) // CHUNK + nb + 16
     qi = np.zeros(QI_SIZE, dtype=np.int64)
     qi[QI_FREE] = -1
     qi[QI_OCC] = occupancy
@@ -262,44 +262,45 @@ def queue_rebuild(q, t_coll, t_cross, now, width):
         width = qi[QI_OCC] * s / (nf * nf) if nf > 0 and s > 0.0 else 1.0
         # a width far below the time resolution would make empty buckets endless
         width = max(width, 1e-12 * max(abs(now), 1.0))
-    qf[QF_WIDTH] = width
-    b_first[:] = -1
-    b_tail[:] = -1
-    nchunk = q_next.shape[0]
-    for c in range(nchunk - 1):
-        q_next[c] = c + 1
-    q_next[nchunk - 1] = -1
-    qi[QI_FREE] = 0
-    qi[QI_CUR] = np.int64(math.floor(now / width))
-    qi[QI_NEAR] = 0
-    qi[QI_INB] = 0
-    qi[QI_NOVF] = 0
-    qi[QI_LAP] = 0
-    qi[QI_STEPS] = 0
-    qi[QI_INBOX] = 0
-    qi[QI_DEFER] = 0
     qi[QI_REBUILDS] += 1
-    cur = qi[QI_CUR]
     far_t = np.empty(n)
     far_i = np.empty(n, dtype=np.int32)
-    m = 0
-    nfar = 0
-    for i in range(n):
-        t = min(t_coll[i], t_cross[i])
-        if t == math.inf:
-            continue
-        if t / width < cur + 1:
-            near_t[m] = t
-            near_i[m] = i
-            m += 1
-        else:
-            far_t[nfar] = t
-            far_i[nfar] = i
-            nfar += 1
-    if _file_batch(q_t, q_i, q_next, b_first, b_tail, qi, qf, far_t, far_i, nfar) < nfar:
+    while True:
+        qf[QF_WIDTH] = width
+        b_first[:] = -1
+        b_tail[:] = -1
+        nchunk = q_next.shape[0]
+        for c in range(nchunk - 1):
+            q_next[c] = c + 1
+        q_next[nchunk - 1] = -1
+        qi[QI_FREE] = 0
+        qi[QI_CUR] = np.int64(math.floor(now / width))
+        qi[QI_NEAR] = 0
+        qi[QI_INB] = 0
+        qi[QI_NOVF] = 0
+        qi[QI_LAP] = 0
+        qi[QI_STEPS] = 0
+        qi[QI_INBOX] = 0
+        qi[QI_DEFER] = 0
+        cur = qi[QI_CUR]
+        m = 0
+        nfar = 0
+        for i in range(n):
+            t = min(t_coll[i], t_cross[i])
+            if t == math.inf:
+                continue
+            if t / width < cur + 1:
+                near_t[m] = t
+                near_i[m] = i
+                m += 1
+            else:
+                far_t[nfar] = t
+                far_i[nfar] = i
+                nfar += 1
+        if _file_batch(q_t, q_i, q_next, b_first, b_tail, qi, qf, far_t, far_i, nfar) == nfar:
+            break
         # partly filled chunks in too many buckets: wider buckets need fewer chunks
-        queue_rebuild(q, t_coll, t_cross, now, 2.0 * width)
-        return
+        width *= 2.0
     qi[QI_NEAR] = m
     _near_sort(near_t, near_i, qi)
 

@@ -24,8 +24,9 @@ any timing.
 Memory per disk is the sum of ``nbytes`` over every array of the engine state plus the disk ids,
 divided by N (the cell heads, about ``pi / (4 nu)`` cells a disk, are included).
 
-:func:`calendar_benchmark` times the event calendar alone: key updates through
-:func:`granflow.calendar.calendar_update` (the walk the event loop uses), for two
+:func:`calendar_benchmark` times the complete binary tree alone (the reference calendar; the
+engine uses the bucket queue of :mod:`granflow.calendar`): key updates through
+:func:`granflow.calendar.calendar_update`, for two
 access patterns: ``random`` (a random disk gets a
 random new key: the walk up the tree usually stops after a level or two) and ``hold`` (the
 earliest disk is re-filed later, as after every event of the engine: the walk goes all the way
@@ -379,7 +380,8 @@ def calendar_benchmark(
     For each N the tree is built from N uniform random keys; ``random`` then gives a random
     disk a new uniform key, ``hold`` re-files the earliest disk at its time plus an exponential
     step (the engine's pattern after every event), through
-    :func:`granflow.calendar.calendar_update` (the walk the event loop uses).
+    :func:`granflow.calendar.calendar_update` (the reference tree; the engine uses the bucket
+    queue).
     Random inputs are drawn before timing; each record is the best of ``repeats`` timed runs
     of ``updates`` updates (default 2,000,000).
     """
@@ -436,7 +438,8 @@ CALENDAR_NOTES = [
     "ns per key update (best of 3 runs); random: a random disk gets a random key (short "
     "walks); hold: the earliest disk is re-filed later, as after every engine event (walks "
     "to the root).",
-    "calendar_update: granflow.calendar (the walk the event loop uses).",
+    "calendar_update: granflow.calendar's complete binary tree (the reference; the engine's"
+    " bucket queue files an event in O(1)).",
 ]
 
 

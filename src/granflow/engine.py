@@ -204,9 +204,13 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
     ``strip_vir`` (collisional virial per strip) and ``angle_hist`` (collision angles in the
     bulk). The budget counts collisions per disk involved: 2 for a pair, 1 for a wall.
 
-    The re-prediction block is written into the loop on purpose: a call that passes the many
-    state arrays costs more than the physics (measured), while the small kernels it uses,
-    the pair predictor and the calendar walk, are called at no measurable cost.
+    The re-prediction block, the cell-list update and the common cases of the calendar
+    (``calendar.queue_top`` / ``queue_push``) are written into the loop on purpose: numba
+    reference-counts every array passed to a call, which costs more than this work (measured);
+    the pair predictor and the collision rules take scalars and are called at no cost.
+
+    From ``PREFETCH_MIN_N`` disks on, the loop asks the memory for the data of the events a
+    few places down the calendar's sorted near list while it works on the current one.
     """
     x, y, u, v, w, t, ncol, t_coll, partner, p_ncol, t_cross, cross_dir = state[:12]
     cellx, celly, head, nxt, prv = state[12:17]

@@ -306,62 +306,46 @@ def queue_rebuild(q, t_coll, t_cross, now, width):
 
 
 @njit
-def _drain(q, s, t_coll, t_cross, now, into_near):
-    """Empty bucket ``s``: its live entries go to the near list (``into_near``) or are filed
-    again (the overflow list at the start of a lap); stale ones are dropped. Returns
-    ``(live, total)`` entries, or ``(-1, -1)`` if re-filing ran out of chunks and the queue was
-    rebuilt from the keys instead."""
-    q_t, q_i, q_next, b_first, b_tail, near_t, near_i, _, _, qi, qf = q
+def _refile_overflow(q, t_coll, t_cross, now):
+    """Empty the overflow list and file its live entries again (into the ring where it now
+    covers them); stale ones are dropped. Returns False if re-filing ran out of chunks and the
+    queue was rebuilt from the keys instead."""
+    q_t, q_i, q_next, b_first, b_tail, _, _, _, _, qi, qf = q
+    s = b_first.shape[0] - 1
     c = b_first[s]
     tail = b_tail[s]
     b_first[s] = -1
     b_tail[s] = -1
+    qi[QI_NOVF] = 0
     if c < 0:
-        return 0, 0
+        return True
     last = (tail - 1) // CHUNK
-    if into_near:
-        keep_t = near_t
-        keep_i = near_i
-        m = qi[QI_NEAR]
-    else:
-        # the live overflow entries, filed again once the list is emptied
-        nmax = 0
-        cc = c
-        while cc >= 0:
-            nmax += CHUNK
-            cc = q_next[cc]
-        keep_t = np.empty(nmax)
-        keep_i = np.empty(nmax, dtype=np.int32)
-        m = 0
-    got = 0
-    total = 0
+    nmax = 0
+    cc = c
+    while cc >= 0:
+        nmax += CHUNK
+        cc = q_next[cc]
+    keep_t = np.empty(nmax)
+    keep_i = np.empty(nmax, dtype=np.int32)
+    m = 0
     while c >= 0:
         end = tail if c == last else (c + 1) * CHUNK
-        total += end - c * CHUNK
         for a in range(c * CHUNK, end):
             t = q_t[a]
             i = q_i[a]
-            if t != min(t_coll[i], t_cross[i]):
-                continue
-            got += 1
-            if m == keep_t.shape[0]:
-                # only the near list can fill (it holds N + 16): drop its stale entries
-                qi[QI_NEAR] = m
-                _near_sort(near_t, near_i, qi)
-                m = _near_compact(near_t, near_i, qi, t_coll, t_cross)
-            keep_t[m] = t
-            keep_i[m] = i
-            m += 1
+            if t == min(t_coll[i], t_cross[i]):
+                keep_t[m] = t
+                keep_i[m] = i
+                m += 1
         nc = q_next[c]
+        # the chunk is free again before anything is re-filed
         q_next[c] = qi[QI_FREE]
         qi[QI_FREE] = c
         c = nc
-    if into_near:
-        qi[QI_NEAR] = m
-    elif _file_batch(q_t, q_i, q_next, b_first, b_tail, qi, qf, keep_t, keep_i, m) < m:
+    if _file_batch(q_t, q_i, q_next, b_first, b_tail, qi, qf, keep_t, keep_i, m) < m:
         queue_rebuild(q, t_coll, t_cross, now, qf[QF_WIDTH])
-        return -1, -1
-    return got, total
+        return False
+    return True
 
 
 @njit
@@ -380,10 +364,8 @@ def _new_lap(q, t_coll, t_cross, now):
             f = min(max(occupancy / max(per_bucket, 1e-3), 0.125), 8.0)
             queue_rebuild(q, t_coll, t_cross, now, qf[QF_WIDTH] * f)
             return True
-    if qi[QI_NOVF] > 0:
-        qi[QI_NOVF] = 0
-        if _drain(q, nb, t_coll, t_cross, now, False)[0] < 0:
-            return True
+    if qi[QI_NOVF] > 0 and not _refile_overflow(q, t_coll, t_cross, now):
+        return True
     return False
 
 
@@ -452,20 +434,7 @@ def queue_top(q, t_coll, t_cross, now):
             c = nc
         qi[QI_LAP] += m
         qi[QI_NEAR] = m
-        if m > 64:
-            _near_sort(near_t, near_i, qi)
-            continue
-        # insertion sort by decreasing (t, i): a bucket holds a few dozen entries
-        for a in range(1, m):
-            t = near_t[a]
-            i = near_i[a]
-            k = a
-            while k > 0 and (near_t[k - 1] < t or (near_t[k - 1] == t and near_i[k - 1] < i)):
-                near_t[k] = near_t[k - 1]
-                near_i[k] = near_i[k - 1]
-                k -= 1
-            near_t[k] = t
-            near_i[k] = i
+        _near_sort(near_t, near_i, qi)
 
 
 @njit

@@ -139,18 +139,6 @@ def cell_of(xp, yp, prm, iprm):
 
 
 @njit
-def _cell_unlink(i, c, head, nxt, prv):
-    a = prv[i]
-    b = nxt[i]
-    if a >= 0:
-        nxt[a] = b
-    else:
-        head[c] = b
-    if b >= 0:
-        prv[b] = a
-
-
-@njit
 def _cell_link(i, c, head, nxt, prv):
     h = head[c]
     nxt[i] = h
@@ -363,7 +351,7 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     if cy < 0:
                         cy = ny - 1
                         y[i] += ly
-                # move i from cell c to its new cell (_cell_unlink, _cell_link written out: a
+                # move i from cell c to its new cell (unlink, then _cell_link written out: a
                 # call passing the three arrays costs more than the pointer updates, measured)
                 pa = prv[i]
                 pb = nxt[i]

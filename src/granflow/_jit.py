@@ -35,8 +35,8 @@ def njit(*args, **kwargs):
 
 if JIT_DISABLED:
 
-    def prefetch(array, index):
-        """Hint that ``array[index]`` will be read soon (a no-op without the compiler)."""
+    def prefetch(index, *arrays):
+        """Hint that ``array[index]`` of each array will be read soon (a no-op here)."""
 
 else:
     from llvmlite import ir
@@ -45,27 +45,34 @@ else:
     from numba.extending import intrinsic
 
     @intrinsic
-    def prefetch(typingctx, array, index):
-        """Hint that ``array[index]`` will be read soon: LLVM's ``prefetch`` of its cache line
-        into all cache levels. It never faults, so a stale index is harmless; the engine uses
-        it to fetch the data of the events that come next while it works on this one."""
-        if not isinstance(array, types.Array) or not isinstance(index, types.Integer):
+    def prefetch(typingctx, index, *arrays):
+        """Hint that ``array[index]`` of each of ``arrays`` will be read soon: LLVM's
+        ``prefetch`` of each cache line into all cache levels. It never faults, so a stale
+        index is harmless; the engine uses it to fetch the data of the events that come next
+        while it works on this one. Written into the caller: no call, no reference counts."""
+        if len(arrays) == 1 and isinstance(arrays[0], types.StarArgTuple):
+            arrays = tuple(arrays[0].types)
+        if not isinstance(index, types.Integer) or not all(
+            isinstance(a, types.Array) for a in arrays
+        ):
             return None
 
         def codegen(context, builder, signature, args):
-            aryty = signature.args[0]
-            ary = context.make_array(aryty)(context, builder, args[0])
-            ptr = cgutils.get_item_pointer(
-                context, builder, aryty, ary, [args[1]], wraparound=False
-            )
+            idx = context.cast(builder, args[0], signature.args[0], types.intp)
             i8p = ir.IntType(8).as_pointer()
             i32 = ir.IntType(32)
             fnty = ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32])
             fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.prefetch.p0i8")
-            # read (0), high temporal locality (3), data cache (1)
-            args_ = [builder.bitcast(ptr, i8p), ir.Constant(i32, 0), ir.Constant(i32, 3),
-                     ir.Constant(i32, 1)]  # fmt: skip
-            builder.call(fn, args_)
+            for k, aryty in enumerate(arrays):
+                value = builder.extract_value(args[1], k)
+                ary = context.make_array(aryty)(context, builder, value)
+                ptr = cgutils.get_item_pointer(
+                    context, builder, aryty, ary, [idx], wraparound=False
+                )
+                # read (0), high temporal locality (3), data cache (1)
+                args_ = [builder.bitcast(ptr, i8p), ir.Constant(i32, 0), ir.Constant(i32, 3),
+                         ir.Constant(i32, 1)]  # fmt: skip
+                builder.call(fn, args_)
             return context.get_dummy_value()
 
-        return types.void(array, index), codegen
+        return types.void(index, types.StarArgTuple.from_types(arrays)), codegen

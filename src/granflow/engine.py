@@ -116,7 +116,8 @@ NO_PARTNER = -3
 # memory look-ahead (see run_events): how many events ahead the data is fetched, from how
 # many disks on (below, the data sits in cache and the look-ahead only costs, measured)
 PREFETCH_MIN_N = 100_000
-AHEAD_FAR = 4
+AHEAD_FAR = 6
+AHEAD_MID = 4
 AHEAD_NEAR = 2
 
 # crossing directions
@@ -274,51 +275,37 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
             qi[QI_NEAR] -= 1  # pop it
             now = t_ev
             if prefetching:
-                # fetch the data of the events after this one while it is worked on: first
-                # the disk's own, then (once that has arrived) its partner's and its cells'
+                # fetch the data of the coming events while this one is worked on, in stages
+                # down the sorted near list: the disk's own data; then its partner's and the
+                # heads of its cells; then the first disk of each of those cells
                 m = qi[QI_NEAR]
                 if m > AHEAD_FAR:
                     a = near_i[m - 1 - AHEAD_FAR]
-                    prefetch(t_coll, a)
-                    prefetch(t_cross, a)
-                    prefetch(partner, a)
-                    prefetch(cellx, a)
-                    prefetch(celly, a)
-                    prefetch(x, a)
-                    prefetch(y, a)
-                    prefetch(u, a)
-                    prefetch(v, a)
-                    prefetch(w, a)
-                    prefetch(t, a)
-                    prefetch(ncol, a)
-                    prefetch(p_ncol, a)
-                    prefetch(cross_dir, a)
-                    lo = max(a - 8, 0)
-                    hi = min(a + 8, x.shape[0] - 1)
-                    for arr in (x, y, u, v, t):
-                        prefetch(arr, lo)
-                        prefetch(arr, hi)
-                    prefetch(nxt, lo)
-                    prefetch(nxt, hi)
-                if m > AHEAD_NEAR:
-                    a = near_i[m - 1 - AHEAD_NEAR]
+                    prefetch(a, t_coll, t_cross, partner, cellx, celly, x, y, u, v, w, t)
+                    prefetch(a, ncol, p_ncol, cross_dir)
+                if m > AHEAD_MID:
+                    a = near_i[m - 1 - AHEAD_MID]
                     jj = partner[a]
                     if jj >= 0:
-                        prefetch(x, jj)
-                        prefetch(y, jj)
-                        prefetch(u, jj)
-                        prefetch(v, jj)
-                        prefetch(w, jj)
-                        prefetch(t, jj)
-                        prefetch(ncol, jj)
-                        cj = celly[jj] * nx + cellx[jj]
-                        prefetch(head, max(cj - nx - 1, 0))
-                        prefetch(head, cj - 1 if cj > 0 else 0)
-                        prefetch(head, min(cj + nx + 1, ncell - 1))
+                        prefetch(jj, x, y, u, v, w, t, ncol, cellx, celly)
                     cc = celly[a] * nx + cellx[a]
-                    prefetch(head, max(cc - nx - 1, 0))
-                    prefetch(head, cc - 1 if cc > 0 else 0)
-                    prefetch(head, min(cc + nx + 1, ncell - 1))
+                    prefetch(max(cc - nx - 1, 0), head)
+                    prefetch(cc - 1 if cc > 0 else 0, head)
+                    prefetch(min(cc + nx + 1, ncell - 1), head)
+                if m > AHEAD_NEAR:
+                    a = near_i[m - 1 - AHEAD_NEAR]
+                    cc = celly[a] * nx + cellx[a]
+                    for c9 in range(cc - nx - 1, cc + nx + 2, nx):
+                        for ck in range(max(c9, 0), min(c9 + 3, ncell)):
+                            k = head[ck]
+                            if k >= 0:
+                                prefetch(k, x, y, u, v, t, nxt)
+                    jj = partner[a]
+                    if jj >= 0:
+                        cc = celly[jj] * nx + cellx[jj]
+                        prefetch(max(cc - nx - 1, 0), head)
+                        prefetch(cc - 1 if cc > 0 else 0, head)
+                        prefetch(min(cc + nx + 1, ncell - 1), head)
             p0 = i
             if t_cross[i] < t_coll[i]:
                 # --- cell crossing ----------------------------------------------------------

@@ -26,6 +26,7 @@ from granflow.config import Material
 from granflow.errors import StateError
 from granflow.initial import maxwellian_velocities, random_box_positions, spatial_order
 from granflow.io import load_npz, save_npz
+from granflow.memory import packed
 
 STATE_FIELDS = (
     "x", "y", "u", "v", "w", "t", "ncol", "t_coll", "partner", "p_ncol", "t_cross",
@@ -94,7 +95,7 @@ class Simulation:
         f8 = np.float64
         # structure of arrays: a neighbour scan streams x, y, u, v, t (measured faster than
         # one record per disk, at N = 10^4 by a quarter and no slower at 10^6)
-        self.state = (
+        self.state = packed((
             np.ascontiguousarray(x, dtype=f8), np.ascontiguousarray(y, dtype=f8),
             np.ascontiguousarray(u, dtype=f8), np.ascontiguousarray(v, dtype=f8),
             np.ascontiguousarray(w, dtype=f8), np.zeros(n), np.zeros(n, dtype=np.int64),
@@ -103,7 +104,7 @@ class Simulation:
             np.zeros(n, dtype=np.int32), np.zeros(n, dtype=np.int32),
             np.full(ncell, -1, dtype=np.int32),
             np.full(n, -1, dtype=np.int32), np.full(n, -1, dtype=np.int32), *new_queue(n),
-        )  # fmt: skip
+        ))  # fmt: skip
         self.ids = np.arange(n, dtype=np.int64)
         self.now = 0.0
         self.counts = np.zeros(eg.C_SIZE, dtype=np.int64)
@@ -373,7 +374,7 @@ class Simulation:
             fields = tuple(np.ascontiguousarray(d[k]) for k in STATE_FIELDS)
         except KeyError as err:
             raise StateError(f"{path}: not a complete granflow state (no {err})") from None
-        self.state = (*fields, *new_queue(fields[0].shape[0]))
+        self.state = packed((*fields, *new_queue(fields[0].shape[0])))
         self.counts = d["counts"].copy()
         self.acc = d["acc"].copy()
         self.strip_vir = d["strip_vir"].copy()

@@ -24,18 +24,26 @@ def _expected(keys):
     return keys[k], int(k)
 
 
+def _slots(keys):
+    """Event slots as the engine keeps them (collision, crossing: the key is the earlier), with
+    ``keys`` in the collision slot; returns the slots and a view of that column."""
+    slots = np.full((keys.shape[0], 2), np.inf)
+    slots[:, 0] = keys
+    return slots, slots[:, 0]
+
+
 def _hold(n, steps, rng, *, tie_every=0, reset_every=0, scale_at=None, others=0):
     """Pop the earliest event and re-file its disk later, as the engine does, checking every
     pop against the reference; returns the queue."""
     keys = rng.exponential(1.0, n)
     keys[rng.random(n) < 0.05] = np.inf
-    inf = np.full(n, np.inf)
+    slots, keys = _slots(keys)
     q = cal.new_queue(n)
-    cal.queue_rebuild(q, keys, inf, 0.0, 0.0)
+    cal.queue_rebuild(q, slots, 0.0, 0.0)
     now = 0.0
     scale = 1.0
     for step in range(steps):
-        t, i = cal.queue_top(q, keys, inf, now)
+        t, i = cal.queue_top(q, slots, now)
         assert (t, i) == _expected(keys), step
         if i < 0:
             break
@@ -50,18 +58,18 @@ def _hold(n, steps, rng, *, tie_every=0, reset_every=0, scale_at=None, others=0)
         else:
             new = now + scale * rng.exponential(1.0)
         keys[i] = new
-        cal.queue_push(q, i, new, now, keys, inf)
+        cal.queue_push(q, i, new, now, slots)
         for _ in range(others):
             # another disk re-predicted without an event of its own (its old entry goes stale)
             j = int(rng.integers(n))
             if np.isfinite(keys[j]) or rng.random() < 0.5:
                 keys[j] = now + scale * rng.exponential(1.0)
-                cal.queue_push(q, j, keys[j], now, keys, inf)
+                cal.queue_push(q, j, keys[j], now, slots)
         if reset_every and step % reset_every == reset_every - 1:
             # a restart: rebuilt from the keys alone, it must continue identically
             q = cal.new_queue(n)
-            cal.queue_rebuild(q, keys, inf, now, 0.0)
-        assert cal.queue_consistent(q, keys, inf)
+            cal.queue_rebuild(q, slots, now, 0.0)
+        assert cal.queue_consistent(q, slots)
     return q
 
 
@@ -90,50 +98,50 @@ def test_stale_entries_filling_the_pool_force_a_rebuild():
     n = 64
     rng = np.random.default_rng(5)
     keys = 1.0 + rng.random(n)
-    inf = np.full(n, np.inf)
+    slots, keys = _slots(keys)
     q = cal.new_queue(n)
-    cal.queue_rebuild(q, keys, inf, 0.0, 0.0)
+    cal.queue_rebuild(q, slots, 0.0, 0.0)
     rebuilds = q[cal.Q_QI][cal.QI_REBUILDS]
     for _ in range(20 * n):
         j = int(rng.integers(n))
         keys[j] = 1.0 + rng.random()
-        cal.queue_push(q, j, keys[j], 0.0, keys, inf)
-    cal.queue_top(q, keys, inf, 0.0)  # files the inbox
+        cal.queue_push(q, j, keys[j], 0.0, slots)
+    cal.queue_top(q, slots, 0.0)  # files the inbox
     assert q[cal.Q_QI][cal.QI_REBUILDS] > rebuilds
-    assert cal.queue_consistent(q, keys, inf)
+    assert cal.queue_consistent(q, slots)
     got = []
     for _ in range(n):
-        t, i = cal.queue_top(q, keys, inf, 0.0)
+        t, i = cal.queue_top(q, slots, 0.0)
         assert (t, i) == _expected(keys)
         cal.queue_pop(q)
         keys[i] = np.inf
         got.append(i)
     assert sorted(got) == list(range(n))
-    assert cal.queue_top(q, keys, inf, 0.0) == (np.inf, -1)
+    assert cal.queue_top(q, slots, 0.0) == (np.inf, -1)
 
 
 def test_bucket_queue_agrees_with_the_tree():
     n = 500
     rng = np.random.default_rng(6)
     keys = rng.exponential(1.0, n)
-    inf = np.full(n, np.inf)
+    slots, keys = _slots(keys)
     q = cal.new_queue(n)
-    cal.queue_rebuild(q, keys, inf, 0.0, 0.0)
+    cal.queue_rebuild(q, slots, 0.0, 0.0)
     times, winners = cal.new_calendar(n)
     cal.calendar_build(times, winners, keys)
     for _ in range(3000):
-        t, i = cal.queue_top(q, keys, inf, 0.0)
+        t, i = cal.queue_top(q, slots, 0.0)
         t2, i2 = cal.calendar_next(times, winners)
         assert (t, i) == (t2, i2)
         cal.queue_pop(q)
         keys[i] = t + rng.exponential(1.0)
-        cal.queue_push(q, i, keys[i], t, keys, inf)
+        cal.queue_push(q, i, keys[i], t, slots)
         cal.calendar_update(times, winners, n, i, keys[i])
 
 
 def _engine_queue_ok(sim):
     k = len(STATE_FIELDS)
-    return cal.queue_consistent(sim.state[k:], sim.state[7], sim.state[10])
+    return cal.queue_consistent(sim.state[k:], sim.state[0])
 
 
 @pytest.mark.parametrize("n", [50, 2000])

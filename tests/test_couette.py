@@ -557,10 +557,8 @@ def test_run_config_resume_is_bit_identical(tmp_path):
         x, y = sa[key], sb[key]
         if x.ndim == 2 and x.shape == y.shape:
             differ = [
-                k
-                for k in range(x.shape[1])
-                if not np.array_equal(x[:, k].view(np.int64), y[:, k].view(np.int64))
-            ]  # bitwise, any dtype view
+                k for k in range(x.shape[1]) if x[:, k].tobytes() != y[:, k].tobytes()
+            ]  # bitwise, any dtype
         else:
             differ = "all"
         assert np.array_equal(x, y, equal_nan=True), f"state.npz[{key!r}] columns {differ}"

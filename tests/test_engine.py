@@ -24,7 +24,7 @@ from granflow import engine as eg
 from granflow.config import Material, load_config
 from granflow.errors import ConfigError, GranflowError, StateError
 from granflow.io import load_npz, save_npz
-from granflow.simulation import Simulation
+from granflow.simulation import COLUMNS, Simulation
 
 EPS = np.finfo(float).eps
 SMOOTH = Material(restitution=1.0, tangential_restitution=-1.0)
@@ -249,6 +249,27 @@ def test_save_load_continues_bit_for_bit(tmp_path):
             assert sa[key] == sb[key], key
 
 
+def test_a_version_1_state_file_is_read_and_continues_alike(tmp_path):
+    # version 1 kept one array a field; load converts it into the disk records
+    a = Simulation.box(200, 0.45, material=GENERIC, seed=9)
+    a.run(collisions=10)
+    a.save(tmp_path / "v2.npz")
+    d = load_npz(tmp_path / "v2.npz")
+    kin, link = d.pop("kin"), d.pop("link")
+    for name, (record, col) in COLUMNS.items():
+        if name != "ncol32":
+            d[name] = (kin, link)[record][:, col].copy()
+    d["p_ncol"] = d["p_ncol"].astype(np.int64)
+    d["cross_dir"] = d["cross_dir"].astype(np.int8)
+    d["format_version"] = np.array(1)
+    save_npz(tmp_path / "v1.npz", **d)
+    b = Simulation.load(tmp_path / "v1.npz")
+    assert_identical(snapshot(a), snapshot(b))
+    a.run(collisions=10)
+    b.run(collisions=10)
+    assert_identical(snapshot(a), snapshot(b))
+
+
 def test_from_config_builds_the_same_box():
     config = load_config({
         "cell": {"kind": "box", "particles": 150, "solid_fraction": 0.35, "temperature": 2.0},
@@ -278,7 +299,8 @@ def _corrupt(tmp_path, k):
     sim.save(tmp_path / "good.npz")
     d = load_npz(tmp_path / "good.npz")
     for field in ("x", "y", "u", "v", "t"):
-        d[field][k] = d[field][0]
+        _, col = COLUMNS[field]
+        d["kin"][k, col] = d["kin"][0, col]
     bad = tmp_path / "bad.npz"
     save_npz(bad, **d)
     return bad

@@ -36,7 +36,7 @@ def njit(*args, **kwargs):
 if JIT_DISABLED:
 
     def prefetch(index, *arrays):
-        """Hint that ``array[index]`` of each array will be read soon (a no-op here)."""
+        """Hint that ``array[index]`` of each of ``arrays`` will be read soon (a no-op here)."""
 
 else:
     from llvmlite import ir
@@ -46,10 +46,11 @@ else:
 
     @intrinsic
     def prefetch(typingctx, index, *arrays):
-        """Hint that ``array[index]`` of each of ``arrays`` will be read soon: LLVM's
-        ``prefetch`` of each cache line into all cache levels. It never faults, so a stale
-        index is harmless; the engine uses it to fetch the data of the events that come next
-        while it works on this one. Written into the caller: no call, no reference counts."""
+        """Hint that ``array[index]`` (row ``index`` of a 2-D array) of each of ``arrays``
+        will be read soon: LLVM's ``prefetch`` of its cache line into all cache levels. It
+        never faults, so a stale index is harmless; the engine uses it to fetch the data of
+        the events that come next while it works on this one. Written into the caller: no
+        call, no reference counts."""
         if len(arrays) == 1 and isinstance(arrays[0], types.StarArgTuple):
             arrays = tuple(arrays[0].types)
         if not isinstance(index, types.Integer) or not all(
@@ -66,8 +67,14 @@ else:
             for k, aryty in enumerate(arrays):
                 value = builder.extract_value(args[1], k)
                 ary = context.make_array(aryty)(context, builder, value)
-                ptr = cgutils.get_item_pointer(
-                    context, builder, aryty, ary, [idx], wraparound=False
+                zero = context.get_constant(types.intp, 0)
+                ptr = cgutils.get_item_pointer(  # the first element of row ``index``
+                    context,
+                    builder,
+                    aryty,
+                    ary,
+                    [idx] + [zero] * (aryty.ndim - 1),
+                    wraparound=False,
                 )
                 # read (0), high temporal locality (3), data cache (1)
                 args_ = [builder.bitcast(ptr, i8p), ir.Constant(i32, 0), ir.Constant(i32, 3),

@@ -1,7 +1,8 @@
 """The event calendar: every disk's next event, in time order.
 
-Every disk holds exactly one pending event (its earliest predicted collision or cell crossing)
-at its *key* ``min(t_coll, t_cross)``. Events are processed in the order of ``(key, disk)``:
+Every disk holds exactly one pending event at its *key*, the earlier of its two event slots
+``slots[i, 0]`` and ``slots[i, 1]`` (its predicted collision and cell crossing: the first two
+columns of the engine's disk records). Events are processed in the order of ``(key, disk)``:
 the smallest time first, ties to the smaller disk index. That order is a pure function of the
 keys, so a calendar rebuilt from saved keys replays the run bit for bit.
 
@@ -18,7 +19,7 @@ can fetch their data from memory ahead of time: at 10^6 disks the engine waits o
 on arithmetic. The width adapts (a rebuild, at most once a lap) to keep about
 :data:`OCCUPANCY` entries a bucket, and it only changes the speed, never the order.
 
-Storage: entries live in a pool of chunks of :data:`CHUNK` slots; a bucket is a linked list of
+Storage: entries live in a pool of chunks of :data:`CHUNK` entries; a bucket is a linked list of
 chunks. Everything is preallocated (``new_queue``) and bounded: if the pool runs out (only with
 many stale entries), the queue is rebuilt from the keys, which keeps one entry a disk.
 
@@ -95,6 +96,7 @@ def new_queue(n):
     while nb < WINDOW * n // occupancy:
         nb *= 2
     nchunk = int(POOL * n) // CHUNK + nb + 16
+    inbox = min(INBOX, n // 4 + 16)  # a small system changes buckets every few events
     qi = np.zeros(QI_SIZE, dtype=np.int64)
     qi[QI_FREE] = -1
     qi[QI_OCC] = occupancy
@@ -103,7 +105,7 @@ def new_queue(n):
         np.empty(nchunk, dtype=np.int32),
         np.full(nb + 1, -1, dtype=np.int32), np.full(nb + 1, -1, dtype=np.int32),
         np.empty(n + 16), np.empty(n + 16, dtype=np.int32),
-        np.empty(min(INBOX, n + 16)), np.empty(min(INBOX, n + 16), dtype=np.int32),
+        np.empty(inbox), np.empty(inbox, dtype=np.int32),
         qi, np.ones(QF_SIZE),
     )  # fmt: skip
 
@@ -149,22 +151,22 @@ def _file_batch(q_t, q_i, q_next, b_first, b_tail, qi, qf, ts, ids, m):
 
 
 @njit
-def _flush(q, t_coll, t_cross, now):
+def _flush(q, slots, now):
     """File the inbox into the buckets (many independent memory writes at once, where the
     event loop would wait for each); a full pool rebuilds the queue from the keys."""
     q_t, q_i, q_next, b_first, b_tail, _, _, in_t, in_i, qi, qf = q
     m = qi[QI_INBOX]
     qi[QI_INBOX] = 0
     if _file_batch(q_t, q_i, q_next, b_first, b_tail, qi, qf, in_t, in_i, m) < m:
-        queue_rebuild(q, t_coll, t_cross, now, qf[QF_WIDTH])
+        queue_rebuild(q, slots, now, qf[QF_WIDTH])
 
 
 @njit
-def _near_insert(near_t, near_i, qi, t, i, t_coll, t_cross):
+def _near_insert(near_t, near_i, qi, t, i, slots):
     """Insert ``(t, i)`` into the near list (sorted by decreasing ``(t, i)``)."""
     m = qi[QI_NEAR]
     if m == near_t.shape[0]:
-        m = _near_compact(near_t, near_i, qi, t_coll, t_cross)
+        m = _near_compact(near_t, near_i, qi, slots)
     k = m
     while k > 0 and (near_t[k - 1] < t or (near_t[k - 1] == t and near_i[k - 1] < i)):
         near_t[k] = near_t[k - 1]
@@ -176,14 +178,14 @@ def _near_insert(near_t, near_i, qi, t, i, t_coll, t_cross):
 
 
 @njit
-def _near_compact(near_t, near_i, qi, t_coll, t_cross):
+def _near_compact(near_t, near_i, qi, slots):
     """Drop stale and repeated entries from the (sorted) near list; returns its length."""
     m = qi[QI_NEAR]
     k = 0
     for a in range(m):
         ta = near_t[a]
         ia = near_i[a]
-        if ta != min(t_coll[ia], t_cross[ia]):
+        if ta != min(slots[ia, 0], slots[ia, 1]):
             continue
         if k > 0 and near_t[k - 1] == ta and near_i[k - 1] == ia:
             continue
@@ -222,7 +224,7 @@ def _near_sort(near_t, near_i, qi):
 
 
 @njit
-def queue_push(q, i, t, now, t_coll, t_cross):
+def queue_push(q, i, t, now, slots):
     """File disk ``i``'s event at time ``t`` (``inf``: it has none). The disk's key arrays
     must already hold ``t``; older entries of the disk become stale by themselves.
 
@@ -233,11 +235,11 @@ def queue_push(q, i, t, now, t_coll, t_cross):
     if t == math.inf or qi[QI_DEFER] != 0:
         return
     if t / qf[QF_WIDTH] < qi[QI_CUR] + 1:
-        _near_insert(q[Q_NEAR_T], q[Q_NEAR_I], qi, t, i, t_coll, t_cross)
+        _near_insert(q[Q_NEAR_T], q[Q_NEAR_I], qi, t, i, slots)
         return
     m = qi[QI_INBOX]
     if m == q[Q_IN_T].shape[0]:
-        _flush(q, t_coll, t_cross, now)
+        _flush(q, slots, now)
         m = qi[QI_INBOX]
     q[Q_IN_T][m] = t
     q[Q_IN_I][m] = i
@@ -245,17 +247,17 @@ def queue_push(q, i, t, now, t_coll, t_cross):
 
 
 @njit
-def queue_rebuild(q, t_coll, t_cross, now, width):
+def queue_rebuild(q, slots, now, width):
     """Empty the queue and file every disk's key afresh with bucket width ``width``
     (``<= 0``: estimated from the keys, ``qi[QI_OCC]`` events a bucket)."""
     q_t, q_i, q_next, b_first, b_tail, near_t, near_i, _, _, qi, qf = q
-    n = t_coll.shape[0]
+    n = slots.shape[0]
     if width <= 0.0 or not math.isfinite(width):
         # events come at about nf / <key - now> a unit time
         s = 0.0
         nf = 0
         for i in range(n):
-            k = min(t_coll[i], t_cross[i])
+            k = min(slots[i, 0], slots[i, 1])
             if k < math.inf:
                 s += k - now
                 nf += 1
@@ -286,7 +288,7 @@ def queue_rebuild(q, t_coll, t_cross, now, width):
         m = 0
         nfar = 0
         for i in range(n):
-            t = min(t_coll[i], t_cross[i])
+            t = min(slots[i, 0], slots[i, 1])
             if t == math.inf:
                 continue
             if t / width < cur + 1:
@@ -306,7 +308,7 @@ def queue_rebuild(q, t_coll, t_cross, now, width):
 
 
 @njit
-def _refile_overflow(q, t_coll, t_cross, now):
+def _refile_overflow(q, slots, now):
     """Empty the overflow list and file its live entries again (into the ring where it now
     covers them); stale ones are dropped. Returns False if re-filing ran out of chunks and the
     queue was rebuilt from the keys instead."""
@@ -333,7 +335,7 @@ def _refile_overflow(q, t_coll, t_cross, now):
         for a in range(c * CHUNK, end):
             t = q_t[a]
             i = q_i[a]
-            if t == min(t_coll[i], t_cross[i]):
+            if t == min(slots[i, 0], slots[i, 1]):
                 keep_t[m] = t
                 keep_i[m] = i
                 m += 1
@@ -343,13 +345,13 @@ def _refile_overflow(q, t_coll, t_cross, now):
         qi[QI_FREE] = c
         c = nc
     if _file_batch(q_t, q_i, q_next, b_first, b_tail, qi, qf, keep_t, keep_i, m) < m:
-        queue_rebuild(q, t_coll, t_cross, now, qf[QF_WIDTH])
+        queue_rebuild(q, slots, now, qf[QF_WIDTH])
         return False
     return True
 
 
 @njit
-def _new_lap(q, t_coll, t_cross, now):
+def _new_lap(q, slots, now):
     """At the start of a lap of the ring: judge the width over at least half a lap of buckets
     (a rebuild restarts the count), then bring in the overflow entries the ring now covers.
     Returns True if the queue was rebuilt."""
@@ -362,15 +364,15 @@ def _new_lap(q, t_coll, t_cross, now):
         occupancy = qi[QI_OCC]
         if per_bucket > 4 * occupancy or per_bucket < occupancy / 4:
             f = min(max(occupancy / max(per_bucket, 1e-3), 0.125), 8.0)
-            queue_rebuild(q, t_coll, t_cross, now, qf[QF_WIDTH] * f)
+            queue_rebuild(q, slots, now, qf[QF_WIDTH] * f)
             return True
-    if qi[QI_NOVF] > 0 and not _refile_overflow(q, t_coll, t_cross, now):
+    if qi[QI_NOVF] > 0 and not _refile_overflow(q, slots, now):
         return True
     return False
 
 
 @njit
-def queue_top(q, t_coll, t_cross, now):
+def queue_top(q, slots, now):
     """``(time, disk)`` of the earliest pending event, without removing it; ``(inf, -1)`` if
     there is none. Stale entries met on the way are dropped. When the near list runs out, the
     inbox is filed and the next bucket becomes the near list, sorted.
@@ -385,7 +387,7 @@ def queue_top(q, t_coll, t_cross, now):
         while m > 0:
             i = near_i[m - 1]
             t = near_t[m - 1]
-            if t == min(t_coll[i], t_cross[i]):
+            if t == min(slots[i, 0], slots[i, 1]):
                 qi[QI_NEAR] = m
                 return t, i
             m -= 1
@@ -395,19 +397,19 @@ def queue_top(q, t_coll, t_cross, now):
         if mi > 0:
             qi[QI_INBOX] = 0
             if _file_batch(q_t, q_i, q_next, b_first, b_tail, qi, qf, in_t, in_i, mi) < mi:
-                queue_rebuild(q, t_coll, t_cross, now, qf[QF_WIDTH])
+                queue_rebuild(q, slots, now, qf[QF_WIDTH])
                 continue
         if qi[QI_INB] == 0:
             if qi[QI_NOVF] == 0:
                 return math.inf, -1
             # the ring is empty but the overflow is not: the width is far too small
-            queue_rebuild(q, t_coll, t_cross, now, 0.0)
+            queue_rebuild(q, slots, now, 0.0)
             continue
         cur = qi[QI_CUR] + 1
         qi[QI_CUR] = cur
         qi[QI_STEPS] += 1
         s = cur & (nb - 1)
-        if s == 0 and _new_lap(q, t_coll, t_cross, now):
+        if s == 0 and _new_lap(q, slots, now):
             continue
         # drain bucket s into the near list, dropping stale entries
         c = b_first[s]
@@ -424,7 +426,7 @@ def queue_top(q, t_coll, t_cross, now):
             for a in range(c * CHUNK, end):
                 t = q_t[a]
                 i = q_i[a]
-                if t == min(t_coll[i], t_cross[i]):
+                if t == min(slots[i, 0], slots[i, 1]):
                     near_t[m] = t  # the near list holds N + 16: all live entries fit
                     near_i[m] = i
                     m += 1
@@ -475,13 +477,13 @@ def queue_entries(q):
     return ts[:k], ids[:k]
 
 
-def queue_consistent(q, t_coll, t_cross) -> bool:
+def queue_consistent(q, slots) -> bool:
     """Does every disk with a finite key have a live entry, and do the counters add up?"""
     ts, ids = queue_entries(q)
     qi = q[Q_QI]
     if ts.shape[0] != qi[QI_NEAR] + qi[QI_INBOX] + qi[QI_INB] + qi[QI_NOVF]:
         return False
-    keys = np.minimum(t_coll, t_cross)
+    keys = np.minimum(slots[:, 0], slots[:, 1])
     live = np.zeros(keys.shape[0], dtype=bool)
     match = ts == keys[ids]
     live[ids[match]] = True

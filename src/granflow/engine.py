@@ -1,8 +1,11 @@
 """The event-driven engine: every disk followed exactly from event to event.
 
-State is a structure of float64 arrays. Each disk ``i`` is stored *lazily* at its own time
-``t[i]`` (the time of its last collision): its position at any later time ``T`` before its next
-event is ``x[i] + u[i] (T - t[i])``. Only the disks of an event are touched; a snapshot reads
+State is a tuple ``(kin, link, ncol, head, *queue)``: two records per disk (``kin``: position,
+velocity, spin, time and the two event slots, one cache line, columns ``K_*``; ``link``: cell
+list, cell, partner and counters, half a line, columns ``L_*``), the collision counts, the cell
+heads and the calendar's arrays. Each disk ``i`` is stored *lazily* at its own time ``t`` (the
+time of its last collision): its position at any later time ``T`` before its next event is
+``x + u (T - t)``. Only the disks of an event are touched; a snapshot reads
 positions at a common time without changing the state, so measuring never perturbs the
 trajectory and a saved state continues bit for bit.
 
@@ -120,6 +123,18 @@ AHEAD_FAR = 6
 AHEAD_MID = 4
 AHEAD_NEAR = 2
 
+# the disk records: one cache line of kinematics and event times, half a line of bookkeeping
+# (an event reads a handful of lines instead of one per field: at 10^6 disks the engine waits
+# on the number of distinct lines it misses, measured)
+# kin: float64 (N, 8); the event slots come first, where the calendar reads them
+K_TCOLL, K_TCROSS, K_X, K_Y, K_U, K_V, K_W, K_T = range(8)
+K_SIZE = 8
+# link: int32 (N, 8): next and previous disk in the cell list, the cell (x, y), the partner of
+# the predicted collision, the direction of the predicted crossing, the disk's own collision
+# count modulo 2^32 and its partner's at prediction (equal while the prediction is valid)
+L_NXT, L_PRV, L_CX, L_CY, L_PARTNER, L_DIR, L_NCOL, L_PNCOL = range(8)
+L_SIZE = 8
+
 # crossing directions
 X_MINUS = 0
 X_PLUS = 1
@@ -140,12 +155,12 @@ def cell_of(xp, yp, prm, iprm):
 
 
 @njit
-def _cell_link(i, c, head, nxt, prv):
+def _cell_link(i, c, head, link):
     h = head[c]
-    nxt[i] = h
-    prv[i] = -1
+    link[i, L_NXT] = h
+    link[i, L_PRV] = -1
     if h >= 0:
-        prv[h] = i
+        link[h, L_PRV] = i
     head[c] = i
 
 
@@ -155,30 +170,26 @@ def build_events(state, now, prm, iprm, counts, acc, strip_vir, angle_hist):
 
     Stored positions are shifted by whole periods so that each disk lies inside the cell at
     ``now``; the predictions run through the event loop's own code (``todo`` list)."""
-    x, y, u, v = state[:4]
-    t = state[5]
-    cellx, celly, head, nxt, prv = state[12:17]
-    t_coll = state[7]
-    t_cross = state[10]
-    q = state[17:]
-    n = x.shape[0]
+    kin, link, _, head = state[:4]
+    q = state[4:]
+    n = kin.shape[0]
     lx = prm[P_LX]
     ly = prm[P_LY]
     head[:] = -1
     for i in range(n):
-        dti = now - t[i]
-        x[i] -= lx * math.floor((x[i] + u[i] * dti) / lx)
+        dti = now - kin[i, K_T]
+        kin[i, K_X] -= lx * math.floor((kin[i, K_X] + kin[i, K_U] * dti) / lx)
         if iprm[IP_PERIODIC_Y] == 1:
-            y[i] -= ly * math.floor((y[i] + v[i] * dti) / ly)
-        c = cell_of(x[i] + u[i] * dti, y[i] + v[i] * dti, prm, iprm)
-        cellx[i] = c % iprm[IP_NX]
-        celly[i] = c // iprm[IP_NX]
-        _cell_link(i, c, head, nxt, prv)
+            kin[i, K_Y] -= ly * math.floor((kin[i, K_Y] + kin[i, K_V] * dti) / ly)
+        c = cell_of(kin[i, K_X] + kin[i, K_U] * dti, kin[i, K_Y] + kin[i, K_V] * dti, prm, iprm)
+        link[i, L_CX] = c % iprm[IP_NX]
+        link[i, L_CY] = c // iprm[IP_NX]
+        _cell_link(i, c, head, link)
     # predict every disk, then file them all in the calendar at once
     q[-2][QI_DEFER] = 1
     todo = np.arange(n)
     run_events(state, now, now, 0, prm, iprm, counts, acc, strip_vir, angle_hist, todo)
-    queue_rebuild(q, t_coll, t_cross, now, 0.0)
+    queue_rebuild(q, kin, now, 0.0)
 
 
 @njit
@@ -201,13 +212,12 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
     From ``PREFETCH_MIN_N`` disks on, the loop asks the memory for the data of the events a
     few places down the calendar's sorted near list while it works on the current one.
     """
-    x, y, u, v, w, t, ncol, t_coll, partner, p_ncol, t_cross, cross_dir = state[:12]
-    cellx, celly, head, nxt, prv = state[12:17]
-    q = state[17:]
+    kin, link, ncol, head = state[:4]
+    q = state[4:]
     near_t, near_i, in_t, in_i, qi, qf = q[5:]
     ncell = head.shape[0]
     inbox = in_t.shape[0]
-    prefetching = x.shape[0] >= PREFETCH_MIN_N
+    prefetching = kin.shape[0] >= PREFETCH_MIN_N
     nx = iprm[IP_NX]
     ny = iprm[IP_NY]
     periodic_y = iprm[IP_PERIODIC_Y] == 1
@@ -260,12 +270,12 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
             while m > 0:
                 i = near_i[m - 1]
                 t_ev = near_t[m - 1]
-                if t_ev == min(t_coll[i], t_cross[i]):
+                if t_ev == min(kin[i, K_TCOLL], kin[i, K_TCROSS]):
                     break
                 m -= 1
             qi[QI_NEAR] = m
             if m == 0:
-                t_ev, i = queue_top(q, t_coll, t_cross, now)
+                t_ev, i = queue_top(q, kin, now)
             if t_ev > t_stop:
                 return DONE_TIME, t_stop
             if t_ev == math.inf:
@@ -281,101 +291,104 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                 m = qi[QI_NEAR]
                 if m > AHEAD_FAR:
                     a = near_i[m - 1 - AHEAD_FAR]
-                    prefetch(a, t_coll, t_cross, partner, cellx, celly, x, y, u, v, w, t)
-                    prefetch(a, ncol, p_ncol, cross_dir)
+                    prefetch(a, kin, link, ncol)
                 if m > AHEAD_MID:
                     a = near_i[m - 1 - AHEAD_MID]
-                    jj = partner[a]
+                    jj = link[a, L_PARTNER]
                     if jj >= 0:
-                        prefetch(jj, x, y, u, v, w, t, ncol, cellx, celly)
-                    cc = celly[a] * nx + cellx[a]
+                        prefetch(jj, kin, link, ncol)
+                    cc = link[a, L_CY] * nx + link[a, L_CX]
                     prefetch(max(cc - nx - 1, 0), head)
                     prefetch(cc - 1 if cc > 0 else 0, head)
                     prefetch(min(cc + nx + 1, ncell - 1), head)
                 if m > AHEAD_NEAR:
                     a = near_i[m - 1 - AHEAD_NEAR]
-                    cc = celly[a] * nx + cellx[a]
+                    cc = link[a, L_CY] * nx + link[a, L_CX]
                     for c9 in range(cc - nx - 1, cc + nx + 2, nx):
                         for ck in range(max(c9, 0), min(c9 + 3, ncell)):
                             k = head[ck]
                             if k >= 0:
-                                prefetch(k, x, y, u, v, t, nxt)
-                    jj = partner[a]
+                                prefetch(k, kin, link)
+                    jj = link[a, L_PARTNER]
                     if jj >= 0:
-                        cc = celly[jj] * nx + cellx[jj]
+                        cc = link[jj, L_CY] * nx + link[jj, L_CX]
                         prefetch(max(cc - nx - 1, 0), head)
                         prefetch(cc - 1 if cc > 0 else 0, head)
                         prefetch(min(cc + nx + 1, ncell - 1), head)
             p0 = i
-            if t_cross[i] < t_coll[i]:
+            if kin[i, K_TCROSS] < kin[i, K_TCOLL]:
                 # --- cell crossing ----------------------------------------------------------
                 counts[C_CROSS] += 1
-                cx = cellx[i]
-                cy = celly[i]
+                cx = link[i, L_CX]
+                cy = link[i, L_CY]
                 c = cy * nx + cx
-                d = cross_dir[i]
+                d = link[i, L_DIR]
                 if d == X_PLUS:
                     dcx = 1
                     cx += 1
                     if cx == nx:
                         cx = 0
-                        x[i] -= lx
+                        kin[i, K_X] -= lx
                 elif d == X_MINUS:
                     dcx = -1
                     cx -= 1
                     if cx < 0:
                         cx = nx - 1
-                        x[i] += lx
+                        kin[i, K_X] += lx
                 elif d == Y_PLUS:
                     dcy = 1
                     cy += 1
                     if cy == ny:
                         cy = 0
-                        y[i] -= ly
+                        kin[i, K_Y] -= ly
                 else:
                     dcy = -1
                     cy -= 1
                     if cy < 0:
                         cy = ny - 1
-                        y[i] += ly
+                        kin[i, K_Y] += ly
                 # move i from cell c to its new cell (unlink, then _cell_link written out: a
                 # call passing the three arrays costs more than the pointer updates, measured)
-                pa = prv[i]
-                pb = nxt[i]
+                pa = link[i, L_PRV]
+                pb = link[i, L_NXT]
                 if pa >= 0:
-                    nxt[pa] = pb
+                    link[pa, L_NXT] = pb
                 else:
                     head[c] = pb
                 if pb >= 0:
-                    prv[pb] = pa
+                    link[pb, L_PRV] = pa
                 c = cy * nx + cx
                 h = head[c]
-                nxt[i] = h
-                prv[i] = -1
+                link[i, L_NXT] = h
+                link[i, L_PRV] = -1
                 if h >= 0:
-                    prv[h] = i
+                    link[h, L_PRV] = i
                 head[c] = i
-                cellx[i] = cx
-                celly[i] = cy
+                link[i, L_CX] = cx
+                link[i, L_CY] = cy
                 merge = True
             else:
-                j = partner[i]
-                if j >= 0 and ncol[j] != p_ncol[i]:
+                j = link[i, L_PARTNER]
+                if j >= 0 and link[j, L_NCOL] != link[i, L_PNCOL]:
                     # --- stale: the partner has collided since this was predicted -----------
                     counts[C_STALE] += 1
                     new_cross = False
                 elif j >= 0:
                     # --- disk-disk collision ------------------------------------------------
-                    ti_last = t[i]
-                    tj_last = t[j]
-                    x[i] += u[i] * (now - ti_last)
-                    y[i] += v[i] * (now - ti_last)
-                    x[j] += u[j] * (now - tj_last)
-                    y[j] += v[j] * (now - tj_last)
-                    t[i] = now
-                    t[j] = now
-                    rx = x[j] - x[i]
-                    ry = y[j] - y[i]
+                    ti_last = kin[i, K_T]
+                    tj_last = kin[j, K_T]
+                    ui, vi, wi = kin[i, K_U], kin[i, K_V], kin[i, K_W]
+                    uj, vj, wj = kin[j, K_U], kin[j, K_V], kin[j, K_W]
+                    xi = kin[i, K_X] + ui * (now - ti_last)
+                    yi = kin[i, K_Y] + vi * (now - ti_last)
+                    kin[i, K_X] = xi
+                    kin[i, K_Y] = yi
+                    kin[j, K_X] += uj * (now - tj_last)
+                    kin[j, K_Y] += vj * (now - tj_last)
+                    kin[i, K_T] = now
+                    kin[j, K_T] = now
+                    rx = kin[j, K_X] - xi
+                    ry = kin[j, K_Y] - yi
                     # the image of j next to i across periodic edges
                     if rx > 0.5 * lx:
                         rx -= lx
@@ -403,17 +416,19 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                         b_eff = -1.0
                         counts[C_TC] += 1
                     ui, vi, wi, uj, vj, wj, p_n, p_t, g_n, g_t = collide_pair(
-                        u[i], v[i], w[i], u[j], v[j], w[j], nxu, nyu, r, e_eff, b_eff, mu, beta
+                        ui, vi, wi, uj, vj, wj, nxu, nyu, r, e_eff, b_eff, mu, beta
                     )
                     acc[A_DISS] -= (
                         p_n * g_n + p_n * p_n + p_t * g_t + p_t * p_t * (1.0 + beta) / beta
                     )
-                    u[i] = ui
-                    v[i] = vi
-                    w[i] = wi
-                    u[j] = uj
-                    v[j] = vj
-                    w[j] = wj
+                    kin[i, K_U] = ui
+                    kin[i, K_V] = vi
+                    kin[i, K_W] = wi
+                    kin[j, K_U] = uj
+                    kin[j, K_V] = vj
+                    kin[j, K_W] = wj
+                    link[i, L_NCOL] += 1
+                    link[j, L_NCOL] += 1
                     ncol[i] += 1
                     ncol[j] += 1
                     counts[C_PAIR] += 1
@@ -427,9 +442,9 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     acc[A_VIR_YY] -= ry * jy
                     if nstrip > 0:
                         yhi = yhi0 + v_wall * (now - t_wall)
-                        _strip_virial(strip_vir, nstrip, ylo, yhi, y[i], ry, rx, jx, jy)
+                        _strip_virial(strip_vir, nstrip, ylo, yhi, yi, ry, rx, jx, jy)
                     if nangle > 0:
-                        ymid = y[i] + 0.5 * ry
+                        ymid = yi + 0.5 * ry
                         if bulk_lo <= ymid <= bulk_hi:
                             th = math.atan2(ry, rx)
                             if th > 0.5 * math.pi:
@@ -443,31 +458,33 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     p1 = j
                 else:
                     # --- wall collision -----------------------------------------------------
-                    dti = now - t[i]
-                    x[i] += u[i] * dti
-                    y[i] += v[i] * dti
-                    t[i] = now
+                    ui, vi, wi = kin[i, K_U], kin[i, K_V], kin[i, K_W]
+                    dti = now - kin[i, K_T]
+                    kin[i, K_X] += ui * dti
+                    yi = kin[i, K_Y] + vi * dti
+                    kin[i, K_Y] = yi
+                    kin[i, K_T] = now
                     if j == WALL_LO:
                         nyw = -1.0
                         uw = 0.0
-                        gap_w = y[i] - r - ylo
+                        gap_w = yi - r - ylo
                     else:
                         nyw = 1.0
                         uw = u_wall
-                        gap_w = yhi0 + v_wall * (now - t_wall) - r - y[i]
+                        gap_w = yhi0 + v_wall * (now - t_wall) - r - yi
                     if gap_w < -overlap_tol:
                         return ERR_ESCAPE, now
                     if abs(gap_w) > acc[A_CONTACT_ERR]:
                         acc[A_CONTACT_ERR] = abs(gap_w)
-                    e0 = u[i] * u[i] + v[i] * v[i] + beta * r * r * w[i] * w[i]
+                    e0 = ui * ui + vi * vi + beta * r * r * wi * wi
                     vw = 0.0 if j == WALL_LO else v_wall
                     if wall_type == 1:
                         un, vn, wn, p_n, p_t = collide_wall_rough(
-                            u[i], v[i], w[i], 0.0, nyw, uw, vw, r, e_w, b_w, mu_w, beta
+                            ui, vi, wi, 0.0, nyw, uw, vw, r, e_w, b_w, mu_w, beta
                         )
                     else:
                         un, vn, wn, p_n, p_t = collide_wall_noslip(
-                            u[i], v[i], w[i], 0.0, nyw, uw, vw, e_w
+                            ui, vi, wi, 0.0, nyw, uw, vw, e_w
                         )
                     # impulse on the disk: P_n n + P_t t, n = (0, nyw), t = (-nyw, 0)
                     jx = -p_t * nyw
@@ -480,10 +497,11 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                         acc[A_HI_X] -= jx
                         acc[A_HI_Y] -= jy
                         counts[C_WALL_HI] += 1
-                    u[i] = un
-                    v[i] = vn
-                    w[i] = wn
+                    kin[i, K_U] = un
+                    kin[i, K_V] = vn
+                    kin[i, K_W] = wn
                     acc[A_WALL_WORK] += 0.5 * (un * un + vn * vn + beta * r * r * wn * wn - e0)
+                    link[i, L_NCOL] += 1
                     ncol[i] += 1
                     done += 1
 
@@ -492,13 +510,13 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
             p = p0 if m == 0 else p1
             if p < 0:
                 break
-            tp = t[p]
-            up = u[p]
-            vp = v[p]
-            xp = x[p] + up * (now - tp)
-            yp = y[p] + vp * (now - tp)
-            cx = cellx[p]
-            cy = celly[p]
+            tp = kin[p, K_T]
+            up = kin[p, K_U]
+            vp = kin[p, K_V]
+            xp = kin[p, K_X] + up * (now - tp)
+            yp = kin[p, K_Y] + vp * (now - tp)
+            cx = link[p, L_CX]
+            cy = link[p, L_CY]
             best = math.inf
             who = NO_PARTNER
             if dcx == 0 and dcy == 0:
@@ -531,19 +549,19 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                         sx = lx
                     k = head[ccy * nx + ccx]
                     while k >= 0:
-                        dtk = now - t[k]
+                        dtk = now - kin[k, K_T]
                         if k != p:
                             tk = now + pair_contact_time(
-                                x[k] + u[k] * dtk + sx - xp,
-                                y[k] + v[k] * dtk + sy - yp,
-                                u[k] - up,
-                                v[k] - vp,
+                                kin[k, K_X] + kin[k, K_U] * dtk + sx - xp,
+                                kin[k, K_Y] + kin[k, K_V] * dtk + sy - yp,
+                                kin[k, K_U] - up,
+                                kin[k, K_V] - vp,
                                 sigma2,
                             )
                             if tk < best:
                                 best = tk
                                 who = k
-                        k = nxt[k]
+                        k = link[k, L_NXT]
             if not periodic_y:
                 if cy * ch <= ylo + r:
                     tk = now + wall_contact_time(yp - r - ylo, -vp)
@@ -556,38 +574,38 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     if tk < best:
                         best = tk
                         who = WALL_HI
-            if not merge or best < t_coll[p]:
-                t_coll[p] = best
-                partner[p] = who
-                p_ncol[p] = ncol[who] if who >= 0 else 0
+            if not merge or best < kin[p, K_TCOLL]:
+                kin[p, K_TCOLL] = best
+                link[p, L_PARTNER] = who
+                link[p, L_PNCOL] = link[who, L_NCOL] if who >= 0 else 0
             if new_cross:
                 # next cell crossing, from the stored (lazy) position: a disk's cell changes
                 # only by crossing events, so round-off can never lose it
                 tx = math.inf
                 dx = -1
                 if up > 0.0:
-                    tx = tp + ((cx + 1) * cw - x[p]) / up
+                    tx = tp + ((cx + 1) * cw - kin[p, K_X]) / up
                     dx = X_PLUS
                 elif up < 0.0:
-                    tx = tp + (cx * cw - x[p]) / up
+                    tx = tp + (cx * cw - kin[p, K_X]) / up
                     dx = X_MINUS
                 if vp > 0.0:
                     if periodic_y or cy + 1 < ny:
-                        ty = tp + ((cy + 1) * ch - y[p]) / vp
+                        ty = tp + ((cy + 1) * ch - kin[p, K_Y]) / vp
                         if ty < tx:
                             tx = ty
                             dx = Y_PLUS
                 elif vp < 0.0:
                     if periodic_y or cy > 0:
-                        ty = tp + (cy * ch - y[p]) / vp
+                        ty = tp + (cy * ch - kin[p, K_Y]) / vp
                         if ty < tx:
                             tx = ty
                             dx = Y_MINUS
-                t_cross[p] = max(tx, now)
-                cross_dir[p] = dx
+                kin[p, K_TCROSS] = max(tx, now)
+                link[p, L_DIR] = dx
             # file the earlier of the two slots in the calendar (calendar.queue_push's
             # common case written out: into the inbox, when not in the current bucket)
-            key = min(t_coll[p], t_cross[p])
+            key = min(kin[p, K_TCOLL], kin[p, K_TCROSS])
             mb = qi[QI_INBOX]
             z = key / qf[QF_WIDTH]
             if qi[QI_CUR] + 1 <= z < math.inf and mb < inbox and qi[QI_DEFER] == 0:
@@ -595,7 +613,7 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                 in_i[mb] = p
                 qi[QI_INBOX] = mb + 1
             else:
-                queue_push(q, p, key, now, t_coll, t_cross)
+                queue_push(q, p, key, now, kin)
 
 
 @njit
@@ -638,15 +656,14 @@ def _strip_virial(strip_vir, nstrip, ylo, yhi, yi, ry, rx, jx, jy):
 def synchronized(state, now, lx, ly, periodic_y):
     """Positions of all disks at time ``now`` (wrapped into the cell), without touching the
     state."""
-    x, y, u, v = state[0], state[1], state[2], state[3]
-    t = state[5]
-    n = x.shape[0]
+    kin = state[0]
+    n = kin.shape[0]
     xs = np.empty(n)
     ys = np.empty(n)
     for i in range(n):
-        dti = now - t[i]
-        xx = x[i] + u[i] * dti
-        yy = y[i] + v[i] * dti
+        dti = now - kin[i, K_T]
+        xx = kin[i, K_X] + kin[i, K_U] * dti
+        yy = kin[i, K_Y] + kin[i, K_V] * dti
         xx -= lx * math.floor(xx / lx)
         if periodic_y:
             yy -= ly * math.floor(yy / ly)
@@ -666,8 +683,8 @@ def set_upper_wall_motion(state, now, velocity, y_reach, prm, iprm):
     control), never below ``y_reach`` before the event loop next returns (the caller stops the
     loop in time). Returns the disks whose events must be re-predicted (pass them to
     :func:`run_events` as ``todo``): those in rows the wall could reach, before or now."""
-    celly = state[13]
-    n = celly.shape[0]
+    link = state[1]
+    n = link.shape[0]
     ch = prm[P_CH]
     r = prm[P_R]
     y_now = prm[P_YHI] + prm[P_VWALL] * (now - prm[P_TWALL])
@@ -678,12 +695,12 @@ def set_upper_wall_motion(state, now, velocity, y_reach, prm, iprm):
     prm[P_YREACH] = min(y_reach, y_now)
     count = 0
     for i in range(n):
-        if (celly[i] + 1) * ch >= reach:
+        if (link[i, L_CY] + 1) * ch >= reach:
             count += 1
     todo = np.empty(count, dtype=np.int64)
     count = 0
     for i in range(n):
-        if (celly[i] + 1) * ch >= reach:
+        if (link[i, L_CY] + 1) * ch >= reach:
             todo[count] = i
             count += 1
     return todo

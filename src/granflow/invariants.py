@@ -76,8 +76,9 @@ def _cells_consistent(x, y, u, v, t, cellx, celly, head, nxt, now, cw, ch, nx, t
 
 def cells_consistent(sim, tol=1e-9):
     """True if the engine's cell lists match the disks' positions."""
-    st = sim.state
+    c = sim.column
     return bool(_cells_consistent(
-        st[0], st[1], st[2], st[3], st[5], st[12], st[13], st[14], st[15], sim.now,
+        c("x"), c("y"), c("u"), c("v"), c("t"), c("cellx"), c("celly"), sim.state[3], c("nxt"),
+        sim.now,
         float(sim.prm[eg.P_CW]), float(sim.prm[eg.P_CH]), int(sim.iprm[eg.IP_NX]), tol,
     ))  # fmt: skip

@@ -1,6 +1,6 @@
 """The Python face of the engine: build a system, run it, read it, save it.
 
-A :class:`Simulation` owns the engine state (structure of float64 arrays, see
+A :class:`Simulation` owns the engine state (the disk records, cell heads and calendar, see
 :mod:`granflow.engine`), the geometry and material settings, and the accumulators that the
 compiled loop fills (collision counts, wall impulses, collisional virial). ``run`` advances the
 system by a number of collisions per particle or a span of time; reading positions, energies or
@@ -28,12 +28,17 @@ from granflow.initial import maxwellian_velocities, random_box_positions, spatia
 from granflow.io import load_npz, save_npz
 from granflow.memory import packed
 
-STATE_FIELDS = (
-    "x", "y", "u", "v", "w", "t", "ncol", "t_coll", "partner", "p_ncol", "t_cross",
-    "cross_dir", "cellx", "celly", "head", "nxt", "prv",
-)  # fmt: skip
+STATE_FIELDS = ("kin", "link", "ncol", "head")  # the saved part of the engine state
+#: the columns of the disk records, by name (see :mod:`granflow.engine`)
+COLUMNS = {
+    "t_coll": (0, eg.K_TCOLL), "t_cross": (0, eg.K_TCROSS), "x": (0, eg.K_X), "y": (0, eg.K_Y),
+    "u": (0, eg.K_U), "v": (0, eg.K_V), "w": (0, eg.K_W), "t": (0, eg.K_T),
+    "nxt": (1, eg.L_NXT), "prv": (1, eg.L_PRV), "cellx": (1, eg.L_CX), "celly": (1, eg.L_CY),
+    "partner": (1, eg.L_PARTNER), "cross_dir": (1, eg.L_DIR), "ncol32": (1, eg.L_NCOL),
+    "p_ncol": (1, eg.L_PNCOL),
+}  # fmt: skip
 OVERLAP_TOL = 1e-9  # relative to the diameter: what round-off may leave, never more
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 1: one array a field (read, and converted, by load)
 NOTHING_TO_DO = np.empty(0, dtype=np.int64)
 MATERIAL_FIELDS = tuple(Material.model_fields)
 
@@ -93,18 +98,14 @@ class Simulation:
 
         ncell = int(self.iprm[eg.IP_NX] * self.iprm[eg.IP_NY])
         f8 = np.float64
-        # structure of arrays: a neighbour scan streams x, y, u, v, t (measured faster than
-        # one record per disk, at N = 10^4 by a quarter and no slower at 10^6)
-        self.state = packed((
-            np.ascontiguousarray(x, dtype=f8), np.ascontiguousarray(y, dtype=f8),
-            np.ascontiguousarray(u, dtype=f8), np.ascontiguousarray(v, dtype=f8),
-            np.ascontiguousarray(w, dtype=f8), np.zeros(n), np.zeros(n, dtype=np.int64),
-            np.full(n, np.inf), np.full(n, eg.NO_PARTNER, dtype=np.int32),
-            np.zeros(n, dtype=np.int64), np.full(n, np.inf), np.zeros(n, dtype=np.int8),
-            np.zeros(n, dtype=np.int32), np.zeros(n, dtype=np.int32),
-            np.full(ncell, -1, dtype=np.int32),
-            np.full(n, -1, dtype=np.int32), np.full(n, -1, dtype=np.int32), *new_queue(n),
-        ))  # fmt: skip
+        kin = np.zeros((n, eg.K_SIZE), dtype=f8)
+        kin[:, eg.K_TCOLL] = kin[:, eg.K_TCROSS] = np.inf
+        for col, values in ((eg.K_X, x), (eg.K_Y, y), (eg.K_U, u), (eg.K_V, v), (eg.K_W, w)):
+            kin[:, col] = values
+        link = np.zeros((n, eg.L_SIZE), dtype=np.int32)
+        link[:, eg.L_PARTNER] = eg.NO_PARTNER
+        self.state = packed((kin, link, np.zeros(n, dtype=np.int64),
+                             np.full(ncell, -1, dtype=np.int32), *new_queue(n)))  # fmt: skip
         self.ids = np.arange(n, dtype=np.int64)
         self.now = 0.0
         self.counts = np.zeros(eg.C_SIZE, dtype=np.int64)
@@ -171,26 +172,32 @@ class Simulation:
     def n(self) -> int:
         return self.state[0].shape[0]
 
+    def column(self, name):
+        """One column of the disk records by name (``x``, ``u``, ``t_coll``, ``cellx``, ...;
+        see :data:`COLUMNS`): a view into the engine's own state, not to be written."""
+        record, col = COLUMNS[name]
+        return self.state[record][:, col]
+
     # the disks' columns, as views in engine order
     @property
     def u(self):
         """x velocities (the engine's own array: do not write)."""
-        return self.state[2]
+        return self.column("u")
 
     @property
     def v(self):
         """y velocities (the engine's own array: do not write)."""
-        return self.state[3]
+        return self.column("v")
 
     @property
     def w(self):
         """Spins (the engine's own array: do not write)."""
-        return self.state[4]
+        return self.column("w")
 
     @property
     def ncol(self):
         """Each disk's collision count."""
-        return self.state[6]
+        return self.state[2]
 
     def memory_bytes(self) -> int:
         """Bytes held by the engine state and the disk ids."""
@@ -360,7 +367,8 @@ class Simulation:
     def load(cls, path):
         """Read a state written by :meth:`save`; refuses one with overlapping disks."""
         d = load_npz(path)
-        if int(d.get("format_version", -1)) != FORMAT_VERSION:
+        version = int(d.get("format_version", -1))
+        if version not in (1, FORMAT_VERSION):
             raise StateError(f"{path}: not a granflow state file (or an unknown version)")
         self = cls.__new__(cls)
         self.material = Material(
@@ -371,7 +379,7 @@ class Simulation:
         self.lx = float(d["lx"])
         self.periodic_y = bool(d["periodic_y"])
         try:
-            fields = tuple(np.ascontiguousarray(d[k]) for k in STATE_FIELDS)
+            fields = _records_v1(d) if version == 1 else tuple(d[k] for k in STATE_FIELDS)
         except KeyError as err:
             raise StateError(f"{path}: not a complete granflow state (no {err})") from None
         self.state = packed((*fields, *new_queue(fields[0].shape[0])))
@@ -391,9 +399,21 @@ class Simulation:
             # file every disk afresh
             self.rebuild()
         else:
-            queue_rebuild(self.state[len(STATE_FIELDS):], self.state[7], self.state[10],
-                          self.now, 0.0)  # fmt: skip
+            queue_rebuild(self.state[len(STATE_FIELDS) :], self.state[0], self.now, 0.0)
         return self
+
+
+def _records_v1(d):
+    """The state arrays of a version-1 file (one array a field) as records."""
+    n = d["x"].shape[0]
+    kin = np.empty((n, eg.K_SIZE))
+    link = np.empty((n, eg.L_SIZE), dtype=np.int32)
+    for name, (record, col) in COLUMNS.items():
+        if name != "ncol32":
+            (kin, link)[record][:, col] = d[name]  # counts are kept modulo 2^32 (wrapping)
+    link[:, eg.L_NCOL] = d["ncol"].astype(np.int32)  # the same wrap as p_ncol
+    link[:, eg.L_PNCOL] = d["p_ncol"].astype(np.int32)
+    return kin, link, d["ncol"], d["head"]
 
 
 def _whole(x: float) -> int:

@@ -259,7 +259,7 @@ def test_a_version_1_state_file_is_read_and_continues_alike(tmp_path):
     for name, (record, col) in COLUMNS.items():
         if name != "ncol32":
             d[name] = (kin, link)[record][:, col].copy()
-    d["p_ncol"] = d["p_ncol"].astype(np.int64)
+    d["p_ncol"] = d["p_ncol"].astype(np.int64)  # version 1 kept 64-bit counts
     d["cross_dir"] = d["cross_dir"].astype(np.int8)
     d["format_version"] = np.array(1)
     save_npz(tmp_path / "v1.npz", **d)
@@ -268,6 +268,50 @@ def test_a_version_1_state_file_is_read_and_continues_alike(tmp_path):
     a.run(collisions=10)
     b.run(collisions=10)
     assert_identical(snapshot(a), snapshot(b))
+
+
+def test_collision_counts_are_widened_past_the_engines_32_bits():
+    # the records count modulo 2^32; start every disk just below a wrap and run through it
+    sim = Simulation.box(60, 0.4, material=GENERIC, seed=4)
+    start = 2**32 - 3 + np.arange(60) % 5
+    sim._ncol[:] = start
+    sim.state[1][:, eg.L_NCOL] = (start % 2**32).astype(np.uint32).view(np.int32)
+    sim.run(collisions=20)
+    ncol = sim.ncol
+    assert ncol.sum() - start.sum() == sim.increments  # every collision counted once
+    assert (ncol >= 2**32).sum() > 50  # through the wrap, not back to small numbers
+    assert ncol.min() >= start.min()
+
+
+def test_collision_counts_add_up_to_the_collisions():
+    sim = Simulation.box(120, 0.5, material=GENERIC, seed=6)
+    sim.run(collisions=7)
+    assert sim.ncol.sum() == 2 * sim.counts[eg.C_PAIR] == sim.increments
+
+
+def test_restore_runs_again_from_the_snapshot():
+    sim = Simulation.box(150, 0.45, material=GENERIC, seed=2)
+    sim.run(collisions=3)
+    snap = sim.snapshot()
+    sim.run(collisions=5)
+    first, first_ncol = snapshot(sim), sim.ncol
+    sim.restore(snap)
+    sim.run(collisions=5)
+    again = snapshot(sim)
+    for key in ("positions", "velocities", "spins", "now", "ncol"):  # counters keep running
+        assert np.array_equal(again[key], first[key]), key
+    assert np.array_equal(sim.ncol, first_ncol)
+
+
+def test_load_refuses_counts_that_disagree_with_the_records(tmp_path):
+    sim = Simulation.box(100, 0.4, seed=3)
+    sim.run(collisions=2)
+    sim.save(tmp_path / "good.npz")
+    d = load_npz(tmp_path / "good.npz")
+    d["ncol"][7] += 1
+    save_npz(tmp_path / "bad.npz", **d)
+    with pytest.raises(StateError, match="collision counts disagree"):
+        Simulation.load(tmp_path / "bad.npz")
 
 
 def test_from_config_builds_the_same_box():

@@ -149,17 +149,6 @@ class _Window:
         return self.collisions / self.seconds if self.seconds > 0.0 else math.nan
 
 
-def _snapshot(sim: Simulation):
-    return [a.copy() for a in sim.state], sim.now
-
-
-def _restore(sim: Simulation, snap) -> None:
-    arrays, now = snap
-    for dst, src in zip(sim.state, arrays, strict=True):
-        dst[...] = src
-    sim.now = now
-
-
 def _record(name, e, b, n, nu, win: _Window, window, repeats, setup, warmup, nbytes, seed):
     seconds = win.seconds
     events = win.collisions + win.crossings + win.stale
@@ -224,13 +213,13 @@ def _bench_one(n, nu, seconds, seed):
     lo, hi = INELASTIC_WINDOW
     window = _sig(min(max(wanted, lo), hi))
     repeats = max(1, round(wanted / window))
-    snap = _snapshot(sim)
+    snap = sim.snapshot()
     sim.prm[eg.P_E] = e
     sim.prm[eg.P_B] = b
     rough = _Window(sim)
     for k in range(repeats):
         if k:
-            _restore(sim, snap)
+            sim.restore(snap)
         rough.run(window)
     records.append(_record(name, e, b, n, nu, rough, window, repeats, setup, warmup, nbytes, seed))
     return records

@@ -1,9 +1,9 @@
 """The event-driven engine: every disk followed exactly from event to event.
 
-State is a tuple ``(kin, link, ncol, head, *queue)``: two records per disk (``kin``: position,
+State is a tuple ``(kin, link, head, *queue)``: two records per disk (``kin``: position,
 velocity, spin, time and the two event slots, one cache line, columns ``K_*``; ``link``: cell
-list, cell, partner and counters, half a line, columns ``L_*``), the collision counts, the cell
-heads and the calendar's arrays. Each disk ``i`` is stored *lazily* at its own time ``t`` (the
+list, cell, partner and collision counters, half a line, columns ``L_*``), the cell heads and
+the calendar's arrays. Each disk ``i`` is stored *lazily* at its own time ``t`` (the
 time of its last collision): its position at any later time ``T`` before its next event is
 ``x + u (T - t)``. Only the disks of an event are touched; a snapshot reads
 positions at a common time without changing the state, so measuring never perturbs the
@@ -131,7 +131,8 @@ K_TCOLL, K_TCROSS, K_X, K_Y, K_U, K_V, K_W, K_T = range(8)
 K_SIZE = 8
 # link: int32 (N, 8): next and previous disk in the cell list, the cell (x, y), the partner of
 # the predicted collision, the direction of the predicted crossing, the disk's own collision
-# count modulo 2^32 and its partner's at prediction (equal while the prediction is valid)
+# count modulo 2^32 and its partner's at prediction (equal while the prediction is valid; the
+# full counts are kept by the caller, see Simulation.ncol)
 L_NXT, L_PRV, L_CX, L_CY, L_PARTNER, L_DIR, L_NCOL, L_PNCOL = range(8)
 L_SIZE = 8
 
@@ -170,8 +171,8 @@ def build_events(state, now, prm, iprm, counts, acc, strip_vir, angle_hist):
 
     Stored positions are shifted by whole periods so that each disk lies inside the cell at
     ``now``; the predictions run through the event loop's own code (``todo`` list)."""
-    kin, link, _, head = state[:4]
-    q = state[4:]
+    kin, link, head = state[:3]
+    q = state[3:]
     n = kin.shape[0]
     lx = prm[P_LX]
     ly = prm[P_LY]
@@ -212,8 +213,8 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
     From ``PREFETCH_MIN_N`` disks on, the loop asks the memory for the data of the events a
     few places down the calendar's sorted near list while it works on the current one.
     """
-    kin, link, ncol, head = state[:4]
-    q = state[4:]
+    kin, link, head = state[:3]
+    q = state[3:]
     near_t, near_i, in_t, in_i, qi, qf = q[5:]
     ncell = head.shape[0]
     inbox = in_t.shape[0]
@@ -291,12 +292,12 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                 m = qi[QI_NEAR]
                 if m > AHEAD_FAR:
                     a = near_i[m - 1 - AHEAD_FAR]
-                    prefetch(a, kin, link, ncol)
+                    prefetch(a, kin, link)
                 if m > AHEAD_MID:
                     a = near_i[m - 1 - AHEAD_MID]
                     jj = link[a, L_PARTNER]
                     if jj >= 0:
-                        prefetch(jj, kin, link, ncol)
+                        prefetch(jj, kin, link)
                     cc = link[a, L_CY] * nx + link[a, L_CX]
                     prefetch(max(cc - nx - 1, 0), head)
                     prefetch(cc - 1 if cc > 0 else 0, head)
@@ -429,8 +430,6 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     kin[j, K_W] = wj
                     link[i, L_NCOL] += 1
                     link[j, L_NCOL] += 1
-                    ncol[i] += 1
-                    ncol[j] += 1
                     counts[C_PAIR] += 1
                     done += 2
                     # impulse on i and the collisional virial (r_i - r_j) J_i
@@ -502,7 +501,6 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     kin[i, K_W] = wn
                     acc[A_WALL_WORK] += 0.5 * (un * un + vn * vn + beta * r * r * wn * wn - e0)
                     link[i, L_NCOL] += 1
-                    ncol[i] += 1
                     done += 1
 
         # --- re-prediction of p0 (and p1) ---------------------------------------------------

@@ -28,7 +28,8 @@ from granflow.initial import maxwellian_velocities, random_box_positions, spatia
 from granflow.io import load_npz, save_npz
 from granflow.memory import packed
 
-STATE_FIELDS = ("kin", "link", "ncol", "head")  # the saved part of the engine state
+STATE_FIELDS = ("kin", "link", "head")  # the saved part of the engine state
+WRAP = 2**32  # the engine counts each disk's collisions modulo WRAP
 #: the columns of the disk records, by name (see :mod:`granflow.engine`)
 COLUMNS = {
     "t_coll": (0, eg.K_TCOLL), "t_cross": (0, eg.K_TCROSS), "x": (0, eg.K_X), "y": (0, eg.K_Y),
@@ -104,12 +105,13 @@ class Simulation:
             kin[:, col] = values
         link = np.zeros((n, eg.L_SIZE), dtype=np.int32)
         link[:, eg.L_PARTNER] = eg.NO_PARTNER
-        self.state = packed((kin, link, np.zeros(n, dtype=np.int64),
-                             np.full(ncell, -1, dtype=np.int32), *new_queue(n)))  # fmt: skip
+        self.state = packed((kin, link, np.full(ncell, -1, dtype=np.int32), *new_queue(n)))
+        self._ncol = np.zeros(n, dtype=np.int64)
         self.ids = np.arange(n, dtype=np.int64)
         self.now = 0.0
         self.counts = np.zeros(eg.C_SIZE, dtype=np.int64)
         self.acc = np.zeros(eg.A_SIZE)
+        self._ncol_synced = 0  # the increments at the last widening of the counts
         self.strip_vir = np.zeros((max(strips, 1), 4))
         self.angle_hist = np.zeros(max(angle_bins, 1), dtype=np.int64)
         self.wall_seconds = 0.0
@@ -196,12 +198,20 @@ class Simulation:
 
     @property
     def ncol(self):
-        """Each disk's collision count."""
-        return self.state[2]
+        """Each disk's collision count (a copy)."""
+        self._sync_ncol()
+        return self._ncol.copy()
+
+    def _sync_ncol(self):
+        # the engine keeps the counts modulo 2^32 (in the disks' records); they are widened
+        # here before any disk can have wrapped (see _advance)
+        now32 = self.column("ncol32").astype(np.int64) % WRAP
+        self._ncol += (now32 - self._ncol) % WRAP
+        self._ncol_synced = self.increments
 
     def memory_bytes(self) -> int:
         """Bytes held by the engine state and the disk ids."""
-        return sum(a.nbytes for a in self.state) + self.ids.nbytes
+        return sum(a.nbytes for a in self.state) + self.ids.nbytes + self._ncol.nbytes
 
     @property
     def collisions_per_particle(self) -> float:
@@ -257,6 +267,11 @@ class Simulation:
         self._advance(self.now, 0, todo)
 
     def _advance(self, t_stop, max_collisions, todo=NOTHING_TO_DO):
+        # no disk may add 2^32 collisions between two widenings of the counts: one call adds
+        # at most 2^31 in all, and the counts are widened once 2^31 have been added
+        max_collisions = min(max_collisions, WRAP // 2)
+        if self.increments - self._ncol_synced >= WRAP // 2:
+            self._sync_ncol()
         t0 = time.perf_counter()
         code, now = eg.run_events(
             self.state, self.now, t_stop, max_collisions, self.prm, self.iprm, self.counts,
@@ -354,14 +369,31 @@ class Simulation:
         """Write the complete state (atomically) so that :meth:`load` continues exactly."""
         # the calendar is not saved: it is rebuilt from the disks' keys, in the same order
         arrays = dict(zip(STATE_FIELDS, self.state[: len(STATE_FIELDS)], strict=True))
+        self._sync_ncol()
         save_npz(
             path, format_version=np.array(FORMAT_VERSION), prm=self.prm, iprm=self.iprm,
             counts=self.counts, acc=self.acc, strip_vir=self.strip_vir,
-            angle_hist=self.angle_hist, ids=self.ids, now=np.array(self.now),
+            angle_hist=self.angle_hist, ids=self.ids, ncol=self._ncol, now=np.array(self.now),
             lx=np.array(self.lx), periodic_y=np.array(self.periodic_y),
             material=np.array([getattr(self.material, f) for f in MATERIAL_FIELDS]),
             **arrays,
         )  # fmt: skip
+
+    def snapshot(self):
+        """A copy of the engine state in memory, for :meth:`restore`: to run again from one
+        state (benchmarks, ensembles). The counters and accumulators are not part of it."""
+        self._sync_ncol()
+        return [a.copy() for a in self.state], self.now, self._ncol.copy()
+
+    def restore(self, snap):
+        """Go back to a state taken by :meth:`snapshot` of this system; the counters and
+        accumulators keep running."""
+        arrays, now, ncol = snap
+        for dst, src in zip(self.state, arrays, strict=True):
+            dst[...] = src
+        self.now = now
+        self._ncol[...] = ncol
+        self._ncol_synced = self.increments
 
     @classmethod
     def load(cls, path):
@@ -380,6 +412,7 @@ class Simulation:
         self.periodic_y = bool(d["periodic_y"])
         try:
             fields = _records_v1(d) if version == 1 else tuple(d[k] for k in STATE_FIELDS)
+            ncol = d["ncol"].astype(np.int64)
         except KeyError as err:
             raise StateError(f"{path}: not a complete granflow state (no {err})") from None
         self.state = packed((*fields, *new_queue(fields[0].shape[0])))
@@ -388,6 +421,10 @@ class Simulation:
         self.strip_vir = d["strip_vir"].copy()
         self.angle_hist = d["angle_hist"].copy()
         self.ids = d["ids"].copy()
+        self._ncol = ncol
+        self._ncol_synced = self.increments
+        if not np.array_equal(self.column("ncol32").astype(np.int64) % WRAP, ncol % WRAP):
+            raise StateError(f"{path}: the collision counts disagree with the disk records")
         self.now = float(d["now"])
         self.wall_seconds = 0.0
         try:
@@ -413,7 +450,7 @@ def _records_v1(d):
             (kin, link)[record][:, col] = d[name]  # counts are kept modulo 2^32 (wrapping)
     link[:, eg.L_NCOL] = d["ncol"].astype(np.int32)  # the same wrap as p_ncol
     link[:, eg.L_PNCOL] = d["p_ncol"].astype(np.int32)
-    return kin, link, d["ncol"], d["head"]
+    return kin, link, d["head"]
 
 
 def _whole(x: float) -> int:

@@ -7,30 +7,65 @@ load in well under a second), ``nogil`` so sweeps can run kernels in threads, an
 
 Set ``GRANFLOW_DISABLE_JIT=1`` to run every kernel as plain Python for debugging (slow);
 it sets numba's own ``NUMBA_DISABLE_JIT`` before numba is imported.
+
+Where the compiled kernels are kept: numba checks a cached kernel only against its own source
+file, not against the kernels it calls from other files, so after an upgrade (or an edit) that
+changes only a callee, the caller would run stale code. granflow therefore keeps its kernels in
+a directory named by a digest of all of its source files (:data:`KERNEL_CACHE`): any change of
+the package compiles afresh. It lies under ``$GRANFLOW_CACHE_DIR``, else
+``$XDG_CACHE_HOME/granflow``, else ``~/.cache/granflow``; other numba code is not affected.
 """
 
 from __future__ import annotations
 
+import hashlib
 import os
+from pathlib import Path
 
 if os.environ.get("GRANFLOW_DISABLE_JIT", "0") not in ("", "0"):
     os.environ["NUMBA_DISABLE_JIT"] = "1"
 
 import numba
 
-__all__ = ["JIT_DISABLED", "njit", "prefetch"]
+__all__ = ["JIT_DISABLED", "KERNEL_CACHE", "kernels_cached", "njit", "prefetch"]
 
 JIT_DISABLED = os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0")
 
 
+def _kernel_cache() -> Path:
+    digest = hashlib.sha256()
+    for source in sorted(Path(__file__).resolve().parent.glob("*.py")):
+        digest.update(source.name.encode() + b"\0" + source.read_bytes())
+    base = os.environ.get("GRANFLOW_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
+        "granflow",
+    )
+    return Path(base) / f"kernels-{digest.hexdigest()[:16]}"
+
+
+KERNEL_CACHE = _kernel_cache()
+
+
+def kernels_cached() -> bool:
+    """Are the engine's kernels compiled and cached for this version of the sources?"""
+    return any(KERNEL_CACHE.glob("*/engine.run_events-*.nbi"))
+
+
 def njit(*args, **kwargs):
-    """``numba.njit`` with granflow's defaults (``cache=True``, ``nogil=True``)."""
+    """``numba.njit`` with granflow's defaults (``cache=True`` in :data:`KERNEL_CACHE`,
+    ``nogil=True``)."""
     kwargs.setdefault("cache", True)
     kwargs.setdefault("nogil", True)
     kwargs.setdefault("error_model", "numpy")
-    if args and callable(args[0]) and len(args) == 1 and not kwargs.get("_sig"):
-        return numba.njit(**kwargs)(args[0])
-    return numba.njit(*args, **kwargs)
+    # numba fixes a kernel's cache directory when it is decorated
+    previous = numba.config.CACHE_DIR
+    numba.config.CACHE_DIR = str(KERNEL_CACHE)
+    try:
+        if args and callable(args[0]) and len(args) == 1 and not kwargs.get("_sig"):
+            return numba.njit(**kwargs)(args[0])
+        return numba.njit(*args, **kwargs)
+    finally:
+        numba.config.CACHE_DIR = previous
 
 
 if JIT_DISABLED:

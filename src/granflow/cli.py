@@ -22,13 +22,10 @@ console = Console(stderr=True)
 EXAMPLES = Path(__file__).resolve().parent / "configs" / "campbell_brennen_1985"
 
 
-def _kernels_cached() -> bool:
-    cache = Path(__file__).resolve().parent / "__pycache__"
-    return any(cache.glob("engine.run_events-*.nbi"))
-
-
 def _announce_compile():
-    if not _kernels_cached():
+    from granflow._jit import kernels_cached
+
+    if not kernels_cached():
         console.print("[yellow]compiling kernels, once (about a minute; later starts are fast)")
 
 

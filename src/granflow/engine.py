@@ -579,26 +579,19 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
             if new_cross:
                 # next cell crossing, from the stored (lazy) position: a disk's cell changes
                 # only by crossing events, so round-off can never lose it
-                tx = math.inf
-                dx = -1
-                if up > 0.0:
-                    tx = tp + ((cx + 1) * cw - kin[p, K_X]) / up
-                    dx = X_PLUS
-                elif up < 0.0:
-                    tx = tp + (cx * cw - kin[p, K_X]) / up
-                    dx = X_MINUS
-                if vp > 0.0:
-                    if periodic_y or cy + 1 < ny:
-                        ty = tp + ((cy + 1) * ch - kin[p, K_Y]) / vp
-                        if ty < tx:
-                            tx = ty
-                            dx = Y_PLUS
-                elif vp < 0.0:
-                    if periodic_y or cy > 0:
-                        ty = tp + (cy * ch - kin[p, K_Y]) / vp
-                        if ty < tx:
-                            tx = ty
-                            dx = Y_MINUS
+                # (selects rather than branches: the signs of u and v are coin flips)
+                edge_x = (cx + 1) * cw if up > 0.0 else cx * cw
+                tx = tp + (edge_x - kin[p, K_X]) / up if up != 0.0 else math.inf
+                dx = X_PLUS if up > 0.0 else X_MINUS
+                up_y = vp > 0.0
+                edge_y = (cy + 1) * ch if up_y else cy * ch
+                open_y = periodic_y or (cy + 1 < ny if up_y else cy > 0)  # no crossing a wall
+                ty = tp + (edge_y - kin[p, K_Y]) / vp if vp != 0.0 and open_y else math.inf
+                if ty < tx:
+                    tx = ty
+                    dx = Y_PLUS if up_y else Y_MINUS
+                if tx == math.inf:
+                    dx = -1
                 kin[p, K_TCROSS] = max(tx, now)
                 link[p, L_DIR] = dx
             # file the earlier of the two slots in the calendar (calendar.queue_push's

@@ -95,7 +95,7 @@ def new_queue(n):
     nb = 16
     while nb < WINDOW * n // occupancy:
         nb *= 2
-    nchunk = int(POOL * n) // CHUNK + nb + 16
+    nchunk = int(POOL * n) // CHUNK + 16
     inbox = min(INBOX, n // 4 + 16)  # a small system changes buckets every few events
     qi = np.zeros(QI_SIZE, dtype=np.int64)
     qi[QI_FREE] = -1

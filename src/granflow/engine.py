@@ -116,12 +116,16 @@ WALL_LO = -1
 WALL_HI = -2
 NO_PARTNER = -3
 
-# memory look-ahead (see run_events): how many events ahead the data is fetched, from how
-# many disks on (below, the data sits in cache and the look-ahead only costs, measured)
+# memory look-ahead (see run_events): how many events ahead each stage fetches, and from how
+# many disks on (below, the data sits in cache and the look-ahead only costs; measured:
+# the stages up to AHEAD_NEAR +4 % at 10^5 disks and +33 % at 3 10^5, the last stage -8 % at
+# 10^5 but +5 % at 3 10^5 and +9 % at 10^6)
 PREFETCH_MIN_N = 100_000
+PARTNER_PREFETCH_MIN_N = 200_000
 AHEAD_FAR = 6
 AHEAD_MID = 4
 AHEAD_NEAR = 2
+AHEAD_LAST = 1
 
 # the disk records: one cache line of kinematics and event times, half a line of bookkeeping
 # (an event reads a handful of lines instead of one per field: at 10^6 disks the engine waits
@@ -219,6 +223,7 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
     ncell = head.shape[0]
     inbox = in_t.shape[0]
     prefetching = kin.shape[0] >= PREFETCH_MIN_N
+    prefetching_partner = kin.shape[0] >= PARTNER_PREFETCH_MIN_N
     nx = iprm[IP_NX]
     ny = iprm[IP_NY]
     periodic_y = iprm[IP_PERIODIC_Y] == 1
@@ -287,8 +292,10 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
             now = t_ev
             if prefetching:
                 # fetch the data of the coming events while this one is worked on, in stages
-                # down the sorted near list: the disk's own data; then its partner's and the
-                # heads of its cells; then the first disk of each of those cells
+                # down the sorted near list, each from data the stage before fetched: the
+                # disk's own records; its partner's and the heads of its cells; the first disk
+                # of each of those cells and the heads around the partner; the first disk of
+                # each cell around the partner
                 m = qi[QI_NEAR]
                 if m > AHEAD_FAR:
                     a = near_i[m - 1 - AHEAD_FAR]
@@ -316,6 +323,17 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                         prefetch(max(cc - nx - 1, 0), head)
                         prefetch(cc - 1 if cc > 0 else 0, head)
                         prefetch(min(cc + nx + 1, ncell - 1), head)
+                if m > AHEAD_LAST and prefetching_partner:
+                    # the first disk of each cell around its partner
+                    a = near_i[m - 1 - AHEAD_LAST]
+                    jj = link[a, L_PARTNER]
+                    if jj >= 0:
+                        cc = link[jj, L_CY] * nx + link[jj, L_CX]
+                        for c9 in range(cc - nx - 1, cc + nx + 2, nx):
+                            for ck in range(max(c9, 0), min(c9 + 3, ncell)):
+                                k = head[ck]
+                                if k >= 0:
+                                    prefetch(k, kin, link)
             p0 = i
             if kin[i, K_TCROSS] < kin[i, K_TCOLL]:
                 # --- cell crossing ----------------------------------------------------------

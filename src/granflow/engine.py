@@ -282,6 +282,11 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
             qi[QI_NEAR] = m
             if m == 0:
                 t_ev, i = queue_top(q, kin, now)
+                if prefetching:
+                    # a new bucket: the first events it gives came too soon for the stages
+                    mm = qi[QI_NEAR]
+                    for slot in range(max(mm - 1 - AHEAD_FAR, 0), mm):
+                        prefetch(near_i[slot], link)
             if t_ev > t_stop:
                 return DONE_TIME, t_stop
             if t_ev == math.inf:

@@ -1,0 +1,40 @@
+"""Where the compiled kernels are kept: a directory named by the sources, so none goes stale."""
+
+import os
+import subprocess
+import sys
+
+import numba
+
+from granflow import _jit
+from granflow.simulation import Simulation
+
+
+def _cache_dir_with(env_updates):
+    env = {**os.environ, **env_updates}
+    code = "from granflow._jit import KERNEL_CACHE; print(KERNEL_CACHE)"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    return out.stdout.strip()
+
+
+def test_kernels_live_under_the_chosen_directory_named_by_the_sources(tmp_path):
+    chosen = _cache_dir_with({"GRANFLOW_CACHE_DIR": str(tmp_path)})
+    assert os.path.dirname(chosen) == str(tmp_path)
+    assert os.path.basename(chosen) == _jit.KERNEL_CACHE.name  # same sources, same name
+    assert _jit.KERNEL_CACHE.name.startswith("kernels-")
+    xdg = _cache_dir_with({"GRANFLOW_CACHE_DIR": "", "XDG_CACHE_HOME": str(tmp_path)})
+    assert xdg == str(tmp_path / "granflow" / _jit.KERNEL_CACHE.name)
+
+
+def test_the_engine_is_cached_there_and_numba_is_left_as_it_was():
+    Simulation.box(20, 0.3, seed=1).run(collisions=1)
+    assert _jit.kernels_cached()
+    assert numba.config.CACHE_DIR != str(_jit.KERNEL_CACHE)  # other numba code unaffected
+
+    @_jit.njit
+    def twice(x):
+        return 2 * x
+
+    assert twice(4) == 8
+    assert numba.config.CACHE_DIR != str(_jit.KERNEL_CACHE)

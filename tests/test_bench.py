@@ -63,13 +63,19 @@ def test_run_benchmarks_records():
 
 def test_calendar_benchmark_records():
     records = calendar_benchmark([200, 1000], updates=2000, repeats=1)
-    assert len(records) == 2 * 2  # sizes x patterns
+    # sizes x (the tree's two patterns + the bucket queue's hold)
+    assert len(records) == 2 * 3
+    kinds = {(r["pattern"], r["variant"]) for r in records}
+    assert kinds == {("random", "calendar_update"), ("hold", "calendar_update"),
+                     ("hold", "bucket_queue")}  # fmt: skip
     for rec in records:
-        assert rec["pattern"] in ("random", "hold")
-        assert rec["variant"] == "calendar_update"
         assert isinstance(rec["ns_per_update"], float) and rec["ns_per_update"] > 0.0
-        assert rec["bytes_per_disk"] == 24.0
-    assert "1,000" in format_calendar_table(records)
+        if rec["variant"] == "calendar_update":
+            assert rec["bytes_per_disk"] == 24.0  # two arrays of 2N: float64 and int32
+        else:
+            assert 0.0 < rec["bytes_per_disk"] < 100.0
+    text = format_calendar_table(records)
+    assert "1,000" in text and "hold: bucket_queue" in text
 
 
 def test_main_json(capsys):

@@ -21,16 +21,17 @@ disk-disk collision counter ``counts[C_PAIR]`` (wall-free box: there are no othe
 The first call of the compiled loop (loading or compiling it) happens on a tiny system before
 any timing.
 
-Memory per disk is the sum of ``nbytes`` over every array of the engine state plus the disk ids,
-divided by N (the cell heads, about ``pi / (4 nu)`` cells a disk, are included).
+Memory per disk is the sum of ``nbytes`` over every array of the engine state plus the disk ids
+and collision counts, divided by N (the cell heads, about ``pi / (4 nu)`` cells a disk, are
+included).
 
-:func:`calendar_benchmark` times the complete binary tree alone (the reference calendar; the
-engine uses the bucket queue of :mod:`granflow.calendar`): key updates through
-:func:`granflow.calendar.calendar_update`, for two
-access patterns: ``random`` (a random disk gets a
-random new key: the walk up the tree usually stops after a level or two) and ``hold`` (the
-earliest disk is re-filed later, as after every event of the engine: the walk goes all the way
-to the root, ``log2(2N)`` levels).
+:func:`calendar_benchmark` times the event calendars alone. The complete binary tree (the
+reference) through :func:`granflow.calendar.calendar_update`, for two access patterns:
+``random`` (a random disk gets a random new key: the walk up the tree usually stops after a
+level or two) and ``hold`` (the earliest disk is re-filed later, as after every event of the
+engine: the walk goes all the way to the root, ``log2(2N)`` levels). The engine's bucket queue
+for ``hold`` (pop the earliest, re-file it later), along the engine's own path: the near list
+and the inbox written out, ``queue_top`` at each bucket change.
 """
 
 from __future__ import annotations
@@ -46,7 +47,20 @@ import numpy as np
 
 from granflow import engine as eg
 from granflow._jit import njit
-from granflow.calendar import calendar_build, calendar_update, new_calendar
+from granflow.calendar import (
+    Q_NEAR_T,
+    QF_WIDTH,
+    QI_CUR,
+    QI_INBOX,
+    QI_NEAR,
+    calendar_build,
+    calendar_update,
+    new_calendar,
+    new_queue,
+    queue_push,
+    queue_rebuild,
+    queue_top,
+)
 from granflow.config import Material
 from granflow.simulation import Simulation
 
@@ -82,7 +96,7 @@ INELASTIC_WINDOW = (5.0, 10.0)  # collisions per particle per timed inelastic wi
 MEMORY_TARGET = 200.0  # bytes per disk
 CALENDAR_UPDATES = 2_000_000
 CALENDAR_PATTERNS = ("random", "hold")
-CALENDAR_VARIANTS = ("calendar_update",)
+CALENDAR_VARIANTS = ("calendar_update", "bucket_queue")
 
 Progress = Callable[[dict], object]
 
@@ -346,7 +360,53 @@ def _hold_updates(times, winners, n, steps):
     return times[1]
 
 
+@njit
+def _queue_hold(q, slots, steps):
+    # pop the earliest event, re-file its disk later: the engine's calendar traffic, with the
+    # common paths written out as the engine's loop has them (a call passing the queue's
+    # arrays costs numba reference counts, more than the work: about 150 ns a call)
+    near_t, near_i, in_t, in_i, qi, qf = q[Q_NEAR_T:]
+    now = 0.0
+    for step in steps:
+        m = qi[QI_NEAR]
+        i = -1
+        while m > 0:  # the near list's top, stale entries dropped
+            i = near_i[m - 1]
+            now = near_t[m - 1]
+            if now == min(slots[i, 0], slots[i, 1]):
+                break
+            m -= 1
+        qi[QI_NEAR] = m
+        if m == 0:
+            now, i = queue_top(q, slots, now)
+        qi[QI_NEAR] -= 1
+        key = now + step
+        slots[i, 0] = key
+        mb = qi[QI_INBOX]
+        if qi[QI_CUR] + 1 <= key / qf[QF_WIDTH] and mb < in_t.shape[0]:
+            in_t[mb] = key
+            in_i[mb] = i
+            qi[QI_INBOX] = mb + 1
+        else:
+            queue_push(q, i, key, now, slots)
+    return now
+
+
 _KERNELS = {"random": _random_updates, "hold": _hold_updates}
+
+
+def _time_queue_hold(keys0, steps, repeats):
+    """Best wall time of ``repeats`` hold runs of the bucket queue, and its bytes per disk."""
+    best = math.inf
+    for _ in range(max(1, repeats)):
+        slots = np.full((keys0.shape[0], 2), np.inf)
+        slots[:, 0] = keys0
+        q = new_queue(keys0.shape[0])
+        queue_rebuild(q, slots, 0.0, 0.0)
+        t0 = time.perf_counter()
+        _queue_hold(q, slots, steps)
+        best = min(best, time.perf_counter() - t0)
+    return best, sum(a.nbytes for a in q) / keys0.shape[0]
 
 
 def _calendar_inputs(n, updates, rng):
@@ -383,19 +443,26 @@ def calendar_benchmark(
         times, winners = new_calendar(8)
         calendar_build(times, winners, keys0)
         kernel(times, winners, 8, *inputs[pattern])
+    _time_queue_hold(keys0, inputs["hold"][0], 1)
     records = []
     for n in sizes:
         keys0, inputs = _calendar_inputs(n, updates, rng)
         for pattern in CALENDAR_PATTERNS:
             for variant in CALENDAR_VARIANTS:
-                kernel = _KERNELS[pattern]
-                times, winners = new_calendar(n)
-                calendar_build(times, winners, keys0)
-                best = math.inf
-                for _ in range(max(1, repeats)):
-                    t0 = time.perf_counter()
-                    kernel(times, winners, n, *inputs[pattern])
-                    best = min(best, time.perf_counter() - t0)
+                if variant == "bucket_queue":
+                    if pattern != "hold":  # keys in the past have no place in a bucket queue
+                        continue
+                    best, nbytes = _time_queue_hold(keys0, inputs["hold"][0], repeats)
+                else:
+                    kernel = _KERNELS[pattern]
+                    times, winners = new_calendar(n)
+                    calendar_build(times, winners, keys0)
+                    nbytes = (times.nbytes + winners.nbytes) / n
+                    best = math.inf
+                    for _ in range(max(1, repeats)):
+                        t0 = time.perf_counter()
+                        kernel(times, winners, n, *inputs[pattern])
+                        best = min(best, time.perf_counter() - t0)
                 records.append({
                     "n": n,
                     "pattern": pattern,
@@ -404,20 +471,21 @@ def calendar_benchmark(
                     "seconds": best,
                     "ns_per_update": 1e9 * best / updates,
                     "levels": (2 * n - 1).bit_length() - 1,
-                    "bytes_per_disk": (times.nbytes + winners.nbytes) / n,
+                    "bytes_per_disk": nbytes,
                 })  # fmt: skip
     return records
 
 
 def _calendar_rows(records):
     cols = [(p, v) for p in CALENDAR_PATTERNS for v in CALENDAR_VARIANTS]
-    header = ["N", "levels", *(f"{p}: {v}" for p, v in cols), "bytes/disk"]
+    cols = [c for c in cols if any((r["pattern"], r["variant"]) == c for r in records)]
+    header = ["N", "levels", *(f"{p}: {v}" for p, v in cols), "bytes/disk (tree)"]
     by_n: dict[int, dict] = {}
     for r in records:
         by_n.setdefault(r["n"], {})[r["pattern"], r["variant"]] = r
     rows = []
     for n, group in by_n.items():
-        first = next(iter(group.values()))
+        first = group.get((CALENDAR_PATTERNS[0], CALENDAR_VARIANTS[0]), next(iter(group.values())))
         cells = [f"{group[c]['ns_per_update']:.1f}" if c in group else "-" for c in cols]
         rows.append([f"{n:,}", str(first["levels"]), *cells, f"{first['bytes_per_disk']:g}"])
     return header, rows
@@ -427,8 +495,9 @@ CALENDAR_NOTES = [
     "ns per key update (best of 3 runs); random: a random disk gets a random key (short "
     "walks); hold: the earliest disk is re-filed later, as after every engine event (walks "
     "to the root).",
-    "calendar_update: granflow.calendar's complete binary tree (the reference; the engine's"
-    " bucket queue files an event in O(1)).",
+    "calendar_update: granflow.calendar's complete binary tree (the reference); bucket_queue:"
+    " the engine's calendar (O(1) a filing; hold only: keys are never in the past), through"
+    " the engine's own path (near list and inbox written out, queue_top at bucket changes).",
 ]
 
 

@@ -119,7 +119,8 @@ NO_PARTNER = -3
 # memory look-ahead (see run_events): how many events ahead each stage fetches, and from how
 # many disks on (below, the data sits in cache and the look-ahead only costs; measured:
 # the stages up to AHEAD_NEAR +4 % at 10^5 disks and +33 % at 3 10^5, the last stage -8 % at
-# 10^5 but +5 % at 3 10^5 and +9 % at 10^6)
+# 10^5 but +5 % at 3 10^5 and +9 % at 10^6; fetching a crossing's new cells rather than its
+# old block +8 % at 10^6 and nu = 0.5, +18 % at nu = 0.3)
 PREFETCH_MIN_N = 100_000
 PARTNER_PREFETCH_MIN_N = 200_000
 AHEAD_FAR = 6
@@ -167,6 +168,24 @@ def _cell_link(i, c, head, link):
     if h >= 0:
         link[h, L_PRV] = i
     head[c] = i
+
+
+@njit(inline="always")
+def _scan_block(a, kin, link, nx):
+    """The cells disk ``a``'s next event will scan, as ``(first cell, rows, cells a row)``
+    (rows ``nx`` apart): the 3 x 3 block around it for a collision, the three cells that a
+    crossing brings next to it (two cells over, in the direction it crosses)."""
+    c = link[a, L_CY] * nx + link[a, L_CX]
+    if kin[a, K_TCROSS] < kin[a, K_TCOLL]:
+        d = link[a, L_DIR]
+        if d == X_PLUS:
+            return c + 2 - nx, 3, 1
+        if d == X_MINUS:
+            return c - 2 - nx, 3, 1
+        if d == Y_PLUS:
+            return c + 2 * nx - 1, 1, 3
+        return c - 2 * nx - 1, 1, 3
+    return c - nx - 1, 3, 3
 
 
 @njit
@@ -298,9 +317,10 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
             if prefetching:
                 # fetch the data of the coming events while this one is worked on, in stages
                 # down the sorted near list, each from data the stage before fetched: the
-                # disk's own records; its partner's and the heads of its cells; the first disk
-                # of each of those cells and the heads around the partner; the first disk of
-                # each cell around the partner
+                # disk's own records; its partner's and the heads of the cells its event will
+                # scan (_scan_block: the 3 x 3 block, or the 3 cells a crossing brings next to
+                # it); the first disk of each of those cells and the heads around the partner;
+                # the first disk of each cell around the partner
                 m = qi[QI_NEAR]
                 if m > AHEAD_FAR:
                     a = near_i[m - 1 - AHEAD_FAR]
@@ -310,15 +330,15 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     jj = link[a, L_PARTNER]
                     if jj >= 0:
                         prefetch(jj, kin, link)
-                    cc = link[a, L_CY] * nx + link[a, L_CX]
-                    prefetch(max(cc - nx - 1, 0), head)
-                    prefetch(cc - 1 if cc > 0 else 0, head)
-                    prefetch(min(cc + nx + 1, ncell - 1), head)
+                    start, rows, _ = _scan_block(a, kin, link, nx)
+                    for r9 in range(rows):
+                        prefetch(min(max(start + r9 * nx, 0), ncell - 1), head)
                 if m > AHEAD_NEAR:
                     a = near_i[m - 1 - AHEAD_NEAR]
-                    cc = link[a, L_CY] * nx + link[a, L_CX]
-                    for c9 in range(cc - nx - 1, cc + nx + 2, nx):
-                        for ck in range(max(c9, 0), min(c9 + 3, ncell)):
+                    start, rows, width = _scan_block(a, kin, link, nx)
+                    for r9 in range(rows):
+                        c9 = start + r9 * nx
+                        for ck in range(max(c9, 0), min(c9 + width, ncell)):
                             k = head[ck]
                             if k >= 0:
                                 prefetch(k, kin, link)

@@ -10,7 +10,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from granflow import calendar as cal
-from granflow.config import load_config
+from granflow import engine as eg
+from granflow import invariants
+from granflow.config import Material, load_config
 from granflow.couette import ConvergenceWarning, CouetteRun
 from granflow.simulation import STATE_FIELDS, Simulation
 
@@ -152,6 +154,21 @@ def test_engine_keeps_every_disk_filed(n):
         sim.run(collisions=5)
         assert _engine_queue_ok(sim)
         assert sim.min_gap()[0] > -1e-9
+
+
+@pytest.mark.parametrize("nu", [0.3, 0.6])
+def test_a_large_box_runs_alike_with_its_data_fetched_ahead(nu):
+    # from PARTNER_PREFETCH_MIN_N disks on every look-ahead stage runs (they read cell heads
+    # and records of disks a few events ahead); the physics must not notice
+    n = eg.PARTNER_PREFETCH_MIN_N + 1000
+    elastic = Material(restitution=1.0, tangential_restitution=-1.0)
+    sim = Simulation.box(n, nu, material=elastic, seed=5)
+    e0 = sum(sim.kinetic_energy())
+    sim.run(collisions=2)
+    assert _engine_queue_ok(sim)
+    assert invariants.cells_consistent(sim)
+    assert sim.min_gap()[0] > -1e-9
+    assert abs(sum(sim.kinetic_energy()) / e0 - 1.0) < 1e-12
 
 
 def test_engine_keeps_every_disk_filed_in_the_couette_cell():

@@ -120,7 +120,8 @@ NO_PARTNER = -3
 # many disks on (below, the data sits in cache and the look-ahead only costs; measured:
 # the stages up to AHEAD_NEAR +4 % at 10^5 disks and +33 % at 3 10^5, the last stage -8 % at
 # 10^5 but +5 % at 3 10^5 and +9 % at 10^6; fetching a crossing's new cells rather than its
-# old block +8 % at 10^6 and nu = 0.5, +18 % at nu = 0.3)
+# old block +8 % at 10^6 and nu = 0.5, +18 % at nu = 0.3, and its cell-list neighbours and
+# next cell head a further +4 % at nu = 0.5)
 PREFETCH_MIN_N = 100_000
 PARTNER_PREFETCH_MIN_N = 200_000
 AHEAD_FAR = 6
@@ -333,6 +334,15 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     start, rows, _ = _scan_block(a, kin, link, nx)
                     for r9 in range(rows):
                         prefetch(min(max(start + r9 * nx, 0), ncell - 1), head)
+                    if kin[a, K_TCROSS] < kin[a, K_TCOLL]:
+                        # a crossing also unlinks it from its cell's list and links it into
+                        # the next cell's
+                        prefetch(max(link[a, L_PRV], 0), link)
+                        prefetch(max(link[a, L_NXT], 0), link)
+                        da = link[a, L_DIR]
+                        step = (nx if da == Y_PLUS else -nx) if da >= Y_MINUS else 2 * da - 1
+                        ca = link[a, L_CY] * nx + link[a, L_CX] + step
+                        prefetch(min(max(ca, 0), ncell - 1), head)
                 if m > AHEAD_NEAR:
                     a = near_i[m - 1 - AHEAD_NEAR]
                     start, rows, width = _scan_block(a, kin, link, nx)

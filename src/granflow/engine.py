@@ -171,19 +171,18 @@ def _cell_link(i, c, head, link):
     head[c] = i
 
 
-@njit(inline="always")
-def _scan_block(a, kin, link, nx):
-    """The cells disk ``a``'s next event will scan, as ``(first cell, rows, cells a row)``
-    (rows ``nx`` apart): the 3 x 3 block around it for a collision, the three cells that a
-    crossing brings next to it (two cells over, in the direction it crosses)."""
-    c = link[a, L_CY] * nx + link[a, L_CX]
-    if kin[a, K_TCROSS] < kin[a, K_TCOLL]:
-        d = link[a, L_DIR]
-        if d == X_PLUS:
+@njit
+def _scan_block(cx, cy, crossing, direction, nx):
+    """The cells a disk in cell ``(cx, cy)`` will scan at its next event, as ``(first cell,
+    rows, cells a row)`` (rows ``nx`` apart): the 3 x 3 block around it for a collision, the
+    three cells that a crossing in ``direction`` brings next to it (two cells over)."""
+    c = cy * nx + cx
+    if crossing:
+        if direction == X_PLUS:
             return c + 2 - nx, 3, 1
-        if d == X_MINUS:
+        if direction == X_MINUS:
             return c - 2 - nx, 3, 1
-        if d == Y_PLUS:
+        if direction == Y_PLUS:
             return c + 2 * nx - 1, 1, 3
         return c - 2 * nx - 1, 1, 3
     return c - nx - 1, 3, 3
@@ -331,10 +330,13 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     jj = link[a, L_PARTNER]
                     if jj >= 0:
                         prefetch(jj, kin, link)
-                    start, rows, _ = _scan_block(a, kin, link, nx)
+                    crossing = kin[a, K_TCROSS] < kin[a, K_TCOLL]
+                    start, rows, _ = _scan_block(
+                        link[a, L_CX], link[a, L_CY], crossing, link[a, L_DIR], nx
+                    )
                     for r9 in range(rows):
                         prefetch(min(max(start + r9 * nx, 0), ncell - 1), head)
-                    if kin[a, K_TCROSS] < kin[a, K_TCOLL]:
+                    if crossing:
                         # a crossing also unlinks it from its cell's list and links it into
                         # the next cell's
                         prefetch(max(link[a, L_PRV], 0), link)
@@ -345,7 +347,10 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                         prefetch(min(max(ca, 0), ncell - 1), head)
                 if m > AHEAD_NEAR:
                     a = near_i[m - 1 - AHEAD_NEAR]
-                    start, rows, width = _scan_block(a, kin, link, nx)
+                    crossing = kin[a, K_TCROSS] < kin[a, K_TCOLL]
+                    start, rows, width = _scan_block(
+                        link[a, L_CX], link[a, L_CY], crossing, link[a, L_DIR], nx
+                    )
                     for r9 in range(rows):
                         c9 = start + r9 * nx
                         for ck in range(max(c9, 0), min(c9 + width, ncell)):

@@ -605,18 +605,18 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                         sx = lx
                     k = head[ccy * nx + ccx]
                     while k >= 0:
+                        # p itself (or its periodic image) moves with p: never predicted
                         dtk = now - kin[k, K_T]
-                        if k != p:
-                            tk = now + pair_contact_time(
-                                kin[k, K_X] + kin[k, K_U] * dtk + sx - xp,
-                                kin[k, K_Y] + kin[k, K_V] * dtk + sy - yp,
-                                kin[k, K_U] - up,
-                                kin[k, K_V] - vp,
-                                sigma2,
-                            )
-                            if tk < best:
-                                best = tk
-                                who = k
+                        tk = now + pair_contact_time(
+                            kin[k, K_X] + kin[k, K_U] * dtk + sx - xp,
+                            kin[k, K_Y] + kin[k, K_V] * dtk + sy - yp,
+                            kin[k, K_U] - up,
+                            kin[k, K_V] - vp,
+                            sigma2,
+                        )
+                        if tk < best:
+                            best = tk
+                            who = k
                         k = link[k, L_NXT]
             if not periodic_y:
                 if cy * ch <= ylo + r:

@@ -210,7 +210,7 @@ class Simulation:
         self._ncol_synced = self.increments
 
     def memory_bytes(self) -> int:
-        """Bytes held by the engine state and the disk ids."""
+        """Bytes held by the engine state, the disk ids and the collision counts."""
         return sum(a.nbytes for a in self.state) + self.ids.nbytes + self._ncol.nbytes
 
     @property

@@ -38,3 +38,13 @@ def test_the_engine_is_cached_there_and_numba_is_left_as_it_was():
 
     assert twice(4) == 8
     assert numba.config.CACHE_DIR != str(_jit.KERNEL_CACHE)
+
+
+def test_an_unwritable_cache_is_said_and_not_replaced_by_the_package_folder():
+    # numba's fallback, a cache beside the sources, would not notice a changed callee
+    env = {**os.environ, "GRANFLOW_CACHE_DIR": "/proc/granflow-cannot-write-here"}
+    code = "from granflow import _jit; print(_jit.CACHING)"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "False"
+    assert "cannot write its kernel cache" in out.stderr

@@ -27,7 +27,7 @@ if os.environ.get("GRANFLOW_DISABLE_JIT", "0") not in ("", "0"):
 
 import numba
 
-__all__ = ["JIT_DISABLED", "KERNEL_CACHE", "kernels_cached", "njit", "prefetch"]
+__all__ = ["CACHING", "JIT_DISABLED", "KERNEL_CACHE", "kernels_cached", "njit", "prefetch"]
 
 JIT_DISABLED = os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0")
 
@@ -46,15 +46,40 @@ def _kernel_cache() -> Path:
 KERNEL_CACHE = _kernel_cache()
 
 
+def _writable(path: Path) -> bool:
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / f".probe-{os.getpid()}"
+        probe.touch()
+        probe.unlink()
+        return True
+    except OSError:
+        return False
+
+
+#: False where KERNEL_CACHE cannot be written: numba would then cache beside the sources,
+#: where a changed callee goes unnoticed, so the kernels are compiled afresh in each process
+CACHING = JIT_DISABLED or _writable(KERNEL_CACHE)
+if not CACHING:
+    import warnings
+
+    warnings.warn(
+        f"granflow cannot write its kernel cache {KERNEL_CACHE} (set GRANFLOW_CACHE_DIR to a "
+        "writable directory): the kernels are compiled in every process",
+        RuntimeWarning,
+        stacklevel=2,
+    )
+
+
 def kernels_cached() -> bool:
     """Are the engine's kernels compiled and cached for this version of the sources?"""
     return any(KERNEL_CACHE.glob("*/engine.run_events-*.nbi"))
 
 
 def njit(*args, **kwargs):
-    """``numba.njit`` with granflow's defaults (``cache=True`` in :data:`KERNEL_CACHE`,
-    ``nogil=True``)."""
-    kwargs.setdefault("cache", True)
+    """``numba.njit`` with granflow's defaults (cached in :data:`KERNEL_CACHE` when it can
+    be written, ``nogil=True``)."""
+    kwargs.setdefault("cache", CACHING)
     kwargs.setdefault("nogil", True)
     kwargs.setdefault("error_model", "numpy")
     # numba fixes a kernel's cache directory when it is decorated

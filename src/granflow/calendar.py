@@ -167,14 +167,10 @@ def _near_insert(near_t, near_i, qi, t, i, slots):
     m = qi[QI_NEAR]
     if m == near_t.shape[0]:
         m = _near_compact(near_t, near_i, qi, slots)
-    k = m
-    while k > 0 and (near_t[k - 1] < t or (near_t[k - 1] == t and near_i[k - 1] < i)):
-        near_t[k] = near_t[k - 1]
-        near_i[k] = near_i[k - 1]
-        k -= 1
-    near_t[k] = t
-    near_i[k] = i
+    near_t[m] = t
+    near_i[m] = i
     qi[QI_NEAR] = m + 1
+    _near_sort(near_t, near_i, qi, m)
 
 
 @njit
@@ -197,11 +193,12 @@ def _near_compact(near_t, near_i, qi, slots):
 
 
 @njit
-def _near_sort(near_t, near_i, qi):
-    """Sort the near list by decreasing ``(t, i)`` (its end is the earliest event)."""
+def _near_sort(near_t, near_i, qi, start=1):
+    """Sort the near list by decreasing ``(t, i)`` (its end is the earliest event), given
+    that its first ``start`` entries are sorted already."""
     m = qi[QI_NEAR]
-    if m <= 64:
-        for a in range(1, m):
+    if m <= 64 or m - start <= 8:
+        for a in range(start, m):
             t = near_t[a]
             i = near_i[a]
             k = a

@@ -14,7 +14,7 @@ from granflow import engine as eg
 from granflow import invariants
 from granflow.config import Material, load_config
 from granflow.couette import ConvergenceWarning, CouetteRun
-from granflow.simulation import STATE_FIELDS, Simulation
+from granflow.simulation import Simulation
 
 
 def _expected(keys):
@@ -142,8 +142,7 @@ def test_bucket_queue_agrees_with_the_tree():
 
 
 def _engine_queue_ok(sim):
-    k = len(STATE_FIELDS)
-    return cal.queue_consistent(sim.state[k:], sim.state[0])
+    return cal.queue_consistent(sim.state[eg.S_QUEUE :], sim.state[eg.S_KIN])
 
 
 @pytest.mark.parametrize("n", [50, 2000])

@@ -258,7 +258,7 @@ def test_a_version_1_state_file_is_read_and_continues_alike(tmp_path):
     kin, link = d.pop("kin"), d.pop("link")
     for name, (record, col) in COLUMNS.items():
         if name != "ncol32":
-            d[name] = (kin, link)[record][:, col].copy()
+            d[name] = {eg.S_KIN: kin, eg.S_LINK: link}[record][:, col].copy()
     d["p_ncol"] = d["p_ncol"].astype(np.int64)  # version 1 kept 64-bit counts
     d["cross_dir"] = d["cross_dir"].astype(np.int8)
     d["format_version"] = np.array(1)
@@ -275,7 +275,7 @@ def test_collision_counts_are_widened_past_the_engines_32_bits():
     sim = Simulation.box(60, 0.4, material=GENERIC, seed=4)
     start = 2**32 - 3 + np.arange(60) % 5
     sim._ncol[:] = start
-    sim.state[1][:, eg.L_NCOL] = (start % 2**32).astype(np.uint32).view(np.int32)
+    sim.state[eg.S_LINK][:, eg.L_NCOL] = (start % 2**32).astype(np.uint32).view(np.int32)
     sim.run(collisions=20)
     ncol = sim.ncol
     assert ncol.sum() - start.sum() == sim.increments  # every collision counted once

@@ -203,7 +203,7 @@ class CouetteRun(Experiment):
             sim._set_wall_grid(2.0 * y_end)
             ncell = int(sim.iprm[eg.IP_NX] * sim.iprm[eg.IP_NY])
             state = list(sim.state)
-            state[2] = np.full(ncell, -1, dtype=np.int32)  # the cell heads
+            state[eg.S_HEAD] = np.full(ncell, -1, dtype=np.int32)
             sim.state = tuple(state)
             sim.rebuild()
         reach = min(y_now, y_end) - 1e-9 * y_now

@@ -141,6 +141,8 @@ K_SIZE = 8
 # full counts are kept by the caller, see Simulation.ncol)
 L_NXT, L_PRV, L_CX, L_CY, L_PARTNER, L_DIR, L_NCOL, L_PNCOL = range(8)
 L_SIZE = 8
+# positions in the state tuple (kin, link, head, *queue)
+S_KIN, S_LINK, S_HEAD, S_QUEUE = range(4)
 
 # crossing directions
 X_MINUS = 0
@@ -194,8 +196,8 @@ def build_events(state, now, prm, iprm, counts, acc, strip_vir, angle_hist):
 
     Stored positions are shifted by whole periods so that each disk lies inside the cell at
     ``now``; the predictions run through the event loop's own code (``todo`` list)."""
-    kin, link, head = state[:3]
-    q = state[3:]
+    kin, link, head = state[S_KIN], state[S_LINK], state[S_HEAD]
+    q = state[S_QUEUE:]
     n = kin.shape[0]
     lx = prm[P_LX]
     ly = prm[P_LY]
@@ -236,8 +238,8 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
     From ``PREFETCH_MIN_N`` disks on, the loop asks the memory for the data of the events a
     few places down the calendar's sorted near list while it works on the current one.
     """
-    kin, link, head = state[:3]
-    q = state[3:]
+    kin, link, head = state[S_KIN], state[S_LINK], state[S_HEAD]
+    q = state[S_QUEUE:]
     near_t, near_i, in_t, in_i, qi, qf = q[5:]
     ncell = head.shape[0]
     inbox = in_t.shape[0]
@@ -705,7 +707,7 @@ def _strip_virial(strip_vir, nstrip, ylo, yhi, yi, ry, rx, jx, jy):
 def synchronized(state, now, lx, ly, periodic_y):
     """Positions of all disks at time ``now`` (wrapped into the cell), without touching the
     state."""
-    kin = state[0]
+    kin = state[S_KIN]
     n = kin.shape[0]
     xs = np.empty(n)
     ys = np.empty(n)
@@ -732,7 +734,7 @@ def set_upper_wall_motion(state, now, velocity, y_reach, prm, iprm):
     control), never below ``y_reach`` before the event loop next returns (the caller stops the
     loop in time). Returns the disks whose events must be re-predicted (pass them to
     :func:`run_events` as ``todo``): those in rows the wall could reach, before or now."""
-    link = state[1]
+    link = state[S_LINK]
     n = link.shape[0]
     ch = prm[P_CH]
     r = prm[P_R]

@@ -78,7 +78,7 @@ def cells_consistent(sim, tol=1e-9):
     """True if the engine's cell lists match the disks' positions."""
     c = sim.column
     return bool(_cells_consistent(
-        c("x"), c("y"), c("u"), c("v"), c("t"), c("cellx"), c("celly"), sim.state[2], c("nxt"),
-        sim.now,
+        c("x"), c("y"), c("u"), c("v"), c("t"), c("cellx"), c("celly"), sim.state[eg.S_HEAD],
+        c("nxt"), sim.now,
         float(sim.prm[eg.P_CW]), float(sim.prm[eg.P_CH]), int(sim.iprm[eg.IP_NX]), tol,
     ))  # fmt: skip

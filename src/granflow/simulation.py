@@ -28,15 +28,17 @@ from granflow.initial import maxwellian_velocities, random_box_positions, spatia
 from granflow.io import load_npz, save_npz
 from granflow.memory import packed
 
-STATE_FIELDS = ("kin", "link", "head")  # the saved part of the engine state
+STATE_FIELDS = ("kin", "link", "head")  # the saved part of the engine state, in order
 WRAP = 2**32  # the engine counts each disk's collisions modulo WRAP
 #: the columns of the disk records, by name (see :mod:`granflow.engine`)
 COLUMNS = {
-    "t_coll": (0, eg.K_TCOLL), "t_cross": (0, eg.K_TCROSS), "x": (0, eg.K_X), "y": (0, eg.K_Y),
-    "u": (0, eg.K_U), "v": (0, eg.K_V), "w": (0, eg.K_W), "t": (0, eg.K_T),
-    "nxt": (1, eg.L_NXT), "prv": (1, eg.L_PRV), "cellx": (1, eg.L_CX), "celly": (1, eg.L_CY),
-    "partner": (1, eg.L_PARTNER), "cross_dir": (1, eg.L_DIR), "ncol32": (1, eg.L_NCOL),
-    "p_ncol": (1, eg.L_PNCOL),
+    "t_coll": (eg.S_KIN, eg.K_TCOLL), "t_cross": (eg.S_KIN, eg.K_TCROSS),
+    "x": (eg.S_KIN, eg.K_X), "y": (eg.S_KIN, eg.K_Y), "u": (eg.S_KIN, eg.K_U),
+    "v": (eg.S_KIN, eg.K_V), "w": (eg.S_KIN, eg.K_W), "t": (eg.S_KIN, eg.K_T),
+    "nxt": (eg.S_LINK, eg.L_NXT), "prv": (eg.S_LINK, eg.L_PRV),
+    "cellx": (eg.S_LINK, eg.L_CX), "celly": (eg.S_LINK, eg.L_CY),
+    "partner": (eg.S_LINK, eg.L_PARTNER), "cross_dir": (eg.S_LINK, eg.L_DIR),
+    "ncol32": (eg.S_LINK, eg.L_NCOL), "p_ncol": (eg.S_LINK, eg.L_PNCOL),
 }  # fmt: skip
 OVERLAP_TOL = 1e-9  # relative to the diameter: what round-off may leave, never more
 FORMAT_VERSION = 2  # 1: one array a field (read, and converted, by load)
@@ -172,7 +174,7 @@ class Simulation:
     # ------------------------------------------------------------------------------ running
     @property
     def n(self) -> int:
-        return self.state[0].shape[0]
+        return self.state[eg.S_KIN].shape[0]
 
     def column(self, name):
         """One column of the disk records by name (``x``, ``u``, ``t_coll``, ``cellx``, ...;
@@ -436,7 +438,7 @@ class Simulation:
             # file every disk afresh
             self.rebuild()
         else:
-            queue_rebuild(self.state[len(STATE_FIELDS) :], self.state[0], self.now, 0.0)
+            queue_rebuild(self.state[eg.S_QUEUE :], self.state[eg.S_KIN], self.now, 0.0)
         return self
 
 
@@ -447,7 +449,7 @@ def _records_v1(d):
     link = np.empty((n, eg.L_SIZE), dtype=np.int32)
     for name, (record, col) in COLUMNS.items():
         if name != "ncol32":
-            (kin, link)[record][:, col] = d[name]  # counts are kept modulo 2^32 (wrapping)
+            {eg.S_KIN: kin, eg.S_LINK: link}[record][:, col] = d[name]
     link[:, eg.L_NCOL] = d["ncol"].astype(np.int32)  # the same wrap as p_ncol
     link[:, eg.L_PNCOL] = d["p_ncol"].astype(np.int32)
     return kin, link, d["head"]

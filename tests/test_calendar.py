@@ -34,9 +34,11 @@ def _slots(keys):
     return slots, slots[:, 0]
 
 
-def _hold(n, steps, rng, *, tie_every=0, reset_every=0, scale_at=None, others=0):
+def _hold(n, steps, rng, *, tie_every=0, reset_every=0, scale_at=None, others=0, advance_at=0):
     """Pop the earliest event and re-file its disk later, as the engine does, checking every
-    pop against the reference; returns the queue."""
+    pop against the reference; with ``advance_at``, the queue moves on while that many entries
+    or fewer are left in the near list (as the engine does for large systems). Returns the
+    queue."""
     keys = rng.exponential(1.0, n)
     keys[rng.random(n) < 0.05] = np.inf
     slots, keys = _slots(keys)
@@ -51,6 +53,8 @@ def _hold(n, steps, rng, *, tie_every=0, reset_every=0, scale_at=None, others=0)
             break
         cal.queue_pop(q)
         now = t
+        if 0 < q[cal.Q_QI][cal.QI_NEAR] <= advance_at:
+            cal.queue_advance(q, slots, now)
         if scale_at is not None and step == scale_at:
             scale = 1000.0  # the gas cooled: events a thousand times further apart
         if tie_every and step % tie_every == 0:
@@ -81,18 +85,28 @@ def _hold(n, steps, rng, *, tie_every=0, reset_every=0, scale_at=None, others=0)
     seed=st.integers(0, 2**31),
     tie_every=st.sampled_from([0, 3, 17]),
     others=st.integers(0, 2),
+    advance_at=st.sampled_from([0, 1, 6, cal.ADVANCE_KEEP]),
 )
-def test_pops_follow_key_then_disk_order(n, seed, tie_every, others):
-    _hold(n, 300, np.random.default_rng(seed), tie_every=tie_every, others=others)
+def test_pops_follow_key_then_disk_order(n, seed, tie_every, others, advance_at):
+    _hold(n, 300, np.random.default_rng(seed), tie_every=tie_every, others=others,
+          advance_at=advance_at)  # fmt: skip
 
 
 def test_rebuilt_queue_continues_identically():
     _hold(200, 2000, np.random.default_rng(3), reset_every=150, others=1)
 
 
-def test_width_follows_a_change_of_time_scale():
-    q = _hold(300, 6000, np.random.default_rng(4), scale_at=2000)
+@pytest.mark.parametrize("advance_at", [0, 6])
+def test_width_follows_a_change_of_time_scale(advance_at):
+    q = _hold(300, 6000, np.random.default_rng(4), scale_at=2000, advance_at=advance_at)
     assert q[cal.Q_QI][cal.QI_REBUILDS] > 1  # the width was re-estimated, order kept
+
+
+def test_moving_on_early_keeps_the_order_through_empty_buckets_and_rebuilds():
+    # sparse events (many empty buckets), restarts and others re-filed: the near list then
+    # spans several buckets and the entries kept must still come first
+    _hold(400, 4000, np.random.default_rng(8), advance_at=cal.ADVANCE_KEEP, others=2,
+          reset_every=700, tie_every=11)  # fmt: skip
 
 
 def test_stale_entries_filling_the_pool_force_a_rebuild():

@@ -44,6 +44,7 @@ __all__ = [
     "calendar_update",
     "new_calendar",
     "new_queue",
+    "queue_advance",
     "queue_consistent",
     "queue_entries",
     "queue_pop",
@@ -59,6 +60,7 @@ BIG = 100_000
 WINDOW = 2  # ring buckets a disk over OCCUPANCY: about 2 mean times to the next event
 POOL = 2.5  # pool entries a disk (live entries are about 1.6 a disk in a dense gas)
 INBOX = 1024  # most events filed since the last bucket change, not yet in their buckets
+ADVANCE_KEEP = 16  # most entries left in the near list when the queue moves on (the inbox's least)
 
 # integer state (qi)
 QI_CUR = 0  # absolute index of the bucket in the near list
@@ -371,14 +373,10 @@ def _new_lap(q, slots, now):
 @njit
 def queue_top(q, slots, now):
     """``(time, disk)`` of the earliest pending event, without removing it; ``(inf, -1)`` if
-    there is none. Stale entries met on the way are dropped. When the near list runs out, the
-    inbox is filed and the next bucket becomes the near list, sorted.
-
-    The common path (file the inbox, drain the next bucket, sort it) is written out in this one
-    function: each call passing arrays costs numba reference counts, and this runs once a
-    bucket."""
-    q_t, q_i, q_next, b_first, b_tail, near_t, near_i, in_t, in_i, qi, qf = q
-    nb = b_first.shape[0] - 1
+    there is none. Stale entries met on the way are dropped; when the near list runs out, the
+    queue moves on (:func:`queue_advance`)."""
+    qi = q[Q_QI]
+    near_t, near_i = q[Q_NEAR_T], q[Q_NEAR_I]
     while True:
         m = qi[QI_NEAR]
         while m > 0:
@@ -389,51 +387,78 @@ def queue_top(q, slots, now):
                 return t, i
             m -= 1
         qi[QI_NEAR] = 0
-        # file the inbox
-        mi = qi[QI_INBOX]
-        if mi > 0:
-            qi[QI_INBOX] = 0
-            if _file_batch(q_t, q_i, q_next, b_first, b_tail, qi, qf, in_t, in_i, mi) < mi:
-                queue_rebuild(q, slots, now, qf[QF_WIDTH])
-                continue
-        if qi[QI_INB] == 0:
-            if qi[QI_NOVF] == 0:
-                return math.inf, -1
-            # the ring is empty but the overflow is not: the width is far too small
-            queue_rebuild(q, slots, now, 0.0)
-            continue
-        cur = qi[QI_CUR] + 1
-        qi[QI_CUR] = cur
-        qi[QI_STEPS] += 1
-        s = cur & (nb - 1)
-        if s == 0 and _new_lap(q, slots, now):
-            continue
-        # drain bucket s into the near list, dropping stale entries
-        c = b_first[s]
-        if c < 0:
-            continue
-        tail = b_tail[s]
-        b_first[s] = -1
-        b_tail[s] = -1
-        last = (tail - 1) // CHUNK
-        m = 0
-        while c >= 0:
-            end = tail if c == last else (c + 1) * CHUNK
-            qi[QI_INB] -= end - c * CHUNK
-            for a in range(c * CHUNK, end):
-                t = q_t[a]
-                i = q_i[a]
-                if t == min(slots[i, 0], slots[i, 1]):
-                    near_t[m] = t  # the near list holds N + 16: all live entries fit
-                    near_i[m] = i
-                    m += 1
-            nc = q_next[c]
-            q_next[c] = qi[QI_FREE]
-            qi[QI_FREE] = c
-            c = nc
-        qi[QI_LAP] += m
-        qi[QI_NEAR] = m
-        _near_sort(near_t, near_i, qi)
+        if not queue_advance(q, slots, now):
+            return math.inf, -1
+
+
+@njit
+def queue_advance(q, slots, now):
+    """Move on by one bucket: file the inbox, step to the next bucket and drain its live
+    entries, sorted, into the near list *beneath* the entries still there (which all lie in
+    earlier buckets, so the list stays sorted and the order of events is unchanged).
+
+    The engine calls it while a few entries are left, so that the first events of a bucket are
+    known, and their data fetched, as early as any others. At most :data:`ADVANCE_KEEP` entries
+    may be left. Returns False if there was nothing to move on to (the ring is empty and, with
+    entries left or none in the overflow, nothing is done). The common path is written out in
+    this one function: each call passing arrays costs numba reference counts, and this runs
+    once a bucket."""
+    q_t, q_i, q_next, b_first, b_tail, near_t, near_i, in_t, in_i, qi, qf = q
+    nb = b_first.shape[0] - 1
+    kept = qi[QI_NEAR]
+    # file the inbox
+    mi = qi[QI_INBOX]
+    if mi > 0:
+        qi[QI_INBOX] = 0
+        if _file_batch(q_t, q_i, q_next, b_first, b_tail, qi, qf, in_t, in_i, mi) < mi:
+            queue_rebuild(q, slots, now, qf[QF_WIDTH])
+            return True
+    if qi[QI_INB] == 0:
+        if qi[QI_NOVF] == 0 or kept > 0:
+            return False
+        # the ring is empty but the overflow is not: the width is far too small
+        queue_rebuild(q, slots, now, 0.0)
+        return True
+    cur = qi[QI_CUR] + 1
+    qi[QI_CUR] = cur
+    qi[QI_STEPS] += 1
+    s = cur & (nb - 1)
+    if s == 0 and _new_lap(q, slots, now):
+        return True
+    c = b_first[s]
+    if c < 0:
+        return True
+    # the entries left wait in the (empty) inbox while bucket s is drained and sorted
+    for a in range(kept):
+        in_t[a] = near_t[a]
+        in_i[a] = near_i[a]
+    tail = b_tail[s]
+    b_first[s] = -1
+    b_tail[s] = -1
+    last = (tail - 1) // CHUNK
+    m = 0
+    while c >= 0:
+        end = tail if c == last else (c + 1) * CHUNK
+        qi[QI_INB] -= end - c * CHUNK
+        for a in range(c * CHUNK, end):
+            t = q_t[a]
+            i = q_i[a]
+            if t == min(slots[i, 0], slots[i, 1]):
+                near_t[m] = t  # the near list holds N + 16: all live entries fit
+                near_i[m] = i
+                m += 1
+        nc = q_next[c]
+        q_next[c] = qi[QI_FREE]
+        qi[QI_FREE] = c
+        c = nc
+    qi[QI_LAP] += m
+    qi[QI_NEAR] = m
+    _near_sort(near_t, near_i, qi)
+    for a in range(kept):
+        near_t[m + a] = in_t[a]
+        near_i[m + a] = in_i[a]
+    qi[QI_NEAR] = m + kept
+    return True
 
 
 @njit

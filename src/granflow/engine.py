@@ -42,6 +42,7 @@ from granflow.calendar import (
     QI_DEFER,
     QI_INBOX,
     QI_NEAR,
+    queue_advance,
     queue_push,
     queue_rebuild,
     queue_top,
@@ -303,11 +304,6 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
             qi[QI_NEAR] = m
             if m == 0:
                 t_ev, i = queue_top(q, kin, now)
-                if prefetching:
-                    # a new bucket: the first events it gives came too soon for the stages
-                    mm = qi[QI_NEAR]
-                    for slot in range(max(mm - 1 - AHEAD_FAR, 0), mm):
-                        prefetch(near_i[slot], link)
             if t_ev > t_stop:
                 return DONE_TIME, t_stop
             if t_ev == math.inf:
@@ -317,6 +313,10 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
             qi[QI_NEAR] -= 1  # pop it
             now = t_ev
             if prefetching:
+                if 0 < qi[QI_NEAR] <= AHEAD_FAR:
+                    # move the calendar on while a few events are left: the next bucket's
+                    # first events then get every stage below, like any others
+                    queue_advance(q, kin, now)
                 # fetch the data of the coming events while this one is worked on, in stages
                 # down the sorted near list, each from data the stage before fetched: the
                 # disk's own records; its partner's and the heads of the cells its event will

@@ -31,7 +31,9 @@ reference) through :func:`granflow.calendar.calendar_update`, for two access pat
 level or two) and ``hold`` (the earliest disk is re-filed later, as after every event of the
 engine: the walk goes all the way to the root, ``log2(2N)`` levels). The engine's bucket queue
 for ``hold`` (pop the earliest, re-file it later), along the engine's own path: the near list
-and the inbox written out, ``queue_top`` at each bucket change.
+and the inbox written out, ``queue_top`` at each bucket change (from
+:data:`granflow.engine.PREFETCH_MIN_N` disks on, ``queue_advance`` while a few events are left,
+as the engine does).
 """
 
 from __future__ import annotations
@@ -57,6 +59,7 @@ from granflow.calendar import (
     calendar_update,
     new_calendar,
     new_queue,
+    queue_advance,
     queue_push,
     queue_rebuild,
     queue_top,
@@ -366,6 +369,7 @@ def _queue_hold(q, slots, steps):
     # common paths written out as the engine's loop has them (a call passing the queue's
     # arrays costs numba reference counts, more than the work: about 150 ns a call)
     near_t, near_i, in_t, in_i, qi, qf = q[Q_NEAR_T:]
+    early = slots.shape[0] >= eg.PREFETCH_MIN_N  # the engine moves on early from there on
     now = 0.0
     for step in steps:
         m = qi[QI_NEAR]
@@ -380,6 +384,8 @@ def _queue_hold(q, slots, steps):
         if m == 0:
             now, i = queue_top(q, slots, now)
         qi[QI_NEAR] -= 1
+        if early and 0 < qi[QI_NEAR] <= eg.AHEAD_FAR:
+            queue_advance(q, slots, now)
         key = now + step
         slots[i, 0] = key
         mb = qi[QI_INBOX]
@@ -497,7 +503,8 @@ CALENDAR_NOTES = [
     "to the root).",
     "calendar_update: granflow.calendar's complete binary tree (the reference); bucket_queue:"
     " the engine's calendar (O(1) a filing; hold only: keys are never in the past), through"
-    " the engine's own path (near list and inbox written out, queue_top at bucket changes).",
+    " the engine's own path (near list and inbox written out, queue_top at bucket changes;"
+    " from 10^5 disks on, queue_advance while a few events are left).",
 ]
 
 

@@ -270,6 +270,25 @@ def test_a_version_1_state_file_is_read_and_continues_alike(tmp_path):
     assert_identical(snapshot(a), snapshot(b))
 
 
+def test_counter_arrays_of_another_length_in_a_state_file(tmp_path):
+    # fewer counters (a file from before a counter was added): the new ones start at zero;
+    # more than the engine keeps: refused by name, before the compiled loop could index them
+    a = Simulation.box(100, 0.4, material=GENERIC, seed=3)
+    a.run(collisions=5)
+    a.save(tmp_path / "state.npz")
+    d = load_npz(tmp_path / "state.npz")
+    short = dict(d, counts=d["counts"][: eg.C_SIZE - 1], acc=d["acc"][: eg.A_SIZE - 2])
+    save_npz(tmp_path / "short.npz", **short)
+    b = Simulation.load(tmp_path / "short.npz")
+    assert b.counts.shape == (eg.C_SIZE,) and b.acc.shape == (eg.A_SIZE,)
+    assert np.array_equal(b.counts[:-1], a.counts[:-1]) and b.counts[-1] == 0
+    assert np.array_equal(b.acc[:-2], a.acc[:-2]) and np.all(b.acc[-2:] == 0.0)
+    b.run(collisions=1)
+    save_npz(tmp_path / "long.npz", **dict(d, counts=np.zeros(eg.C_SIZE + 1, dtype=np.int64)))
+    with pytest.raises(StateError, match="counts"):
+        Simulation.load(tmp_path / "long.npz")
+
+
 def test_collision_counts_are_widened_past_the_engines_32_bits():
     # the records count modulo 2^32; start every disk just below a wrap and run through it
     sim = Simulation.box(60, 0.4, material=GENERIC, seed=4)

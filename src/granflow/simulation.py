@@ -418,8 +418,8 @@ class Simulation:
         except KeyError as err:
             raise StateError(f"{path}: not a complete granflow state (no {err})") from None
         self.state = packed((*fields, *new_queue(fields[0].shape[0])))
-        self.counts = d["counts"].copy()
-        self.acc = d["acc"].copy()
+        self.counts = _widened(d["counts"], eg.C_SIZE, "counts", path)
+        self.acc = _widened(d["acc"], eg.A_SIZE, "acc", path)
         self.strip_vir = d["strip_vir"].copy()
         self.angle_hist = d["angle_hist"].copy()
         self.ids = d["ids"].copy()
@@ -440,6 +440,16 @@ class Simulation:
         else:
             queue_rebuild(self.state[eg.S_QUEUE :], self.state[eg.S_KIN], self.now, 0.0)
         return self
+
+
+def _widened(saved, size, name, path):
+    """A saved counter array at this version's ``size`` (counters added since the file was
+    written start at zero); a longer one is refused before the compiled loop could index it."""
+    if saved.ndim != 1 or saved.shape[0] > size:
+        raise StateError(f"{path}: {name} has {saved.shape} entries, at most {size} expected")
+    out = np.zeros(size, dtype=saved.dtype)
+    out[: saved.shape[0]] = saved
+    return out
 
 
 def _records_v1(d):

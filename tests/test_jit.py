@@ -48,3 +48,24 @@ def test_an_unwritable_cache_is_said_and_not_replaced_by_the_package_folder():
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "False"
     assert "cannot write its kernel cache" in out.stderr
+
+
+def test_kernels_of_other_versions_are_pruned_when_long_unused(tmp_path):
+    now = 1.0e9
+    day = 86400.0
+    current = tmp_path / "kernels-current"
+    current.mkdir()
+    ages = {"a": 1, "b": 2, "c": 3, "d": 8, "e": 30, "f": 400}  # days since last use
+    for name, age in ages.items():
+        d = tmp_path / f"kernels-{name}"
+        d.mkdir()
+        (d / "engine.run_events-1.nbi").write_bytes(b"x")
+        os.utime(d, (now - age * day, now - age * day))
+    (tmp_path / "notes").mkdir()  # not a kernel directory: never touched
+    removed = _jit.prune_kernel_caches(current, keep=3, days=7.0, now=now)
+    # the three most recent stay whatever their age; of the rest, those unused for a week go
+    assert sorted(d.name for d in removed) == ["kernels-d", "kernels-e", "kernels-f"]
+    left = sorted(d.name for d in tmp_path.iterdir())
+    assert left == ["kernels-a", "kernels-b", "kernels-c", "kernels-current", "notes"]
+    # a short absence is not enough: with a 60-day limit nothing more goes
+    assert _jit.prune_kernel_caches(current, keep=0, days=60.0, now=now) == []

@@ -14,6 +14,8 @@ changes only a callee, the caller would run stale code. granflow therefore keeps
 a directory named by a digest of all of its source files (:data:`KERNEL_CACHE`): any change of
 the package compiles afresh. It lies under ``$GRANFLOW_CACHE_DIR``, else
 ``$XDG_CACHE_HOME/granflow``, else ``~/.cache/granflow``; other numba code is not affected.
+The directories of other versions are removed once unused for a week, beyond the three most
+recently used (:func:`prune_kernel_caches`).
 """
 
 from __future__ import annotations
@@ -27,7 +29,15 @@ if os.environ.get("GRANFLOW_DISABLE_JIT", "0") not in ("", "0"):
 
 import numba
 
-__all__ = ["CACHING", "JIT_DISABLED", "KERNEL_CACHE", "kernels_cached", "njit", "prefetch"]
+__all__ = [
+    "CACHING",
+    "JIT_DISABLED",
+    "KERNEL_CACHE",
+    "kernels_cached",
+    "njit",
+    "prefetch",
+    "prune_kernel_caches",
+]
 
 JIT_DISABLED = os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0")
 
@@ -60,6 +70,46 @@ def _writable(path: Path) -> bool:
 #: False where KERNEL_CACHE cannot be written: numba would then cache beside the sources,
 #: where a changed callee goes unnoticed, so the kernels are compiled afresh in each process
 CACHING = JIT_DISABLED or _writable(KERNEL_CACHE)
+
+#: kernel directories of other versions kept beside this one (the most recently used), and
+#: how long one must have gone unused before it is removed
+KEEP_OTHER_VERSIONS = 3
+PRUNE_AFTER_DAYS = 7.0
+
+
+def prune_kernel_caches(
+    current: Path,
+    keep: int = KEEP_OTHER_VERSIONS,
+    days: float = PRUNE_AFTER_DAYS,
+    now: float | None = None,
+) -> list[Path]:
+    """Mark ``current`` as used and remove the kernel directories of other granflow versions
+    beside it that are neither among the ``keep`` most recently used nor used in the last
+    ``days`` days (each version compiles into a directory of its own, see above; without
+    this, every upgrade would leave its kernels behind). Returns the directories removed;
+    one that cannot be removed is left alone."""
+    import shutil
+    import time
+
+    now = time.time() if now is None else now
+    try:
+        os.utime(current)
+        others = [d for d in current.parent.glob("kernels-*") if d.is_dir() and d != current]
+        ages = {d: d.stat().st_mtime for d in others}
+    except OSError:
+        return []
+    by_use = sorted(others, key=ages.__getitem__, reverse=True)
+    removed = []
+    for d in by_use[keep:]:
+        if now - ages[d] > days * 86400.0:
+            shutil.rmtree(d, ignore_errors=True)
+            if not d.exists():
+                removed.append(d)
+    return removed
+
+
+if CACHING and not JIT_DISABLED:
+    prune_kernel_caches(KERNEL_CACHE)
 if not CACHING:
     import warnings
 

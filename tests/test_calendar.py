@@ -202,3 +202,17 @@ def test_engine_keeps_every_disk_filed_in_the_couette_cell():
         warnings.simplefilter("ignore", ConvergenceWarning)
         CouetteRun(config).run(callback=check)
     assert len(checked) > 5
+
+
+def test_moving_on_with_more_left_than_the_inbox_holds_does_nothing():
+    n = 40
+    keys = np.linspace(1.0, 2.0, n)
+    slots, keys = _slots(keys)
+    q = cal.new_queue(n)
+    cal.queue_rebuild(q, slots, 0.0, 10.0)  # one wide bucket: everything in the near list
+    qi = q[cal.Q_QI]
+    assert qi[cal.QI_NEAR] == n > q[cal.Q_IN_T].shape[0]
+    before = [a.copy() for a in q]
+    assert not cal.queue_advance(q, slots, 0.0)
+    assert all(a.tobytes() == b.tobytes() for a, b in zip(q, before, strict=True))  # untouched
+    assert cal.queue_top(q, slots, 0.0) == (1.0, 0)

@@ -398,14 +398,17 @@ def queue_advance(q, slots, now):
     earlier buckets, so the list stays sorted and the order of events is unchanged).
 
     The engine calls it while a few entries are left, so that the first events of a bucket are
-    known, and their data fetched, as early as any others. At most :data:`ADVANCE_KEEP` entries
-    may be left. Returns False if there was nothing to move on to (the ring is empty and, with
-    entries left or none in the overflow, nothing is done). The common path is written out in
-    this one function: each call passing arrays costs numba reference counts, and this runs
-    once a bucket."""
+    known, and their data fetched, as early as any others. Up to :data:`ADVANCE_KEEP` entries
+    may be left: they wait in the emptied inbox meanwhile (with more than it holds, nothing is
+    done). Returns False if it did not move on: too many left, or the ring is empty and there
+    are entries left or none in the overflow. The common path is written out in this one
+    function: each call passing arrays costs numba reference counts, and this runs once a
+    bucket."""
     q_t, q_i, q_next, b_first, b_tail, near_t, near_i, in_t, in_i, qi, qf = q
     nb = b_first.shape[0] - 1
     kept = qi[QI_NEAR]
+    if kept > in_t.shape[0]:
+        return False  # too many left to hold aside in the inbox: not yet
     # file the inbox
     mi = qi[QI_INBOX]
     if mi > 0:

@@ -60,7 +60,7 @@ BIG = 100_000
 WINDOW = 2  # ring buckets a disk over OCCUPANCY: about 2 mean times to the next event
 POOL = 2.5  # pool entries a disk (live entries are about 1.6 a disk in a dense gas)
 INBOX = 1024  # most events filed since the last bucket change, not yet in their buckets
-ADVANCE_KEEP = 16  # most entries left in the near list when the queue moves on (the inbox's least)
+ADVANCE_KEEP = 16  # most entries left in the near list when the queue moves on early
 
 # integer state (qi)
 QI_CUR = 0  # absolute index of the bucket in the near list
@@ -98,7 +98,9 @@ def new_queue(n):
     while nb < WINDOW * n // occupancy:
         nb *= 2
     nchunk = int(POOL * n) // CHUNK + 16
-    inbox = min(INBOX, n // 4 + 16)  # a small system changes buckets every few events
+    # a small system changes buckets every few events; the inbox also holds aside the entries
+    # left when the queue moves on early (queue_advance)
+    inbox = min(INBOX, n // 4 + ADVANCE_KEEP)
     qi = np.zeros(QI_SIZE, dtype=np.int64)
     qi[QI_FREE] = -1
     qi[QI_OCC] = occupancy
@@ -307,6 +309,31 @@ def queue_rebuild(q, slots, now, width):
 
 
 @njit
+def _take(q_t, q_i, q_next, qi, c, tail, slots, out_t, out_i):
+    """Take a bucket's chunks (the first ``c``, the next free slot ``tail``) out of the pool:
+    its live entries are copied to ``out_t, out_i`` and its chunks are free again. Returns
+    ``(live entries, entries read)``."""
+    last = (tail - 1) // CHUNK
+    m = 0
+    read = 0
+    while c >= 0:
+        end = tail if c == last else (c + 1) * CHUNK
+        read += end - c * CHUNK
+        for a in range(c * CHUNK, end):
+            t = q_t[a]
+            i = q_i[a]
+            if t == min(slots[i, 0], slots[i, 1]):
+                out_t[m] = t
+                out_i[m] = i
+                m += 1
+        nc = q_next[c]
+        q_next[c] = qi[QI_FREE]
+        qi[QI_FREE] = c
+        c = nc
+    return m, read
+
+
+@njit
 def _refile_overflow(q, slots, now):
     """Empty the overflow list and file its live entries again (into the ring where it now
     covers them); stale ones are dropped. Returns False if re-filing ran out of chunks and the
@@ -320,7 +347,6 @@ def _refile_overflow(q, slots, now):
     qi[QI_NOVF] = 0
     if c < 0:
         return True
-    last = (tail - 1) // CHUNK
     nmax = 0
     cc = c
     while cc >= 0:
@@ -328,21 +354,8 @@ def _refile_overflow(q, slots, now):
         cc = q_next[cc]
     keep_t = np.empty(nmax)
     keep_i = np.empty(nmax, dtype=np.int32)
-    m = 0
-    while c >= 0:
-        end = tail if c == last else (c + 1) * CHUNK
-        for a in range(c * CHUNK, end):
-            t = q_t[a]
-            i = q_i[a]
-            if t == min(slots[i, 0], slots[i, 1]):
-                keep_t[m] = t
-                keep_i[m] = i
-                m += 1
-        nc = q_next[c]
-        # the chunk is free again before anything is re-filed
-        q_next[c] = qi[QI_FREE]
-        qi[QI_FREE] = c
-        c = nc
+    # the chunks are free again before anything is re-filed
+    m, _ = _take(q_t, q_i, q_next, qi, c, tail, slots, keep_t, keep_i)
     if _file_batch(q_t, q_i, q_next, b_first, b_tail, qi, qf, keep_t, keep_i, m) < m:
         queue_rebuild(q, slots, now, qf[QF_WIDTH])
         return False
@@ -401,9 +414,8 @@ def queue_advance(q, slots, now):
     known, and their data fetched, as early as any others. Up to :data:`ADVANCE_KEEP` entries
     may be left: they wait in the emptied inbox meanwhile (with more than it holds, nothing is
     done). Returns False if it did not move on: too many left, or the ring is empty and there
-    are entries left or none in the overflow. The common path is written out in this one
-    function: each call passing arrays costs numba reference counts, and this runs once a
-    bucket."""
+    are entries left or none in the overflow. It runs once a bucket, so the few calls it makes
+    (each passing arrays costs numba reference counts) are not felt."""
     q_t, q_i, q_next, b_first, b_tail, near_t, near_i, in_t, in_i, qi, qf = q
     nb = b_first.shape[0] - 1
     kept = qi[QI_NEAR]
@@ -438,22 +450,9 @@ def queue_advance(q, slots, now):
     tail = b_tail[s]
     b_first[s] = -1
     b_tail[s] = -1
-    last = (tail - 1) // CHUNK
-    m = 0
-    while c >= 0:
-        end = tail if c == last else (c + 1) * CHUNK
-        qi[QI_INB] -= end - c * CHUNK
-        for a in range(c * CHUNK, end):
-            t = q_t[a]
-            i = q_i[a]
-            if t == min(slots[i, 0], slots[i, 1]):
-                near_t[m] = t  # the near list holds N + 16: all live entries fit
-                near_i[m] = i
-                m += 1
-        nc = q_next[c]
-        q_next[c] = qi[QI_FREE]
-        qi[QI_FREE] = c
-        c = nc
+    # the near list holds N + 16: all live entries fit
+    m, read = _take(q_t, q_i, q_next, qi, c, tail, slots, near_t, near_i)
+    qi[QI_INB] -= read
     qi[QI_LAP] += m
     qi[QI_NEAR] = m
     _near_sort(near_t, near_i, qi)

@@ -3,6 +3,7 @@
 import os
 import subprocess
 import sys
+import time
 
 import numba
 
@@ -69,3 +70,22 @@ def test_kernels_of_other_versions_are_pruned_when_long_unused(tmp_path):
     assert left == ["kernels-a", "kernels-b", "kernels-c", "kernels-current", "notes"]
     # a short absence is not enough: with a 60-day limit nothing more goes
     assert _jit.prune_kernel_caches(current, keep=0, days=60.0, now=now) == []
+
+
+def test_a_new_version_prunes_on_its_first_import_only(tmp_path):
+    old = time.time() - 30 * 86400.0
+    for name in ("a", "b", "c", "d"):
+        d = tmp_path / f"kernels-{name}"
+        d.mkdir()
+        os.utime(d, (old, old))
+    # first import of these sources under tmp_path: the oldest beyond three goes (all are
+    # equally old here, so one of the four)
+    _cache_dir_with({"GRANFLOW_CACHE_DIR": str(tmp_path)})
+    left = [d.name for d in tmp_path.glob("kernels-*")]
+    assert len(left) == 4 and _jit.KERNEL_CACHE.name in left
+    # later imports only mark their directory as used
+    (tmp_path / "kernels-e").mkdir()
+    os.utime(tmp_path / "kernels-e", (old, old))
+    _cache_dir_with({"GRANFLOW_CACHE_DIR": str(tmp_path)})
+    assert len(list(tmp_path.glob("kernels-*"))) == 5
+    assert time.time() - (tmp_path / _jit.KERNEL_CACHE.name).stat().st_mtime < 600

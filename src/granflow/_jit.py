@@ -14,8 +14,8 @@ changes only a callee, the caller would run stale code. granflow therefore keeps
 a directory named by a digest of all of its source files (:data:`KERNEL_CACHE`): any change of
 the package compiles afresh. It lies under ``$GRANFLOW_CACHE_DIR``, else
 ``$XDG_CACHE_HOME/granflow``, else ``~/.cache/granflow``; other numba code is not affected.
-The directories of other versions are removed once unused for a week, beyond the three most
-recently used (:func:`prune_kernel_caches`).
+When a new version first compiles, the directories of other versions unused for a week are
+removed, beyond the three most recently used (:func:`prune_kernel_caches`).
 """
 
 from __future__ import annotations
@@ -67,6 +67,9 @@ def _writable(path: Path) -> bool:
         return False
 
 
+#: True if this version of the sources has no kernel directory yet (first import after an
+#: upgrade or an edit)
+NEW_VERSION = not KERNEL_CACHE.exists()
 #: False where KERNEL_CACHE cannot be written: numba would then cache beside the sources,
 #: where a changed callee goes unnoticed, so the kernels are compiled afresh in each process
 CACHING = JIT_DISABLED or _writable(KERNEL_CACHE)
@@ -109,7 +112,14 @@ def prune_kernel_caches(
 
 
 if CACHING and not JIT_DISABLED:
-    prune_kernel_caches(KERNEL_CACHE)
+    if NEW_VERSION:
+        # a new version compiles into a new directory: the time to clear out old ones
+        prune_kernel_caches(KERNEL_CACHE)
+    else:
+        try:
+            os.utime(KERNEL_CACHE)  # used: the other versions' pruning goes by this
+        except OSError:
+            pass
 if not CACHING:
     import warnings
 

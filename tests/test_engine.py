@@ -289,6 +289,29 @@ def test_counter_arrays_of_another_length_in_a_state_file(tmp_path):
         Simulation.load(tmp_path / "long.npz")
 
 
+@pytest.mark.parametrize(
+    ("edit", "named"),
+    [
+        (lambda d: d.update(prm=d["prm"][:-1]), "prm"),
+        (lambda d: d.update(head=d["head"][:-1]), "head"),
+        (lambda d: d.update(kin=d["kin"][:, :-1]), "kin"),
+        (lambda d: d["link"].__setitem__((5, eg.L_PARTNER), 10**6), "partner"),
+        (lambda d: d["link"].__setitem__((7, eg.L_NXT), -2), "nxt"),
+        (lambda d: d["link"].__setitem__((3, eg.L_CX), -1), "cellx"),
+        (lambda d: d.update(strip_vir=np.zeros((1, 3))), "strip_vir"),
+    ],
+)
+def test_a_state_file_the_loop_would_index_out_of_bounds_is_refused(tmp_path, edit, named):
+    a = Simulation.box(100, 0.4, material=GENERIC, seed=3)
+    a.run(collisions=2)
+    a.save(tmp_path / "state.npz")
+    d = load_npz(tmp_path / "state.npz")
+    edit(d)
+    save_npz(tmp_path / "bad.npz", **d)
+    with pytest.raises(StateError, match=named):
+        Simulation.load(tmp_path / "bad.npz")
+
+
 def test_collision_counts_are_widened_past_the_engines_32_bits():
     # the records count modulo 2^32; start every disk just below a wrap and run through it
     sim = Simulation.box(60, 0.4, material=GENERIC, seed=4)

@@ -417,6 +417,8 @@ class Simulation:
             ncol = d["ncol"].astype(np.int64)
         except KeyError as err:
             raise StateError(f"{path}: not a complete granflow state (no {err})") from None
+        _check_indexed(path, self.prm, self.iprm, *fields, d["strip_vir"], d["angle_hist"],
+                       d["ids"], ncol)  # fmt: skip
         self.state = packed((*fields, *new_queue(fields[0].shape[0])))
         self.counts = _widened(d["counts"], eg.C_SIZE, "counts", path)
         self.acc = _widened(d["acc"], eg.A_SIZE, "acc", path)
@@ -440,6 +442,41 @@ class Simulation:
         else:
             queue_rebuild(self.state[eg.S_QUEUE :], self.state[eg.S_KIN], self.now, 0.0)
         return self
+
+
+def _check_indexed(path, prm, iprm, kin, link, head, strip_vir, angle_hist, ids, ncol):
+    """Refuse a state file whose arrays the compiled loop would index out of their bounds
+    (a file of another version, cut short or edited by hand): shapes and every stored index,
+    each named, before any compiled code sees them."""
+
+    def bad(what):
+        raise StateError(f"{path}: {what}")
+
+    if prm.shape != (eg.P_SIZE,) or iprm.shape != (eg.IP_SIZE,):
+        bad(f"prm / iprm have shapes {prm.shape} / {iprm.shape}, "
+            f"({eg.P_SIZE},) / ({eg.IP_SIZE},) expected")  # fmt: skip
+    n = kin.shape[0]
+    nx, ny = int(iprm[eg.IP_NX]), int(iprm[eg.IP_NY])
+    expected = {
+        "kin": (kin, (n, eg.K_SIZE)), "link": (link, (n, eg.L_SIZE)),
+        "head": (head, (nx * ny,)), "ids": (ids, (n,)), "ncol": (ncol, (n,)),
+    }  # fmt: skip
+    for name, (a, shape) in expected.items():
+        if a.shape != shape:
+            bad(f"{name} has shape {a.shape}, {shape} expected")
+    # one row a strip, one bin an angle class (at least one of each is kept)
+    if strip_vir.ndim != 2 or strip_vir.shape[1] != 4 or strip_vir.shape[0] < iprm[eg.IP_NSTRIP]:
+        bad(f"strip_vir has shape {strip_vir.shape}, ({int(iprm[eg.IP_NSTRIP])}, 4) expected")
+    if angle_hist.ndim != 1 or angle_hist.shape[0] < iprm[eg.IP_NANGLE]:
+        bad(f"angle_hist has shape {angle_hist.shape}, ({int(iprm[eg.IP_NANGLE])},) expected")
+    ranges = {
+        "nxt": (link[:, eg.L_NXT], -1, n), "prv": (link[:, eg.L_PRV], -1, n),
+        "cellx": (link[:, eg.L_CX], 0, nx), "celly": (link[:, eg.L_CY], 0, ny),
+        "partner": (link[:, eg.L_PARTNER], eg.NO_PARTNER, n), "head": (head, -1, n),
+    }  # fmt: skip
+    for name, (a, lo, hi) in ranges.items():
+        if a.size and (a.min() < lo or a.max() >= hi):
+            bad(f"{name} holds indices outside [{lo}, {hi})")
 
 
 def _widened(saved, size, name, path):

@@ -13,7 +13,7 @@ from granflow import calendar as cal
 from granflow import engine as eg
 from granflow import invariants
 from granflow.config import Material, load_config
-from granflow.couette import ConvergenceWarning, CouetteRun
+from granflow.flows.couette import ConvergenceWarning, CouetteRun
 from granflow.simulation import Simulation
 
 

@@ -17,7 +17,7 @@ from typer.testing import CliRunner
 
 from granflow.cli import app
 from granflow.config import CELL_MODELS, SECTIONS, load_config
-from granflow.experiment import load_checkpoint
+from granflow.flows.base import load_checkpoint
 from granflow.runner import run_config
 from granflow.simulation import Simulation
 

@@ -32,9 +32,9 @@ from typer.testing import CliRunner
 from granflow import engine as eg
 from granflow.cli import app
 from granflow.config import load_config
-from granflow.couette import ConvergenceWarning, CouetteRun
 from granflow.errors import ConfigError
-from granflow.experiment import load_checkpoint
+from granflow.flows.base import load_checkpoint
+from granflow.flows.couette import ConvergenceWarning, CouetteRun
 from granflow.runner import run_config
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"

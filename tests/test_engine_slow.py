@@ -17,8 +17,8 @@ from scipy import stats
 from scipy.spatial import cKDTree
 
 from granflow import engine as eg
-from granflow.box import measure_box
 from granflow.config import Material
+from granflow.flows.box import measure_box
 from granflow.simulation import Simulation
 from granflow.theory import hard_disk_compressibility
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from granflow.config import Material, load_config
-from granflow.couette import CouetteRun
+from granflow.flows.couette import CouetteRun
 from granflow.measure.distributions import CollisionAngleHistogram, VelocityDistribution
 from granflow.simulation import Simulation
 from granflow.theory import maxwellian_x

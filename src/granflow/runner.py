@@ -20,23 +20,11 @@ from pathlib import Path
 
 from granflow.config import load_config
 from granflow.errors import GranflowError
+from granflow.flows import make_run
 from granflow.io import write_netcdf, write_text
 from granflow.simulation import next_multiple
 
 __all__ = ["make_run", "run_config"]
-
-
-def make_run(config):
-    """The experiment object for a config's cell kind."""
-    if config.cell.kind == "couette":
-        from granflow.couette import CouetteRun
-
-        return CouetteRun(config)
-    if config.cell.kind == "box":
-        from granflow.box import BoxRun
-
-        return BoxRun(config)
-    raise GranflowError(f"cell.kind = {config.cell.kind!r} cannot be run yet")
 
 
 def run_config(config, outdir, *, resume=False, progress=None, log=print):
@@ -45,7 +33,7 @@ def run_config(config, outdir, *, resume=False, progress=None, log=print):
     ``progress`` is a callable ``progress(run)`` called as the run advances (the CLI passes a
     progress bar); ``log`` receives one-line messages.
     """
-    from granflow.experiment import load_checkpoint
+    from granflow.flows.base import load_checkpoint
 
     config = load_config(config)
     outdir = Path(outdir)

@@ -22,11 +22,10 @@ import numpy as np
 from granflow import engine as eg
 from granflow import invariants
 from granflow.calendar import new_queue, queue_rebuild
-from granflow.config import Material
 from granflow.errors import StateError
-from granflow.initial import maxwellian_velocities, random_box_positions, spatial_order
 from granflow.io import load_npz, save_npz
 from granflow.memory import packed
+from granflow.sections import Material
 
 STATE_FIELDS = ("kin", "link", "head")  # the saved part of the engine state, in order
 WRAP = 2**32  # the engine counts each disk's collisions modulo WRAP
@@ -50,7 +49,7 @@ class Simulation:
     """An event-driven simulation of rough inelastic disks (radius R = 1, mass m = 1).
 
     Build one with :meth:`box` (fully periodic), :meth:`from_config`, or
-    :func:`granflow.couette.couette_simulation`; then :meth:`run`.
+    :func:`granflow.flows.couette.couette_simulation`; then :meth:`run`.
     """
 
     radius = 1.0
@@ -130,40 +129,19 @@ class Simulation:
         self.iprm[eg.IP_NY] = nyc
 
     @classmethod
-    def box(cls, particles, solid_fraction, *, aspect=1.0, temperature=1.0, material=None,
-            seed=1, tc=0.0, angle_bins=0):  # fmt: skip
-        """N disks at solid fraction ``nu`` in a fully periodic box of aspect ``Ly / Lx``:
-        a random non-overlapping start and Maxwellian velocities with zero total momentum."""
-        from granflow.config import BoxCell
+    def box(cls, particles, solid_fraction, **settings):
+        """N disks in a fully periodic box: :func:`granflow.flows.box.box_simulation`."""
+        from granflow.flows.box import box_simulation
 
-        material = material or Material()
-        cell = BoxCell(kind="box", particles=particles, solid_fraction=solid_fraction,
-                       aspect=aspect, temperature=temperature)  # fmt: skip
-        rng = np.random.default_rng(seed)
-        lx, ly = cell.lx, cell.ly
-        x, y = random_box_positions(particles, lx, ly, cls.radius, rng)
-        order = spatial_order(x, y, 2.0 * cls.radius)
-        x, y = x[order], y[order]
-        u, v, w = maxwellian_velocities(particles, temperature, material.inertia, 1.0, rng)
-        return cls(x, y, u, v, w, lx=lx, ly=ly, periodic_y=True, material=material, tc=tc,
-                   angle_bins=angle_bins, bulk=(-math.inf, math.inf))  # fmt: skip
+        return box_simulation(particles, solid_fraction, **settings)
 
     @classmethod
     def from_config(cls, config):
-        """Build the system a validated :class:`granflow.config.Config` describes."""
-        cell = config.cell
-        mat = config.material
-        if cell.kind == "box":
-            return cls.box(
-                cell.particles, cell.solid_fraction, aspect=cell.aspect,
-                temperature=cell.temperature, material=mat, seed=config.run.seed,
-                tc=config.run.tc, angle_bins=config.measure.angle_bins,
-            )  # fmt: skip
-        if cell.kind == "couette":
-            from granflow.couette import couette_simulation
+        """Build the system a validated :class:`granflow.config.Config` describes (the flow of
+        its ``cell.kind`` builds it: :func:`granflow.flows.build_simulation`)."""
+        from granflow.flows import build_simulation
 
-            return couette_simulation(config)
-        raise StateError(f"cell.kind = {cell.kind!r} is not supported by this engine")
+        return build_simulation(config)
 
     def rebuild(self):
         """Re-locate every disk in its cell and predict all events afresh (after a change of

@@ -1,0 +1,431 @@
+"""The config sections every flow shares, and the machinery behind their one-line errors.
+
+This module sits below :mod:`granflow.config` and the flows' own cell models
+(``granflow.flows.*_cell``), so both import from it and neither from the other: the base of
+every section model (:class:`_Section`, strict, immutable, unknown keys refused), the base of
+the cell models (:class:`_CellBase`), the shared sections ``[material]``, ``[run]``,
+``[output]``, ``[measure]``, and the translation of pydantic's errors into one line that names
+the dotted setting and its allowed range. :data:`CELL_MODELS` is filled by
+:mod:`granflow.config` with the cell model of each flow.
+"""
+
+from __future__ import annotations
+
+import math
+import types
+import typing
+from collections.abc import Mapping
+from typing import Any, ClassVar, Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic.fields import FieldInfo
+from pydantic_core import PydanticCustomError
+
+from granflow.errors import ConfigError
+
+#: Close packing of equal disks, pi / (2 sqrt 3).
+CLOSE_PACKING = math.pi / (2.0 * math.sqrt(3.0))
+#: Highest solid fraction a random start can reach (a perturbed triangular lattice).
+MAX_START_FRACTION = 0.85
+#: Up to this solid fraction the box start is random sequential placement; above, a lattice.
+RSA_MAX_FRACTION = 0.45
+#: Upper bound on the number of disks.
+MAX_PARTICLES = 50_000_000
+#: A square lattice of disks cannot be denser than pi/4.
+SQUARE_PACKING = math.pi / 4.0
+
+_INF = math.inf
+
+
+def _note(text: str) -> dict[str, str]:
+    """Extra text appended to the out-of-range message of a field."""
+    return {"note": text}
+
+
+class _Section(BaseModel):
+    """Base of every config model: strict types, no unknown keys, immutable."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        strict=True,
+        frozen=True,
+        allow_inf_nan=False,
+        validate_default=False,
+    )
+    _section: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(self, **data: Any) -> None:
+        try:
+            super().__init__(**data)
+        except ValidationError as exc:
+            raise _config_error(exc, prefix=self._section) from None
+
+    # Direct construction converts errors; nested validation must not call this __init__
+    # (pydantic's own marker for "the base __init__").
+    __init__.__pydantic_base_init__ = True  # type: ignore[attr-defined]
+
+    @classmethod
+    def model_validate(cls, obj: Any, **kwargs: Any) -> Any:
+        """Pydantic's ``model_validate``, raising :class:`ConfigError`."""
+        try:
+            return super().model_validate(obj, **kwargs)
+        except ValidationError as exc:
+            raise _config_error(exc, prefix=cls._section) from None
+
+
+# --------------------------------------------------------------------------------------------
+# [cell]
+
+
+class _CellBase(_Section):
+    """Base of the cell models; each has ``kind: Literal[...]`` and ``particles``."""
+
+    kind: str
+    particles: int
+
+
+# --------------------------------------------------------------------------------------------
+# [material], [run], [output], [measure]
+
+
+class Material(_Section):
+    """Collision rule: Walton's (e, mu, b) model for disk pairs and for walls."""
+
+    _section: ClassVar[tuple[str, ...]] = ("material",)
+
+    restitution: float = Field(
+        0.6, gt=0.0, le=1.0, description="Normal coefficient of restitution e_p (1 is elastic)."
+    )
+    tangential_restitution: float = Field(
+        0.0,
+        ge=-1.0,
+        le=1.0,
+        description=(
+            "Tangential restitution b: -1 smooth, 0 fully rough (the paper), +1 perfectly rough."
+        ),
+    )
+    friction: float = Field(
+        _INF,
+        ge=0.0,
+        le=_INF,
+        allow_inf_nan=True,
+        description="Coulomb friction coefficient mu between disks (inf: never slides).",
+    )
+    inertia: float = Field(
+        0.5,
+        gt=0.0,
+        le=1.0,
+        description=(
+            "Moment of inertia I = beta m R^2: 0.5 a uniform disk; at most 1, a thin ring with "
+            "all its mass at radius R."
+        ),
+        json_schema_extra=_note("beta = 1 is a ring with all mass at R, no body exceeds it"),
+    )
+    wall_restitution: float = Field(
+        0.8, gt=0.0, le=1.0, description="Normal coefficient of restitution e_w at the walls."
+    )
+    wall_tangential_restitution: float = Field(
+        0.0,
+        ge=-1.0,
+        le=1.0,
+        description="Tangential restitution b at type-A walls (0 fully rough, the paper).",
+    )
+    wall_friction: float = Field(
+        _INF,
+        ge=0.0,
+        le=_INF,
+        allow_inf_nan=True,
+        description="Coulomb friction coefficient mu at type-A walls (inf: never slides).",
+    )
+
+
+class Run(_Section):
+    """Seed, durations, sampling, the inelastic-collapse guard and the stress control."""
+
+    _section: ClassVar[tuple[str, ...]] = ("run",)
+
+    seed: int = Field(
+        1, ge=0, le=2**63 - 1, description="Seed of the random start (and nothing else)."
+    )
+    settle: float = Field(
+        500.0, ge=0.0, description="Collisions per particle run before measuring."
+    )
+    average: float = Field(
+        500.0, gt=0.0, description="Collisions per particle over which results are averaged."
+    )
+    sample_every: float = Field(
+        0.2, gt=0.0, description="Collisions per particle between samples of the state."
+    )
+    strips: int = Field(
+        20, ge=1, le=10_000, description="Number of strips across the gap for the profiles."
+    )
+    tc: float = Field(
+        1e-6,
+        ge=0.0,
+        description=(
+            "TC-model duration (Luding & McNamara 1998), in R/U: a collision within tc of a "
+            "disk's previous collision is elastic, the guard against inelastic collapse; "
+            "0 disables it. The count is reported (tc_elastic_collisions)."
+        ),
+    )
+    control_every: float = Field(
+        1.0,
+        gt=0.0,
+        description="Collisions per particle between normal-stress control steps.",
+    )
+    control_gain: float = Field(
+        1.0,
+        gt=0.0,
+        le=100.0,
+        description=(
+            "Upper-wall speed per relative normal-stress error, in units of the disks' r.m.s. "
+            "normal velocity (V = gain v_rms (sigma/sigma_N - 1), clipped to +-v_rms)."
+        ),
+    )
+    control_memory: float = Field(
+        20.0,
+        gt=0.0,
+        description=(
+            "Memory of the wall-stress average the control compares with sigma_N, in "
+            "collisions per particle (an exponentially weighted ratio of impulse to time)."
+        ),
+    )
+    progress: bool = Field(True, description="Show a progress bar.")
+
+
+class Output(_Section):
+    """What is written during and after a run."""
+
+    _section: ClassVar[tuple[str, ...]] = ("output",)
+
+    gsd_every: float = Field(
+        0.0,
+        ge=0.0,
+        description="Collisions per particle between GSD trajectory frames (0: no trajectory).",
+    )
+    snapshot: bool = Field(
+        True, description="Draw the final state to snapshot.png (disks to scale, coloured by spin)."
+    )
+    checkpoint_every: float = Field(
+        100.0, gt=0.0, description="Collisions per particle between restart checkpoints."
+    )
+
+
+class Measure(_Section):
+    """Histogram and averaging settings of the measurements."""
+
+    _section: ClassVar[tuple[str, ...]] = ("measure",)
+
+    every: float = Field(
+        1.0,
+        gt=0.0,
+        description=(
+            "Collisions per particle between samples of the distributions and pair "
+            "correlations (the profiles are sampled every run.sample_every)."
+        ),
+    )
+    velocity_bins: int = Field(40, ge=1, description="Bins of each velocity distribution.")
+    velocity_x_max: float = Field(
+        4.0,
+        gt=0.0,
+        description="Velocity distributions span +-velocity_x_max standard deviations.",
+    )
+    angle_bins: int = Field(
+        36, ge=2, description="Bins of the collision-angle distribution over (-pi/2, pi/2]."
+    )
+    pair_bins: int = Field(200, ge=1, description="Bins of the pair distribution g(r).")
+    pair_r_max: float = Field(
+        20.0, gt=2.0, description="Largest distance r/R of the pair distribution g(r)."
+    )
+    bulk_margin: float = Field(
+        0.2,
+        ge=0.0,
+        lt=0.5,
+        description=(
+            "Fraction of H next to each wall left out of bulk averages (below 0.5, or nothing "
+            "is left)."
+        ),
+    )
+
+
+#: Section models by name (the cell section is the union of :data:`CELL_MODELS`).
+SECTIONS: dict[str, type[_Section]] = {
+    "material": Material,
+    "run": Run,
+    "output": Output,
+    "measure": Measure,
+}
+SECTION_NAMES = ("cell", "material", "run", "output", "measure")
+#: Cell models by ``kind``; filled by :mod:`granflow.config` from the flows.
+CELL_MODELS: dict[str, type[_CellBase]] = {}
+#: The fields of the whole config (its sections); filled by :mod:`granflow.config`.
+TOP_FIELDS: dict[str, FieldInfo] = {}
+
+
+# --------------------------------------------------------------------------------------------
+# Error messages
+
+
+def _custom(key: str, message: str) -> PydanticCustomError:
+    """A validation error carrying a finished one-line message for ``key``."""
+    return PydanticCustomError("granflow", "{message}", {"message": message, "key": key})
+
+
+def _fmt(value: Any) -> str:
+    """A value as it would be written in TOML."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        if math.isinf(value):
+            return "inf" if value > 0 else "-inf"
+        return repr(value)
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, Mapping):
+        return "{...}"
+    return repr(value)
+
+
+def _num(x: float) -> str:
+    if isinstance(x, float) and math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    if isinstance(x, int) or float(x).is_integer():
+        return str(int(x))
+    return f"{x:.6g}"
+
+
+def _base_type(annotation: Any) -> Any:
+    """``float | None`` -> float; other annotations unchanged."""
+    origin = typing.get_origin(annotation)
+    if origin is Union or origin is types.UnionType:
+        args = [a for a in typing.get_args(annotation) if a is not type(None)]
+        if len(args) == 1:
+            return args[0]
+    return annotation
+
+
+def allowed_text(field: FieldInfo) -> str:
+    """What a field accepts, e.g. ``"a number in (0, 1]"`` or ``"an integer >= 1"``."""
+    kind = _base_type(field.annotation)
+    if typing.get_origin(kind) is Literal:
+        return "one of " + ", ".join(_fmt(v) for v in typing.get_args(kind))
+    if kind is bool:
+        return "true or false"
+    if kind is str:
+        return "a string"
+    lo = hi = None
+    lo_open = hi_open = False
+    for m in field.metadata:
+        if getattr(m, "gt", None) is not None:
+            lo, lo_open = m.gt, True
+        elif getattr(m, "ge", None) is not None:
+            lo, lo_open = m.ge, False
+        elif getattr(m, "lt", None) is not None:
+            hi, hi_open = m.lt, True
+        elif getattr(m, "le", None) is not None:
+            hi, hi_open = m.le, False
+    noun = "an integer" if kind is int else "a number"
+    if lo is not None and hi is not None:
+        return f"{noun} in {'(' if lo_open else '['}{_num(lo)}, {_num(hi)}{')' if hi_open else ']'}"
+    if lo is not None:
+        return f"{noun} {'>' if lo_open else '>='} {_num(lo)}"
+    if hi is not None:
+        return f"{noun} {'<' if hi_open else '<='} {_num(hi)}"
+    return noun
+
+
+def _range_only(field: FieldInfo) -> str:
+    """``allowed_text`` without "a number", for "out of range" messages."""
+    text = allowed_text(field)
+    return text.removeprefix("a number ")
+
+
+def _resolve(loc: tuple[Any, ...]) -> tuple[str, type[BaseModel] | None, FieldInfo | None]:
+    """Dotted key, the model holding it and its field, for a pydantic error location."""
+    parts = [str(p) for p in loc]
+    model: type[BaseModel] | None
+    if len(parts) >= 2 and parts[0] == "cell" and parts[1] in CELL_MODELS:
+        model = CELL_MODELS[parts[1]]  # drop the union tag from the location
+        parts = ["cell", *parts[2:]]
+    elif parts and parts[0] in SECTIONS:
+        model = SECTIONS[parts[0]]
+    else:
+        model = None
+    if len(parts) == 1:
+        return parts[0], model, TOP_FIELDS.get(parts[0])
+    field = model.model_fields.get(parts[1]) if model is not None and len(parts) == 2 else None
+    return ".".join(parts), model, field
+
+
+_RANGE_ERRORS = {
+    "greater_than",
+    "greater_than_equal",
+    "less_than",
+    "less_than_equal",
+    "finite_number",
+}
+
+
+def _message(err: Mapping[str, Any]) -> tuple[str, str | None]:
+    """One-line message and dotted key for one pydantic error."""
+    kind = err["type"]
+    ctx = err.get("ctx") or {}
+    if kind == "granflow":
+        return str(ctx["message"]), str(ctx["key"])
+    key, model, field = _resolve(tuple(err["loc"]))
+    value = err.get("input")
+    is_section = "." not in key
+    if kind == "extra_forbidden":
+        if is_section:
+            return (
+                f"unknown section [{key}] (allowed: {', '.join(SECTION_NAMES)})",
+                key,
+            )
+        allowed = ", ".join(model.model_fields) if model is not None else "?"
+        return f"unknown setting {key} (allowed: {allowed})", key
+    if kind in ("union_tag_invalid", "union_tag_not_found"):
+        kinds = ", ".join(_fmt(k) for k in CELL_MODELS)
+        if kind == "union_tag_not_found":
+            return f"missing setting {key}.kind (must be one of {kinds})", f"{key}.kind"
+        return (
+            f"{key}.kind = {_fmt(ctx.get('tag'))} is not valid: must be one of {kinds}",
+            f"{key}.kind",
+        )
+    if kind == "missing":
+        if is_section:
+            return f"missing section [{key}]", key
+        what = f" (must be {allowed_text(field)})" if field is not None else ""
+        return f"missing setting {key}{what}", key
+    if is_section and kind in ("model_type", "dict_type", "model_attributes_type"):
+        return f"{key} = {_fmt(value)} is not valid: [{key}] must be a table of settings", key
+    if field is None:
+        return f"{key} = {_fmt(value)} is not valid: {err.get('msg', '')}", key
+    if kind == "finite_number":
+        text = f"{key} = {_fmt(value)} is out of range: must be finite, {_range_only(field)}"
+    elif kind in _RANGE_ERRORS:
+        text = f"{key} = {_fmt(value)} is out of range: must be {_range_only(field)}"
+    else:
+        text = f"{key} = {_fmt(value)} is not valid: must be {allowed_text(field)}"
+    extra = field.json_schema_extra
+    if isinstance(extra, dict) and extra.get("note") and kind in _RANGE_ERRORS:
+        text += f" ({extra['note']})"
+    return text, key
+
+
+def _config_error(exc: ValidationError, prefix: tuple[str, ...] = ()) -> ConfigError:
+    """Turn a pydantic ValidationError into a one-line ConfigError."""
+    messages: list[str] = []
+    keys: list[str | None] = []
+    for err in exc.errors():
+        err = {**err, "loc": (*prefix, *err["loc"])}
+        text, key = _message(err)
+        if text not in messages:
+            messages.append(text)
+            keys.append(key)
+    if not messages:
+        return ConfigError(str(exc).splitlines()[0])
+    return ConfigError("; ".join(messages), key=keys[0])
+
+
+# --------------------------------------------------------------------------------------------
+# Documentation

@@ -190,6 +190,45 @@ def pairs(draw, e=restitutions, b=tangentials, mu=frictions, beta=inertias):
     )
 
 
+def _approaching(p):
+    """The same pair, its velocities exchanged if it was separating: ``g_n`` changes sign
+    (``v_i - v_j`` does, the spin sum does not), so the pair approaches unless ``g_n = 0``."""
+    g_n, _ = p.relative(*p.before())
+    if g_n < 0.0:
+        p = replace(p, ui=p.uj, vi=p.vj, wi=p.wj, uj=p.ui, vj=p.vi, wj=p.wi)
+    return p
+
+
+def approaching_pairs(**kw):
+    """Pairs in contact that approach (``g_n > 0``): the ones an impulse acts on."""
+    return pairs(**kw).map(_approaching).filter(lambda p: p.relative(*p.before())[0] > 0.0)
+
+
+def separating_pairs(**kw):
+    """Pairs in contact that do not approach (``g_n < 0``), plus exactly tangent ones."""
+
+    def flip(p):
+        p = _approaching(p)
+        return replace(p, ui=p.uj, vi=p.vj, wi=p.wj, uj=p.ui, vj=p.vi, wj=p.wi)
+
+    return pairs(**kw).map(flip).filter(lambda p: p.relative(*p.before())[0] <= 0.0)
+
+
+@st.composite
+def tangent_pairs(draw):
+    """Pairs touching along an axis with equal normal velocities: ``g_n = 0`` exactly."""
+    p = draw(pairs())
+    nx, ny = draw(st.sampled_from([(1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0)]))
+    p = replace(p, nx=nx, ny=ny, xj=p.xi + 2.0 * p.radius * nx, yj=p.yi + 2.0 * p.radius * ny)
+    # the normal components of v_i and v_j made equal (t components left as drawn)
+    if nx != 0.0:
+        p = replace(p, uj=p.ui)
+    else:
+        p = replace(p, vj=p.vi)
+    assert p.relative(*p.before())[0] == 0.0
+    return p
+
+
 def head_on():
     """A deterministic approaching pair (i moving onto a resting j along +x)."""
     return Pair(0.0, 0.0, 1.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0, 1.0, 0.0, INF, 0.5)
@@ -250,9 +289,9 @@ def test_pair_conserves_angular_momentum_about_any_point(p, px, py):
 
 
 @PROPS
-@given(pairs())
+@given(approaching_pairs())
 def test_pair_normal_restitution(p):
-    """g_n' = -e g_n, for approaching and (algebraically) for separating pairs."""
+    """g_n' = -e g_n for an approaching pair."""
     after = p.collide()[:6]
     g_n, _ = p.relative(*p.before())
     g_n_after, _ = p.relative(*after)
@@ -260,7 +299,7 @@ def test_pair_normal_restitution(p):
 
 
 @PROPS
-@given(pairs())
+@given(approaching_pairs())
 def test_pair_tangential_rule(p):
     """Walton's rule in whichever regime the inputs fall: sticking or Coulomb sliding."""
     out = p.collide()
@@ -274,7 +313,7 @@ def test_pair_tangential_rule(p):
 
 
 @PROPS
-@given(pairs(mu=st.just(INF)))
+@given(approaching_pairs(mu=st.just(INF)))
 def test_pair_sticking(p):
     """Infinite friction always sticks: g_t' = -b g_t and the energy change has its closed form."""
     out = p.collide()
@@ -292,7 +331,7 @@ def test_pair_sticking(p):
 
 
 @PROPS
-@given(pairs(b=st.floats(-1.0, 1.0, exclude_min=True)), st.floats(0.0, 0.999))
+@given(approaching_pairs(b=st.floats(-1.0, 1.0, exclude_min=True)), st.floats(0.0, 0.999))
 def test_pair_sliding(p, fraction):
     """With mu below the sticking ratio |P_t^stick| / |P_n| the contact slides on the cone."""
     g_n, g_t = p.relative(*p.before())
@@ -361,12 +400,46 @@ def test_pair_smooth_whatever_the_friction(p):
 
 
 @PROPS
-@given(pairs(b=st.just(0.0), mu=st.just(INF)))
+@given(approaching_pairs(b=st.just(0.0), mu=st.just(INF)))
 def test_pair_fully_rough_leaves_no_slip(p):
     """b = 0, mu = inf (the paper's fully rough disk): no relative tangential velocity after."""
     after = p.collide()[:6]
     _, g_t_after = p.relative(*after)
     assert abs(g_t_after) <= TOL * p.vscale(p.before(), after)
+
+
+@PROPS
+@given(st.one_of(separating_pairs(), tangent_pairs()))
+@example(replace(head_on(), ui=-1.0))  # head-on, separating
+@example(replace(head_on(), ui=0.0, wi=1.0, mu=INF, b=0.0))  # tangent with slip, fully rough
+@example(replace(head_on(), ui=-1e-17, vi=1.0, mu=INF, b=0.0))  # grazing, g_n < 0 in round-off
+def test_pair_that_does_not_approach_gets_no_impulse(p):
+    """g_n <= 0 (separating or exactly tangent): no impulse, velocities exactly unchanged,
+    whatever the friction (mu = inf included) and the restitutions."""
+    ui, vi, wi, uj, vj, wj, p_n, p_t, g_n, g_t = p.collide()
+    assert g_n <= 0.0
+    assert (p_n, p_t) == (0.0, 0.0)
+    assert (ui, vi, wi, uj, vj, wj) == p.before()
+    assert pair_energy_change(g_n, g_t, p_n, p_t, p.beta) == 0.0
+
+
+@PROPS
+@given(st.one_of(pairs(), tangent_pairs()))
+@example(replace(head_on(), ui=1e-300))  # approaching at the smallest scale
+@example(replace(head_on(), ui=-1e-300))
+def test_pair_impulse_is_never_attractive(p):
+    """P_n <= 0 always (along n, from i to j: it pushes i away from j), P_n g_n <= 0, the
+    tangential impulse stays inside the Coulomb cone of that P_n (nothing without a normal
+    impulse), and the pair does not approach afterwards."""
+    out = p.collide()
+    p_n, p_t, g_n, _ = out[6:]
+    assert p_n <= 0.0
+    assert p_n * g_n <= 0.0
+    if p_n == 0.0:
+        assert p_t == 0.0
+    assert abs(p_t) <= friction_limit(p.mu, p_n)
+    g_n_after, _ = p.relative(*out[:6])
+    assert g_n_after <= TOL * p.vscale(p.before(), out[:6])
 
 
 @PROPS
@@ -487,6 +560,56 @@ def wall_hits(draw, wall_u=speeds, e=restitutions, b=tangentials, mu=frictions, 
     )
 
 
+def _toward_wall(h):
+    """The same hit with the normal velocity mirrored if it was moving away from the wall."""
+    g_n, _ = h.relative(*h.before())
+    if g_n < 0.0:
+        h = replace(h, v=2.0 * h.wall_v - h.v)  # walls are normal to y
+    return h
+
+
+def approaching_wall_hits(**kw):
+    """Hits with the disk moving onto the wall (``g_n > 0``)."""
+    return wall_hits(**kw).map(_toward_wall).filter(lambda h: h.relative(*h.before())[0] > 0.0)
+
+
+def leaving_wall_hits(**kw):
+    """Disks touching a wall and moving away from it or along it (``g_n <= 0``)."""
+
+    def away(h):
+        h = _toward_wall(h)
+        return replace(h, v=2.0 * h.wall_v - h.v)
+
+    tangent = wall_hits(**kw).map(lambda h: replace(h, v=h.wall_v))
+    leaving = wall_hits(**kw).map(away)
+    return st.one_of(leaving, tangent).filter(lambda h: h.relative(*h.before())[0] <= 0.0)
+
+
+@PROPS
+@given(leaving_wall_hits())
+def test_wall_that_is_not_approached_gives_no_impulse(h):
+    """Both wall types leave a disk with g_n <= 0 exactly as it was (type B does not impose
+    the wall's tangential velocity without a contact force)."""
+    for out in (h.rough(), h.noslip()):
+        assert out[3:] == (0.0, 0.0)
+        assert out[:3] == h.before()
+
+
+@PROPS
+@given(wall_hits())
+def test_wall_impulse_is_never_attractive(h):
+    """The wall only pushes: P_n <= 0 along n (centre to contact point), P_n g_n <= 0, and a
+    rough wall's tangential impulse stays in the cone of that P_n."""
+    for out in (h.rough(), h.noslip()):
+        p_n, p_t = out[3:]
+        g_n, _ = h.relative(*h.before())
+        assert p_n <= 0.0
+        assert p_n * g_n <= 0.0
+        if p_n == 0.0:
+            assert p_t == 0.0
+    assert abs(h.rough()[4]) <= friction_limit(h.mu, h.rough()[3])
+
+
 @PROPS
 @given(wall_hits())
 def test_rough_wall_impulse_and_torque(h):
@@ -501,7 +624,7 @@ def test_rough_wall_impulse_and_torque(h):
 
 
 @PROPS
-@given(wall_hits())
+@given(approaching_wall_hits())
 def test_rough_wall_restitution_and_friction(h):
     after = h.rough()
     p_t = after[4]
@@ -515,7 +638,7 @@ def test_rough_wall_restitution_and_friction(h):
 
 
 @PROPS
-@given(wall_hits(mu=st.just(INF)))
+@given(approaching_wall_hits(mu=st.just(INF)))
 def test_rough_wall_sticking(h):
     """Sticking: g_t' = -b_w g_t; the energy loss in the wall frame has its closed form."""
     after = h.rough()[:3]
@@ -528,7 +651,7 @@ def test_rough_wall_sticking(h):
 
 
 @PROPS
-@given(wall_hits(b=st.floats(-1.0, 1.0, exclude_min=True)), st.floats(0.0, 0.999))
+@given(approaching_wall_hits(b=st.floats(-1.0, 1.0, exclude_min=True)), st.floats(0.0, 0.999))
 def test_rough_wall_sliding(h, fraction):
     g_n, g_t = h.relative(*h.before())
     assume(abs(g_n) > 1e-6 and abs(g_t) > 1e-6)
@@ -544,7 +667,7 @@ def test_rough_wall_sliding(h, fraction):
 
 
 @PROPS
-@given(wall_hits(b=st.just(0.0), mu=st.just(INF)))
+@given(approaching_wall_hits(b=st.just(0.0), mu=st.just(INF)))
 def test_rough_wall_type_a_leaves_no_slip(h):
     """Type A (b_w = 0): the disk surface moves with the wall after contact."""
     after = h.rough()[:3]
@@ -599,7 +722,7 @@ def test_rough_wall_conserves_angular_momentum_about_contact_point(h):
 
 
 @PROPS
-@given(wall_hits())
+@given(approaching_wall_hits())
 def test_noslip_wall(h):
     """Type B: the centre takes the wall's tangential velocity, the spin is unchanged, the
     normal part rebounds with e_w exactly as for type A, and the returned impulse is the
@@ -620,7 +743,7 @@ def test_noslip_wall(h):
 
 
 @PROPS
-@given(wall_hits())
+@given(approaching_wall_hits())
 def test_noslip_wall_energy_and_angular_momentum(h):
     """Type B removes the centre's whole tangential kinetic energy relative to the wall (plus the
     normal loss), and, since the spin is left alone, the angular momentum about the contact point

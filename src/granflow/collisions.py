@@ -18,6 +18,10 @@ Geometry (DESIGN.md section 2): ``n`` is the unit vector from disk i to disk j,
 ``g = v_i - v_j + R (w_i + w_j) t`` with ``g_n = g.n > 0`` when approaching. The impulse on i is
 ``J = P_n n + P_t t`` (minus it on j); both disks' spins change by ``R P_t / I``.
 
+A contact force only pushes: every rule gives a pair (or a disk and a wall) that is not
+approaching, ``g_n <= 0``, no impulse at all, so a grazing contact whose normal velocity has
+changed sign in round-off is never pulled together (see :func:`pair_impulse`).
+
 Wall rules (infinite mass, wall velocity ``V_w``; ``n`` from the disk centre to its contact
 point): the normal part uses the wall restitution ``e_w``; type A is the fully rough wall (the
 same tangential rule with the disk's own reduced mass), type B gives the disk centre the wall's
@@ -50,9 +54,22 @@ def pair_impulse(g_n, g_t, e, b, mu, beta):
     ``beta / (1 + beta)`` is the effective mass of the contact point for the tangential
     direction, ``I = beta m R^2``). If ``|P_t| > mu |P_n|`` the contact slides and
     ``P_t = -mu |P_n| sign(g_t)``. Returns ``(P_n, P_t)`` in units of the disk mass ``m``.
+
+    A contact force only pushes, so the normal impulse is repulsive, ``P_n <= 0``. A pair that
+    is not approaching (``g_n <= 0``: separating, or exactly tangent; in the event loop a
+    grazing pair whose ``g_n`` has changed sign in round-off) gets no impulse at all,
+    ``P_n = P_t = 0``, instead of the attractive ``P_n > 0`` the formula would give. With
+    finite ``mu`` this is what the Coulomb bound ``|P_t| <= mu |P_n| = 0`` demands. With
+    ``mu = inf`` (the paper's fully rough disk, which always sticks) the bound says nothing,
+    and the sticking rule would still impose ``g_t' = -b g_t`` on a contact that carries no
+    normal force; that tangential impulse would be a force without a contact, so it is zero
+    too. Either way the velocities are unchanged, the energy cannot grow and ``g_n' = g_n``.
     """
-    p_n = -0.5 * (1.0 + e) * g_n
-    p_t = -0.5 * (beta / (1.0 + beta)) * (1.0 + b) * g_t
+    # branch-free selects: the event loop calls this at every collision
+    approaching = g_n > 0.0
+    p_n = -0.5 * (1.0 + e) * g_n if approaching else 0.0
+    p_t = -0.5 * (beta / (1.0 + beta)) * (1.0 + b) * g_t if approaching else 0.0
+    # p_t = 0 here when not approaching, and 0 > mu * 0 is false even for mu = inf (nan)
     limit = mu * abs(p_n)
     if abs(p_t) > limit:
         p_t = -limit if g_t > 0.0 else limit
@@ -63,7 +80,8 @@ def pair_impulse(g_n, g_t, e, b, mu, beta):
 def collide_pair(ui, vi, wi, uj, vj, wj, nx, ny, radius, e, b, mu, beta):
     """Velocities after a collision of disks i and j touching along ``n = (nx, ny)`` (i to j).
 
-    Returns ``(ui', vi', wi', uj', vj', wj', P_n, P_t, g_n, g_t)``; impulses per unit mass.
+    Returns ``(ui', vi', wi', uj', vj', wj', P_n, P_t, g_n, g_t)``; impulses per unit mass
+    (:func:`pair_impulse`: zero for a pair that is not approaching, which keeps its velocities).
     Momentum is conserved exactly by construction (equal and opposite impulses), and so is
     angular momentum about any fixed point: the spin change ``R P_t / I`` of each disk balances
     the moment of its impulse about its own centre.
@@ -100,10 +118,12 @@ def wall_impulse_rough(g_n, g_t, e_w, b_w, mu_w, beta):
     ``P_n = -(1 + e_w) g_n`` makes ``g_n' = -e_w g_n``; the sticking impulse
     ``P_t = -(beta / (1 + beta)) (1 + b_w) g_t`` makes ``g_t' = -b_w g_t``; ``b_w = 0`` is the
     paper's type-A wall (zero slip between disk surface and wall after contact). Coulomb
-    sliding as for disk pairs.
+    sliding as for disk pairs. A disk that is not approaching the wall (``g_n <= 0``) gets no
+    impulse, for the reasons given in :func:`pair_impulse`.
     """
-    p_n = -(1.0 + e_w) * g_n
-    p_t = -(beta / (1.0 + beta)) * (1.0 + b_w) * g_t
+    approaching = g_n > 0.0
+    p_n = -(1.0 + e_w) * g_n if approaching else 0.0
+    p_t = -(beta / (1.0 + beta)) * (1.0 + b_w) * g_t if approaching else 0.0
     limit = mu_w * abs(p_n)
     if abs(p_t) > limit:
         p_t = -limit if g_t > 0.0 else limit
@@ -139,13 +159,16 @@ def collide_wall_noslip(u, v, w, nx, ny, wall_u, wall_v, e_w):
     """Type-B wall: the normal velocity rebounds with ``e_w`` and the disk centre takes the wall's
     tangential velocity; the spin is unchanged (section 2 of the paper).
 
-    Returns ``(u', v', w', P_n, P_t)`` like :func:`collide_wall_rough`.
+    Returns ``(u', v', w', P_n, P_t)`` like :func:`collide_wall_rough`. A disk that is not
+    approaching the wall (``g_n <= 0``) is left unchanged: without a contact force the wall
+    cannot impose its tangential velocity either (see :func:`pair_impulse`).
     """
     tx = -ny
     ty = nx
     gx = u - wall_u
     gy = v - wall_v
     g_n = gx * nx + gy * ny
-    p_n = -(1.0 + e_w) * g_n
-    p_t = -(gx * tx + gy * ty)
+    approaching = g_n > 0.0
+    p_n = -(1.0 + e_w) * g_n if approaching else 0.0
+    p_t = -(gx * tx + gy * ty) if approaching else 0.0
     return u + p_n * nx + p_t * tx, v + p_n * ny + p_t * ty, w, p_n, p_t

@@ -14,8 +14,23 @@ variable, in engine units R = m = U = 1) and as a plot (``plot(ax=None)`` return
   :func:`contact_pair_distribution`: P(theta) and g(theta) of section 6.
 - :class:`PairCorrelation`: P(|y - y0|) and P(|x - x0|) of figures 16 and 17;
   :class:`RadialDistribution`: g(r) of a periodic box.
+
+Error bars of the time averages (:mod:`granflow.measure.blocking`): :class:`TimeSeries`
+(what a run appends to at each sampling interval), :func:`block_error` and
+:func:`strip_errors` (blocking, Flyvbjerg & Petersen 1989), :func:`jackknife` (errors of
+ratios and products of averages), :func:`integrated_autocorrelation_time`.
 """
 
+from granflow.measure.blocking import (
+    BlockingResult,
+    JackknifeResult,
+    TimeSeries,
+    block_error,
+    integrated_autocorrelation_time,
+    jackknife,
+    least_squares_slope,
+    strip_errors,
+)
 from granflow.measure.distributions import (
     CollisionAngleHistogram,
     VelocityDistribution,
@@ -33,16 +48,24 @@ from granflow.measure.strips import (
 )
 
 __all__ = [
+    "BlockingResult",
     "CollisionAngleHistogram",
+    "JackknifeResult",
     "PairCorrelation",
     "RadialDistribution",
     "StripProfiles",
     "StripSnapshot",
+    "TimeSeries",
     "VelocityDistribution",
     "angle_bin",
+    "block_error",
     "collision_angle",
     "collision_angles",
     "contact_pair_distribution",
     "disk_strip_weights",
+    "integrated_autocorrelation_time",
+    "jackknife",
+    "least_squares_slope",
     "segment_fraction",
+    "strip_errors",
 ]

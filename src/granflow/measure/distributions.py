@@ -43,6 +43,8 @@ __all__ = [
     "collision_angle",
     "collision_angles",
     "contact_pair_distribution",
+    "plot_angle_distribution",
+    "plot_velocity_distribution",
 ]
 
 
@@ -358,37 +360,58 @@ class VelocityDistribution:
         return xr.Dataset(data_vars, coords=coords, attrs=attrs)
 
     def plot(self, quantity="X", ax=None):
-        """Plot the distribution of X (default), 'total', 'u', 'v' or 'w' with its reference.
+        """Plot the distribution of X (default), 'total', 'u', 'v' or 'w' with its reference
+        (see :func:`plot_velocity_distribution`, which draws it from :meth:`to_dataset`)."""
+        return plot_velocity_distribution(self.to_dataset(), quantity, ax=ax)
 
-        X is drawn with the 2-D Maxwellian 2 X exp(-X^2), the components with the standard
-        normal density and X_tot with its equipartition form.
-        """
-        names = {"X": "f_X", "total": "f_total", "u": "f_u", "v": "f_v", "w": "f_w"}
-        if quantity not in names:
-            raise ValueError(f"quantity must be one of {sorted(names)}, got {quantity!r}")
-        import matplotlib.pyplot as plt
 
-        if ax is None:
-            _, ax = plt.subplots()
-        name = names[quantity]
-        f, err = self.density(name)
-        if _VELOCITY_VARIABLES[name][0] == "X":
-            centers, fine = self.x_centers, np.linspace(0.0, self.x_max, 400)
+_VELOCITY_QUANTITIES = {"X": "f_X", "total": "f_total", "u": "f_u", "v": "f_v", "w": "f_w"}
+
+
+def plot_velocity_distribution(ds, quantity="X", ax=None, *, label="measured", reference=True,
+                               **style):  # fmt: skip
+    """Plot a velocity distribution of ``ds`` (:meth:`VelocityDistribution.to_dataset` or a
+    ``results.nc``): X (default), 'total', 'u', 'v' or 'w', with its Poisson error bars
+    (``f_*_err``) and, with ``reference=True``, its reference density: the 2-D Maxwellian
+    2 X exp(-X^2) for X (eq. 6), the standard normal density for the components and the
+    equipartition form for X_tot. ``style`` goes to :meth:`matplotlib.axes.Axes.errorbar`.
+    Returns the axes."""
+    if quantity not in _VELOCITY_QUANTITIES:
+        allowed = sorted(_VELOCITY_QUANTITIES)
+        raise ValueError(f"quantity must be one of {allowed}, got {quantity!r}")
+    name = _VELOCITY_QUANTITIES[quantity]
+    if name not in ds.variables:
+        raise ValueError(f"the dataset has no velocity distribution {name!r}")
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots()
+    axis = _VELOCITY_VARIABLES[name][0]
+    centers = np.asarray(ds[axis].values, dtype=np.float64)
+    half = 0.5 * (centers[1] - centers[0]) if centers.size > 1 else 0.5 * abs(centers[0])
+    x_max = float(centers[-1] + half)
+    f = np.asarray(ds[name].values, dtype=np.float64)
+    err = ds.get(name + "_err")
+    yerr = None if err is None else np.asarray(err.values, dtype=np.float64)
+    style = {"fmt": "o", "markersize": 3, **style}
+    ax.errorbar(centers, f, yerr=yerr, label=label, **style)
+    if axis == "X":
+        xlabel = r"$X$" if quantity == "X" else r"$X_{tot}$"
+    else:
+        xlabel = rf"$({quantity} - \langle {quantity}\rangle)/\langle {quantity}'^2\rangle^{{1/2}}$"
+    if reference:
+        if axis == "X":
+            fine = np.linspace(0.0, x_max, 400)
             ref = maxwellian_x(fine) if quantity == "X" else maxwellian_total(fine)
             ref_label = r"$2X\exp(-X^2)$" if quantity == "X" else "equipartition"
-            xlabel = r"$X$" if quantity == "X" else r"$X_{tot}$"
         else:
-            centers, fine = self.z_centers, np.linspace(-self.x_max, self.x_max, 400)
+            fine = np.linspace(-x_max, x_max, 400)
             ref, ref_label = maxwellian_component(fine), "Gaussian"
-            xlabel = (
-                rf"$({quantity} - \langle {quantity}\rangle)/\langle {quantity}'^2\rangle^{{1/2}}$"
-            )
-        ax.errorbar(centers, f, yerr=err, fmt="o", markersize=3, label="measured")
-        ax.plot(fine, ref, "-", label=ref_label)
-        ax.set_xlabel(xlabel)
-        ax.set_ylabel("probability density")
-        ax.legend()
-        return ax
+        ax.plot(fine, ref, "k-", label=ref_label)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("probability density")
+    ax.legend()
+    return ax
 
 
 # --------------------------------------------------------------------------------------
@@ -548,30 +571,61 @@ class CollisionAngleHistogram:
     def plot(self, ax=None, s=None, s_prime=None):
         """Plot P(theta) in degrees, with the isotropic value 1/pi and, given the shear
         parameters S and S' (eq. 4, 5), Savage & Jeffrey's curve: eq. (10) for collisions,
-        eq. (9) for contacts (theta counter-clockwise, as measured here)."""
-        import matplotlib.pyplot as plt
+        eq. (9) for contacts (theta counter-clockwise, as measured here). Drawn by
+        :func:`plot_angle_distribution` from :meth:`to_dataset`."""
+        return plot_angle_distribution(self.to_dataset(), self.kind, ax=ax, s=s, s_prime=s_prime)
 
-        if ax is None:
-            _, ax = plt.subplots()
-        deg = np.degrees(self.bin_centers)
-        ax.errorbar(deg, self.P, yerr=self.P_err, fmt="o-", markersize=3, label="measured")
+
+def plot_angle_distribution(ds, kind="collision", ax=None, *, s=None, s_prime=None,
+                            clockwise=False, label="measured", isotropic=True,
+                            theory_style=None, **style):  # fmt: skip
+    """Plot P(theta) (``kind="collision"``, variable ``P``) or g(theta) (``"contact"``,
+    variable ``g``) of ``ds`` (:meth:`CollisionAngleHistogram.to_dataset` or a ``results.nc``)
+    in degrees, with its Poisson error bars (``P_err``, ``g_err``).
+
+    ``isotropic`` draws the uniform value 1/pi; given ``s_prime`` (and ``s`` for P), Savage &
+    Jeffrey's curve is drawn too, eq. (10) for P and eq. (9) for g (``theory_style`` is passed
+    to its line). ``clockwise=True`` draws theta measured clockwise from +x, as the paper does:
+    each value is drawn at -theta, and the theory in the same convention. ``style`` goes to
+    :meth:`matplotlib.axes.Axes.errorbar`. Returns the axes.
+    """
+    if kind not in ("collision", "contact"):
+        raise ValueError(f"kind must be 'collision' or 'contact', got {kind!r}")
+    name = "P" if kind == "collision" else "g"
+    if name not in ds.variables:
+        raise ValueError(f"the dataset has no {name}(theta)")
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots()
+    sign = -1.0 if clockwise else 1.0
+    deg = sign * np.degrees(np.asarray(ds["theta"].values, dtype=np.float64))
+    order = np.argsort(deg)
+    values = np.asarray(ds[name].values, dtype=np.float64)[order]
+    err = ds.get(name + "_err")
+    yerr = None if err is None else np.asarray(err.values, dtype=np.float64)[order]
+    style = {"fmt": "o-", "markersize": 3, **style}
+    ax.errorbar(deg[order], values, yerr=yerr, label=label, **style)
+    if isotropic:
         ax.axhline(1.0 / np.pi, color="k", linestyle=":", label=r"isotropic $1/\pi$")
-        if s_prime is not None:
-            from granflow import theory
+    if s_prime is not None and np.isfinite(s_prime):
+        from granflow import theory
 
-            th = np.linspace(-0.5 * np.pi, 0.5 * np.pi, 361)
-            if self.kind == "collision":
-                curve = theory.savage_jeffrey_p(th, s, s_prime)
-                label = "Savage & Jeffrey, eq. (10)"
-            else:
-                curve = theory.savage_jeffrey_g(th, s_prime)
-                label = "Savage & Jeffrey, eq. (9)"
-            ax.plot(np.degrees(th), curve, "k-", label=label)
-        ax.set_xlabel(r"$\theta$ (degrees)")
-        ax.set_ylabel(r"$P(\theta)$" if self.kind == "collision" else r"$g(\theta)$")
-        ax.set_xlim(-90.0, 90.0)
-        ax.legend()
-        return ax
+        th = np.linspace(-0.5 * np.pi, 0.5 * np.pi, 361)
+        if kind == "collision":
+            curve = theory.savage_jeffrey_p(th, s, s_prime, clockwise=clockwise)
+            curve_label = "Savage & Jeffrey, eq. (10)"
+        else:
+            curve = theory.savage_jeffrey_g(th, s_prime, clockwise=clockwise)
+            curve_label = "Savage & Jeffrey, eq. (9)"
+        line = {"color": "k", "linestyle": "-", "label": curve_label, **(theory_style or {})}
+        ax.plot(np.degrees(th), curve, **line)
+    direction = "clockwise" if clockwise else "counter-clockwise"
+    ax.set_xlabel(rf"$\theta$ (degrees, {direction} from the flow direction)")
+    ax.set_ylabel(r"$P(\theta)$" if kind == "collision" else r"$g(\theta)$")
+    ax.set_xlim(-90.0, 90.0)
+    ax.legend()
+    return ax
 
 
 @njit

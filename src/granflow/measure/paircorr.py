@@ -29,7 +29,7 @@ from granflow._jit import njit
 from granflow.measure._cells import build_cells
 from granflow.measure.strips import _as_float_array, _positive
 
-__all__ = ["PairCorrelation", "RadialDistribution"]
+__all__ = ["PairCorrelation", "RadialDistribution", "plot_pair_correlation"]
 
 
 def _check_bins(bins):
@@ -297,21 +297,45 @@ class PairCorrelation:
         return xr.Dataset(data_vars, coords=coords, attrs=attrs)
 
     def plot(self, quantity="y", ax=None):
-        """Plot P(|y - y0|) (``quantity="y"``) or P(|x - x0|) ("x") with the level n."""
-        if quantity not in ("y", "x"):
-            raise ValueError(f"quantity must be 'y' or 'x', got {quantity!r}")
-        import matplotlib.pyplot as plt
+        """Plot P(|y - y0|) (``quantity="y"``) or P(|x - x0|) ("x") with the level n; drawn by
+        :func:`plot_pair_correlation` from :meth:`to_dataset`."""
+        return plot_pair_correlation(self.to_dataset(), quantity, ax=ax)
 
-        if ax is None:
-            _, ax = plt.subplots()
-        values = self.P_y if quantity == "y" else self.P_x
-        ax.plot(self.bin_centers, values, "-")
-        ax.axhline(self.number_density, color="k", linestyle=":", label=r"$n = \nu/\pi R^2$")
-        ax.set_xlabel(rf"$|{quantity} - {quantity}_0|/R$")
-        ax.set_ylabel(rf"$P(|{quantity} - {quantity}_0|)\,R^2$")
-        ax.set_xlim(0.0, self.r_max)
+
+def plot_pair_correlation(ds, quantity="y", ax=None, *, n=None, label=None, **style):
+    """Plot P(|y - y0|) (``quantity="y"``, variable ``P_y``) or P(|x - x0|) ("x", ``P_x``) of
+    ``ds`` (:meth:`PairCorrelation.to_dataset` or a ``results.nc``) against the separation,
+    with error bars from ``P_y_err`` / ``P_x_err`` where present, and the uncorrelated level
+    n = nu / (pi R^2) as a dotted line in the same colour (``n`` defaults to the Dataset's
+    ``n``, or ``pair_n`` as ``results.nc`` names it; ``n=False`` leaves it out). ``style``
+    goes to :meth:`matplotlib.axes.Axes.errorbar`. Returns the axes."""
+    if quantity not in ("y", "x"):
+        raise ValueError(f"quantity must be 'y' or 'x', got {quantity!r}")
+    name = f"P_{quantity}"
+    if name not in ds.variables:
+        raise ValueError(f"the dataset has no {name}")
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots()
+    sep = np.asarray(ds["separation"].values, dtype=np.float64)
+    values = np.asarray(ds[name].values, dtype=np.float64)
+    err = ds.get(name + "_err")
+    yerr = None if err is None else np.asarray(err.values, dtype=np.float64)
+    style = {"fmt": "-", **style}
+    bars = ax.errorbar(sep, values, yerr=yerr, label=label, **style)
+    if n is None:
+        n = next((float(ds[k]) for k in ("n", "pair_n") if k in ds.variables), None)
+    if n is not None and n is not False:
+        ax.axhline(n, color=bars.lines[0].get_color(), linestyle=":",
+                   label=r"$n = \nu/\pi R^2$" if label is None else None)  # fmt: skip
+    ax.set_xlabel(rf"$|{quantity} - {quantity}_0|/R$")
+    ax.set_ylabel(rf"$P(|{quantity} - {quantity}_0|)\,R^2$")
+    half = 0.5 * (sep[1] - sep[0]) if sep.size > 1 else 0.0
+    ax.set_xlim(0.0, float(sep[-1] + half))
+    if label is None:
         ax.legend()
-        return ax
+    return ax
 
 
 # --------------------------------------------------------------------------------------

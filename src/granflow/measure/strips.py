@@ -30,6 +30,8 @@ __all__ = [
     "StripProfiles",
     "StripSnapshot",
     "disk_strip_weights",
+    "plot_profile",
+    "profile_height_fraction",
     "segment_fraction",
 ]
 
@@ -532,40 +534,66 @@ class StripProfiles:
 
     # ---------------------------------------------------------------- plots
     def plot(self, quantity="u", ax=None):
-        """Plot one profile against y/H (y/H on the vertical axis, as in figure 3)."""
+        """Plot one profile against y/H (y/H on the vertical axis, as in figure 3); drawn by
+        :func:`plot_profile` from :meth:`to_dataset`."""
         if quantity not in _VARIABLES:
             raise ValueError(f"quantity must be one of {sorted(_VARIABLES)}, got {quantity!r}")
-        import matplotlib.pyplot as plt
-
-        if ax is None:
-            _, ax = plt.subplots()
-        values = self.results()[quantity]
-        ax.plot(values, self.y_over_H, marker="o", markersize=3)
-        ax.set_xlabel(_LABELS[quantity])
-        ax.set_ylabel(r"$y/H$")
-        ax.set_ylim(0.0, 1.0)
-        return ax
+        return plot_profile(self.to_dataset(), quantity, ax=ax)
 
     def plot_profiles(self, fig=None):
-        """Figure-3-like panels: velocity, solid fraction and temperature against y/H."""
+        """Figure-3-like panels: velocity, solid fraction and temperature against y/H (T on a
+        log scale when it is positive everywhere); drawn by :func:`granflow.plot.profiles`."""
         import matplotlib.pyplot as plt
+
+        from granflow.plot import profiles
 
         if fig is None:
             fig = plt.figure(figsize=(9.0, 3.6))
         axes = fig.subplots(1, 3, sharey=True)
-        self.plot("u", ax=axes[0])
-        axes[0].set_xlim(0.0, 1.0)
-        self.plot("nu", ax=axes[1])
-        self.plot("T", ax=axes[2])
-        if np.all(np.nan_to_num(self.results()["T"]) > 0.0):
-            axes[2].set_xscale("log")
-        for a in axes[1:]:
-            a.set_ylabel("")
-        axes[0].set_title("velocity")
-        axes[1].set_title("solid fraction")
-        axes[2].set_title("temperature")
+        ds = self.to_dataset()
+        log_t = bool(np.all(np.nan_to_num(ds["T"].values) > 0.0))
+        profiles(ds, axes=axes, log_T=log_t, quantities=("u", "nu", "T"))
         fig.tight_layout()
         return fig
+
+
+def profile_height_fraction(ds):
+    """The strip centres as fractions of H of a profiles Dataset (:meth:`StripProfiles.
+    to_dataset`, or a ``results.nc`` whose profiles run over ``y``)."""
+    if "y_over_H" in ds.variables:
+        return np.asarray(ds["y_over_H"].values, dtype=np.float64)
+    height = ds["H"].values if "H" in ds.variables else ds.attrs.get("mean_height")
+    if height is None or "y" not in ds.variables:
+        raise ValueError("the profiles carry neither y_over_H nor y with H")
+    return np.asarray(ds["y"].values, dtype=np.float64) / float(height)
+
+
+def plot_profile(ds, quantity="u", ax=None, *, scale=1.0, label=None, xlabel=None, **style):
+    """Plot the profile ``quantity`` of a profiles Dataset against y/H (vertical axis).
+
+    ``ds`` is :meth:`StripProfiles.to_dataset` or a ``results.nc``; the values are multiplied
+    by ``scale`` (e.g. (H/R)^2 for the temperature of figure 4). Where the Dataset holds
+    ``<quantity>_err`` (the error of each strip's value) it is drawn as a horizontal error
+    bar, scaled alike. ``style`` goes to :meth:`matplotlib.axes.Axes.errorbar`. Returns the
+    axes.
+    """
+    import matplotlib.pyplot as plt
+
+    if quantity not in ds.variables:
+        raise ValueError(f"the profiles have no variable {quantity!r}")
+    if ax is None:
+        _, ax = plt.subplots()
+    values = np.asarray(ds[quantity].values, dtype=np.float64) * scale
+    err = ds.get(quantity + "_err")
+    xerr = None if err is None else np.abs(np.asarray(err.values, dtype=np.float64) * scale)
+    style = {"marker": "o", "markersize": 3, **style}
+    ax.errorbar(values, profile_height_fraction(ds), xerr=xerr, label=label, **style)
+    if xlabel is None:
+        xlabel = _LABELS.get(quantity, ds[quantity].attrs.get("long_name", quantity))
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(r"$y/H$")
+    ax.set_ylim(0.0, 1.0)
+    return ax
 
 
 def _result_property(name, units, long_name):

@@ -1,4 +1,4 @@
-"""The ``granflow`` command line: run configs, the demo and the benchmarks."""
+"""The ``granflow`` command line: runs, the demo, benchmarks, figures and films."""
 
 from __future__ import annotations
 
@@ -207,6 +207,88 @@ def bench(
         sys.stdout.write(json.dumps(records, indent=1) + "\n")
     else:
         sys.stdout.write(bm.format_table(records) + "\n")
+
+
+FIGURE_CHOICES = ("profiles", "velocity", "angles", "pairs", "scalars", "schematic", "all")
+
+
+@app.command()
+def plot(
+    source: Path = typer.Argument(..., help="Run or sweep directory, or a .nc file."),
+    figure: str = typer.Option("all", "--figure", help="|".join(FIGURE_CHOICES)),
+    output: Path = typer.Option(None, "-o", "--output", help="Directory (default: the data's)."),
+    paper_angles: bool = typer.Option(False, "--paper-angles",
+                                      help="theta measured clockwise, as the paper does."),
+    scale_t: bool = typer.Option(False, "--scale-T", help="T divided by (R/H)^2 (figure 4)."),
+    log_t: bool = typer.Option(False, "--log-T", help="T on a log scale (figure 3)."),
+    pdf: bool = typer.Option(False, "--pdf", help="PDF beside each PNG."),
+):  # fmt: skip
+    """Draw figures from files: profiles, distributions, P(theta), pair correlations, sweeps."""
+    from granflow.plot import write_figures
+
+    try:
+        if figure not in FIGURE_CHOICES:
+            raise GranflowError(
+                f"--figure {figure} is not valid: must be one of {', '.join(FIGURE_CHOICES)}"
+            )
+        written, skipped = write_figures(source, output, figure=figure,
+                                         paper_angles=paper_angles, scale_T=scale_t,
+                                         log_T=log_t, pdf=pdf)  # fmt: skip
+    except (GranflowError, ValueError, OSError) as err:
+        _fail(err)
+    if not written:
+        _fail(GranflowError("no figure can be drawn from this data: "
+                            + "; ".join(reason for _, reason in skipped)))  # fmt: skip
+    for _, reason in skipped:
+        _log(f"skipped {reason}")
+    for path in written:
+        sys.stdout.write(f"{path}\n")
+
+
+@app.command()
+def animate(
+    run_dir: Path = typer.Argument(..., help="Run directory (trajectory.gsd) or a .gsd file."),
+    output: Path = typer.Option(None, "-o", "--output",
+                                help="FILE.mp4 or FILE.gif (default RUN_DIR/film.mp4)."),
+    colour: str = typer.Option("spin", "--colour", help="Disk colour: spin or speed."),
+    fps: float = typer.Option(15.0, "--fps", help="Frames per second."),
+    max_frames: int = typer.Option(200, "--max-frames",
+                                   help="Frames drawn at most, evenly spread over the run."),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Progress bar."),
+):  # fmt: skip
+    """The film of a run from its trajectory.gsd: MP4 with ffmpeg, else GIF."""
+    from granflow.animate import COLOURS, find_trajectory, write_film
+
+    try:
+        if colour not in COLOURS:
+            raise GranflowError(f"--colour {colour} is not valid: must be one of "
+                                f"{', '.join(COLOURS)}")  # fmt: skip
+        if max_frames < 1:
+            raise GranflowError(f"--max-frames = {max_frames} is out of range: must be >= 1")
+        if not (fps > 0.0 and fps < float("inf")):
+            raise GranflowError(f"--fps = {fps} is out of range: must be > 0 and finite")
+        find_trajectory(run_dir)
+        if output is None:
+            output = (run_dir if run_dir.is_dir() else run_dir.parent) / "film.mp4"
+        if progress and console.is_terminal:
+            bar = _progress_bar("frames")
+            with bar:
+                task = bar.add_task("film", total=None, rate="")
+
+                def update(done, total):
+                    bar.update(task, completed=done, total=total)
+
+                path, frames, note = write_film(run_dir, output, colour=colour, fps=fps,
+                                                max_frames=max_frames, progress=update)  # fmt: skip
+        else:
+            path, frames, note = write_film(run_dir, output, colour=colour, fps=fps,
+                                            max_frames=max_frames)  # fmt: skip
+    except (GranflowError, ValueError, OSError) as err:
+        _fail(err)
+    if note:
+        _log(note)
+    _log(f"{frames} frames")
+    sys.stdout.write(f"{path}\n")
 
 
 def main():  # pragma: no cover

@@ -112,7 +112,7 @@ def load(source) -> xr.Dataset:
     try:
         return xr.load_dataset(path)
     except Exception as err:  # netCDF readers raise many kinds (OSError, ValueError, ...)
-        reason = " ".join(str(err).split()) or type(err).__name__
+        reason = " ".join(str(err).split()).split(". ")[0][:120] or type(err).__name__
         raise GranflowError(f"{path} is not a readable netCDF file ({reason})") from None
 
 

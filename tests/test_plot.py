@@ -262,10 +262,11 @@ def test_velocity_distribution_needs_it(results):
 
 
 def _angle_lines(ax):
-    """(P lines, g lines) among the data lines, by their series' labels."""
-    bars = _errorbars(ax)
-    p = [c.lines[0] for c in bars if c.get_label().startswith("P")]
-    g = [c.lines[0] for c in bars if c.get_label().startswith("g")]
+    """(P lines, g lines) among the data lines: P with filled circles, g with open squares."""
+    lines = _data_lines(ax)
+    p = [line for line in lines if line.get_marker() == "o"]
+    g = [line for line in lines if line.get_marker() == "s"]
+    assert all(line.get_markerfacecolor() == "none" for line in g)
     return p, g
 
 

@@ -273,7 +273,7 @@ def animate(
         if progress and console.is_terminal:
             bar = _progress_bar("frames")
             with bar:
-                task = bar.add_task("film", total=None, rate="")
+                task = bar.add_task("film", total=float(max_frames), rate="")
 
                 def update(done, total):
                     bar.update(task, completed=done, total=total)

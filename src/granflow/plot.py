@@ -186,6 +186,17 @@ def _colour(i):
     return f"C{i % 10}"
 
 
+def _legend(ax, handles=None, labels=None):
+    """A small legend, inside the axes for a few entries, beside them for more."""
+    if handles is None:
+        handles, labels = ax.get_legend_handles_labels()
+    if not handles:
+        return
+    where = {} if len(handles) <= 4 else {"loc": "upper left", "bbox_to_anchor": (1.02, 1.0),
+                                          "borderaxespad": 0.0}  # fmt: skip
+    ax.legend(handles, labels, fontsize="small", **where)
+
+
 def _scalar(sub, name, default=None):
     if name in sub.variables and sub[name].ndim == 0:
         value = float(sub[name])
@@ -286,7 +297,7 @@ def profiles(ds, axes=None, scale_T_by_RH2=False, log_T=False,
     for ax in axes[1:]:
         ax.set_ylabel("")
     if len(pts) > 1:
-        axes[-1].legend(fontsize="small")
+        _legend(axes[-1])
     return axes
 
 
@@ -305,14 +316,14 @@ def velocity_distribution(ds, ax=None, quantity="X"):
     if name is None:
         raise ValueError(f"quantity must be 'X', 'total', 'u', 'v' or 'w', got {quantity!r}")
     _require(ds, [name], "velocity")
-    if ax is None:
-        _, ax = plt.subplots(figsize=(5.0, 3.8))
     pts = points(ds, [name], scalars=("nu_bulk", "S_prime"))
+    if ax is None:  # wider for a sweep, whose legend goes beside the axes
+        _, ax = plt.subplots(figsize=(5.0 if len(pts) <= 3 else 8.0, 3.8))
     for i, (label, sub) in enumerate(pts):
         plot_velocity_distribution(sub, quantity, ax=ax, label=label, reference=i == len(pts) - 1,
                                    color=_colour(i), fmt="o-", linewidth=0.8)  # fmt: skip
     ax.set_xlim(left=0.0 if quantity in ("X", "total") else None)
-    ax.legend(fontsize="small")
+    _legend(ax)
     return ax
 
 
@@ -335,9 +346,9 @@ def collision_angles(ds, ax=None, paper_convention=False, which=("P", "g"), theo
         raise ValueError("which must name 'P', 'g' or both")
     _require(ds, which[:1], "angles")
     which = [w for w in which if w in ds.variables]
-    if ax is None:
-        _, ax = plt.subplots(figsize=(5.5, 3.8))
     pts = points(ds, which)
+    if ax is None:  # wider for a sweep, whose legend goes beside the axes
+        _, ax = plt.subplots(figsize=(5.5 if len(pts) <= 2 else 8.5, 3.8))
     first = True
     for i, (label, sub) in enumerate(pts):
         colour = _colour(i)
@@ -345,9 +356,12 @@ def collision_angles(ds, ax=None, paper_convention=False, which=("P", "g"), theo
         s_prime = _scalar(sub, "S_prime") if theory else None
         for w in which:
             kind = "collision" if w == "P" else "contact"
-            text = (f"{w}, {label}" if label != "measured" else w) if w in sub.variables else None
-            if text is None:
-                continue
+            if len(pts) == 1:
+                text = f"{w}, {label}" if label != "measured" else w
+            elif w == "P":
+                text = label  # one entry per point, in its colour
+            else:
+                text = "g (open, dashed)" if i == 0 else "_nolegend_"
             style = {"fmt": "o-", "markersize": 3} if w == "P" else {
                 "fmt": "s--", "markersize": 3, "markerfacecolor": "none"}  # fmt: skip
             plot_angle_distribution(
@@ -365,9 +379,9 @@ def collision_angles(ds, ax=None, paper_convention=False, which=("P", "g"), theo
         handles, labels = ax.get_legend_handles_labels()
         handles.append(Line2D([], [], color="k", linewidth=0.8))
         labels.append("Savage & Jeffrey, eq. (10) (P), (9) (g)")
-        ax.legend(handles, labels, fontsize="small")
+        _legend(ax, handles, labels)
     else:
-        ax.legend(fontsize="small")
+        _legend(ax)
     return ax
 
 
@@ -394,7 +408,7 @@ def pair_correlations(ds, axes=None):
                             color=_colour(i), fontsize="small", annotation_clip=False)  # fmt: skip
     axes[0].set_title("normal pair correlation")
     axes[1].set_title(r"parallel pair correlation, $|y - y_0| < 2R$")
-    axes[-1].legend(fontsize="small")
+    _legend(axes[-1])
     return axes
 
 
@@ -450,7 +464,7 @@ def scalars_vs(ds, x="nu_bulk", y="f_xy", ax=None, by=None):
     ax.set_xlabel(_label(ds, x))
     ax.set_ylabel(_label(ds, y))
     if by is not None:
-        ax.legend(fontsize="small")
+        _legend(ax)
     return ax
 
 
@@ -678,7 +692,7 @@ def save_figure(fig, path, pdf=False) -> list[Path]:
     for fmt in ("png", "pdf") if pdf else ("png",):
         target = path.with_suffix(f".{fmt}")
         with atomic_path(target) as tmp:
-            fig.savefig(tmp, format=fmt, dpi=150)
+            fig.savefig(tmp, format=fmt, dpi=150, bbox_inches="tight")
         written.append(target)
     plt.close(fig)
     return written

@@ -85,7 +85,7 @@ def test_run_succeeds_and_prints_the_results(finished):
         assert name in result.stdout
     # 60 collisions per particle of settling cannot converge: said in one line, not fatal
     assert "warning: the run had not converged" in result.output
-    for name in ("results.nc", "config.toml", "state.npz", "snapshot.png", "checkpoint.pkl"):
+    for name in ("results.nc", "config.toml", "state.npz", "snapshot.png", "checkpoint.gfc"):
         assert (out / name).is_file(), name
 
 
@@ -135,7 +135,7 @@ def test_state_npz_is_a_valid_final_state(finished):
     assert sim.n == CONFIG["cell"]["particles"]
     gap, wall_gap = sim.min_gap()
     assert gap > -1e-9 and wall_gap > -1e-9
-    ckpt = load_checkpoint(out / "checkpoint.pkl")
+    ckpt = load_checkpoint(out / "checkpoint.gfc")
     # the same state as the final checkpoint, bit for bit
     assert sim.now == ckpt.sim.now
     np.testing.assert_array_equal(sim.positions(), ckpt.sim.positions())
@@ -151,9 +151,9 @@ def test_snapshot_png_is_an_image(finished):
     assert image.std() > 0.0  # not a blank canvas
 
 
-def test_checkpoint_pkl_holds_the_finished_experiment(finished):
+def test_checkpoint_holds_the_finished_experiment(finished):
     _, out = finished
-    exp = load_checkpoint(out / "checkpoint.pkl")
+    exp = load_checkpoint(out / "checkpoint.gfc")
     ds = xr.load_dataset(out / "results.nc")
     assert exp.cpp == float(ds["collisions_per_particle"])
     assert exp.phase == "average"
@@ -191,7 +191,7 @@ def test_resume_continues_an_interrupted_run(tmp_path, finished, config_file, ti
     assert result.exit_code == 0, result.output
     # (a log line, which the console may wrap: compare with the whitespace collapsed)
     log = " ".join(result.output.split())
-    assert re.search(r"resuming from .*checkpoint\.pkl at 75\.\d+ collisions per particle", log)
+    assert re.search(r"resuming from .*checkpoint\.gfc at 75\.\d+ collisions per particle", log)
     # the resumed run ends exactly where the uninterrupted one did
     a = without_run_seconds(xr.load_dataset(whole / "results.nc"))
     b = without_run_seconds(xr.load_dataset(out / "results.nc"))

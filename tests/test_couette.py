@@ -32,7 +32,7 @@ from typer.testing import CliRunner
 from granflow import engine as eg
 from granflow.cli import app
 from granflow.config import load_config
-from granflow.errors import ConfigError
+from granflow.errors import CheckpointError, ConfigError
 from granflow.flows.base import load_checkpoint
 from granflow.flows.couette import ConvergenceWarning, CouetteRun
 from granflow.runner import run_config
@@ -504,7 +504,7 @@ def test_resumed_run_is_bit_identical(tmp_path, stop_at):
         whole_run = CouetteRun(config).run(callback=Recorder())
         whole = whole_run.results()
 
-        ckpt = tmp_path / "checkpoint.pkl"
+        ckpt = tmp_path / "checkpoint.gfc"
         guard = Recorder()
 
         def stop(run):
@@ -543,7 +543,7 @@ def test_run_config_resume_is_bit_identical(tmp_path):
     with pytest.raises(Interrupt):
         run_config(config, tmp_path / "cut", progress=stop, log=logs.append)
     assert not (tmp_path / "cut" / "results.nc").exists()
-    assert (tmp_path / "cut" / "checkpoint.pkl").exists()
+    assert (tmp_path / "cut" / "checkpoint.gfc").exists()
     resumed = run_config(config, tmp_path / "cut", resume=True, log=logs.append)
     assert any("resuming from" in line for line in logs)
     xr.testing.assert_identical(_without_run_seconds(resumed), _without_run_seconds(whole))
@@ -569,12 +569,13 @@ def test_checkpoint_round_trip_preserves_the_experiment(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         run = CouetteRun(config).run(callback=Recorder())
-    run.save_checkpoint(tmp_path / "c.pkl")
-    back = load_checkpoint(tmp_path / "c.pkl")
+    run.save_checkpoint(tmp_path / "c.gfc")
+    back = load_checkpoint(tmp_path / "c.gfc")
     assert back.cpp == run.cpp
     xr.testing.assert_identical(back.results(), run.results())
+    # a pickle is never unpickled (it could run code): refused by what it is
     (tmp_path / "bad.pkl").write_bytes(pickle.dumps({"not": "a run"}))
-    with pytest.raises(ValueError, match="not a granflow checkpoint"):
+    with pytest.raises(CheckpointError, match="is a pickle"):
         load_checkpoint(tmp_path / "bad.pkl")
 
 
@@ -637,7 +638,7 @@ def test_bad_input_through_the_cli(tmp_path, overrides, key):
     _one_line_error(result, key)
     # nothing was run, so nothing was written
     assert not (out / "results.nc").exists()
-    assert not (out / "checkpoint.pkl").exists()
+    assert not (out / "checkpoint.gfc").exists()
 
 
 def test_bad_config_file_through_the_cli(tmp_path):

@@ -11,7 +11,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from granflow.errors import GranflowError
+from granflow.errors import GranflowError, Interrupted
 
 app = typer.Typer(
     add_completion=False,
@@ -99,10 +99,13 @@ def run(
     config: Path = typer.Argument(..., help="TOML config file.", exists=False),
     output: Path = typer.Option(..., "-o", "--output", help="Output directory."),
     set_: list[str] = typer.Option([], "--set", help="Override a setting: section.key=value."),
-    resume: bool = typer.Option(False, "--resume", help="Continue from DIR/checkpoint.pkl."),
+    resume: bool = typer.Option(False, "--resume", help="Continue from DIR/checkpoint.gfc."),
     progress: bool = typer.Option(True, "--progress/--no-progress", help="Progress bar."),
 ):
-    """Run a config: writes results.nc, config.toml, state.npz, checkpoint.pkl, snapshot.png."""
+    """Run a config: writes results.nc, config.toml, state.npz, checkpoint.gfc, snapshot.png.
+
+    SIGINT (Ctrl-C) or SIGTERM writes a checkpoint at the next safe point and stops (exit code
+    130 or 143); --resume continues from it."""
     from granflow.config import load_config
 
     try:
@@ -111,9 +114,28 @@ def run(
             raise GranflowError(f"config file {config} {what}")
         cfg = load_config(config, set_)
         results = _run(cfg, output, resume, progress and cfg.run.progress)
+    except Interrupted as err:
+        _interrupted(err, config, output, set_)
     except (GranflowError, ValueError, OSError) as err:
         _fail(err)
     _summary(results, output)
+
+
+def _interrupted(err, config, output, overrides):
+    """One line: what stopped the run and the command that continues it."""
+    import shlex
+
+    from rich.markup import escape
+
+    args = ["granflow", "run", str(config), "-o", str(output)]
+    for override in overrides:
+        args += ["--set", override]
+    again = " ".join(shlex.quote(a) for a in [*args, "--resume"])
+    text = " ".join(str(err).split())
+    what = "continue with" if err.checkpoint is not None else "continue from the last one with"
+    console.print(f"[yellow]{escape(text)}[/yellow]; {what}: {escape(again)}", soft_wrap=True,
+                  highlight=False)  # fmt: skip
+    raise typer.Exit(err.exit_code)
 
 
 SUMMARY = (

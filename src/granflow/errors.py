@@ -6,7 +6,7 @@ command line, a sweep) can catch them all and print the one-line message without
 
 from __future__ import annotations
 
-__all__ = ["ConfigError", "GranflowError", "StateError"]
+__all__ = ["CheckpointError", "ConfigError", "GranflowError", "Interrupted", "StateError"]
 
 
 class GranflowError(Exception):
@@ -28,3 +28,27 @@ class ConfigError(GranflowError, ValueError):
 
 class StateError(GranflowError, ValueError):
     """A particle state that cannot be simulated (overlapping disks, disks outside the cell...)."""
+
+
+class CheckpointError(GranflowError, ValueError):
+    """A checkpoint that cannot be read: cut short, corrupt, foreign or of another version.
+
+    The message is one line naming the file and the reason."""
+
+
+class Interrupted(GranflowError):
+    """A run stopped by SIGINT or SIGTERM.
+
+    ``signum`` is the signal, ``checkpoint`` the checkpoint written at the stop (None when a
+    second signal stopped the run at once, without one), ``collisions_per_particle`` where the
+    run stood; ``exit_code`` is the shell's convention, 128 + the signal number."""
+
+    def __init__(self, message: str, signum: int, checkpoint=None, collisions_per_particle=None):
+        super().__init__(message)
+        self.signum = signum
+        self.checkpoint = checkpoint
+        self.collisions_per_particle = collisions_per_particle
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + int(self.signum)

@@ -3,66 +3,155 @@
 ``DIR`` receives (each written atomically, so no crash leaves a half-written file):
 
 * ``config.toml``: the resolved config (every default filled in);
-* ``checkpoint.pkl``: the whole experiment every ``output.checkpoint_every`` collisions per
-  particle and at the end; ``resume=True`` continues from it exactly;
+* ``checkpoint.gfc``: the whole experiment (:mod:`granflow.checkpoint`) at every multiple of
+  ``output.checkpoint_every`` collisions per particle, at a signal and at the end;
+  ``resume=True`` continues from it exactly;
 * ``results.nc``: the results (xarray / netCDF, engine units, ``units`` and ``long_name`` on
   every variable, the resolved config as global attributes);
 * ``state.npz``: the final state (:meth:`granflow.simulation.Simulation.load` reads it);
 * ``snapshot.png``: the final state drawn to scale, coloured by spin (like figure 2);
 * ``trajectory.gsd`` when ``output.gsd_every > 0``.
+
+SIGINT and SIGTERM (in the main thread) do not stop the run where it stands: it goes on to the
+end of its step (at most :data:`granflow.flows.base.POLL_COLLISIONS` disk-collisions), writes
+a checkpoint there and raises :class:`granflow.errors.Interrupted`; a second signal stops it
+at once, leaving the last checkpoint. The checkpoints are taken where the run stops anyway
+and written atomically, so a run killed at any moment (even by SIGKILL) and resumed gives the
+results of a run never stopped, and its trajectory drops the frames written after the
+checkpoint it resumes from.
 """
 
 from __future__ import annotations
 
+import signal
+import threading
 import time
 import warnings
 from pathlib import Path
 
 from granflow.config import load_config
-from granflow.errors import GranflowError
+from granflow.errors import GranflowError, Interrupted
 from granflow.flows import make_run
 from granflow.io import write_netcdf, write_text
 from granflow.simulation import next_multiple
 
-__all__ = ["make_run", "run_config"]
+__all__ = ["CHECKPOINT", "make_run", "run_config"]
+
+CHECKPOINT = "checkpoint.gfc"
+OLD_CHECKPOINT = "checkpoint.pkl"  # the pickles of earlier versions, never read
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class _Signals:
+    """SIGINT and SIGTERM noted while the block runs (main thread only; elsewhere, as in a
+    sweep's worker threads, signals are left to their owner). A second one raises
+    :class:`Interrupted` at once."""
+
+    def __init__(self):
+        self.received = None
+        self.previous = {}
+
+    def _note(self, signum, frame):
+        if self.received is not None:
+            name = signal.Signals(signum).name
+            raise Interrupted(f"stopped at once by a second signal ({name}), without a "
+                              "checkpoint", signum)  # fmt: skip
+        self.received = signum
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for sig in SIGNALS:
+                self.previous[sig] = signal.signal(sig, self._note)
+        return self
+
+    def __exit__(self, *exc):
+        for sig, handler in self.previous.items():
+            signal.signal(sig, handler)
+        return False
 
 
 def run_config(config, outdir, *, resume=False, progress=None, log=print):
     """Run ``config`` (a Config, dict or TOML path) into ``outdir``; returns the results.
 
     ``progress`` is a callable ``progress(run)`` called as the run advances (the CLI passes a
-    progress bar); ``log`` receives one-line messages.
+    progress bar); ``log`` receives one-line messages. Raises :class:`Interrupted` after
+    writing a checkpoint when SIGINT or SIGTERM arrives (see the module notes).
     """
-    from granflow.flows.base import load_checkpoint
-
     config = load_config(config)
     outdir = Path(outdir)
-    outdir.mkdir(parents=True, exist_ok=True)
-    ckpt = outdir / "checkpoint.pkl"
-    if resume:
-        if not ckpt.exists():
-            raise GranflowError(f"--resume: there is no checkpoint in {outdir}")
-        exp = load_checkpoint(ckpt)
-        if exp.config.model_dump(exclude={"run": {"progress"}}) != config.model_dump(
-            exclude={"run": {"progress"}}
-        ):
+    with _Signals() as signals:
+        exp = _start(config, outdir, resume, log)
+        return _run(exp, config, outdir, resume, progress, log, signals)
+
+
+def _start(config, outdir, resume, log):
+    """The experiment: fresh, or read from the checkpoint in ``outdir``."""
+    from granflow.flows.base import load_checkpoint
+
+    ckpt = outdir / CHECKPOINT
+    if not resume:
+        outdir.mkdir(parents=True, exist_ok=True)
+        return make_run(config)
+    if not ckpt.exists():
+        if (outdir / OLD_CHECKPOINT).exists():
             raise GranflowError(
-                f"--resume: the config differs from the one {ckpt} was run with "
-                f"(see {outdir / 'config.toml'}); resume with the same config"
+                f"--resume: {outdir / OLD_CHECKPOINT} is a checkpoint of an earlier granflow "
+                f"(a pickle, which is no longer read: the format changed to {CHECKPOINT}); "
+                "start the run afresh, without --resume"
             )
-        log(f"resuming from {ckpt} at {exp.cpp:.1f} collisions per particle")
-    else:
-        exp = make_run(config)
+        raise GranflowError(f"--resume: there is no checkpoint in {outdir} (no {CHECKPOINT})")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        exp = load_checkpoint(ckpt)
+    for w in caught:
+        log(f"warning: {w.message}")
+    if exp.config.model_dump(exclude={"run": {"progress"}}) != config.model_dump(
+        exclude={"run": {"progress"}}
+    ):
+        raise GranflowError(
+            f"--resume: the config differs from the one {ckpt} was run with "
+            f"(see {outdir / 'config.toml'}); resume with the same config"
+        )
+    log(f"resuming from {ckpt} at {exp.cpp:.1f} collisions per particle")
+    return exp
+
+
+def _run(exp, config, outdir, resume, progress, log, signals):
+    ckpt = outdir / CHECKPOINT
     write_text(outdir / "config.toml", config.to_toml())
 
     writer = None
     gsd_every = config.output.gsd_every
     if gsd_every > 0:
-        from granflow.trajectory import GsdWriter
+        from granflow.trajectory import GsdWriter, keep_frames_through
 
         path = outdir / "trajectory.gsd"
-        writer = GsdWriter(path, mode="a" if resume and path.exists() else "w")
+        append = resume and path.exists()
+        if append:
+            keep_frames_through(path, exp.sim.increments)
+        elif resume:
+            log(f"warning: {path} is missing: the trajectory starts at {exp.cpp:.1f} "
+                "collisions per particle")  # fmt: skip
+        writer = GsdWriter(path, mode="a" if append else "w")
         next_frame = [next_multiple(exp.cpp, gsd_every, exp.sim.n)]
+
+    def save(run):
+        if writer is not None:
+            writer.flush()  # every frame up to the checkpoint is in the file before it
+        run.save_checkpoint(ckpt)
+
+    def stop_if_signalled(run):
+        if signals.received is None:
+            return
+        save(run)
+        name = signal.Signals(signals.received).name
+        raise Interrupted(
+            f"interrupted by {name} at {run.cpp:.1f} collisions per particle; checkpoint "
+            f"written to {ckpt}",
+            signals.received,
+            checkpoint=ckpt,
+            collisions_per_particle=run.cpp,
+        )
 
     def step(run):
         if writer is not None and run.cpp >= next_frame[0] - 0.5 / run.sim.n:
@@ -70,16 +159,20 @@ def run_config(config, outdir, *, resume=False, progress=None, log=print):
             next_frame[0] = next_multiple(run.cpp, gsd_every, run.sim.n)
         if progress is not None:
             progress(run)
+        stop_if_signalled(run)
 
     t0 = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        exp.run(callback=step, checkpoint=lambda r: r.save_checkpoint(ckpt),
-                checkpoint_every=config.output.checkpoint_every)  # fmt: skip
-    for w in caught:
-        log(f"warning: {w.message}")
-    if writer is not None:
-        writer.close()
+        try:
+            stop_if_signalled(exp)  # a signal while building or loading
+            exp.run(callback=step, checkpoint=save,
+                    checkpoint_every=config.output.checkpoint_every)  # fmt: skip
+        finally:
+            if writer is not None:
+                writer.close()
+            for w in caught:
+                log(f"warning: {w.message}")
     exp.save_checkpoint(ckpt)
     results = exp.results()
     results.attrs["run_seconds"] = time.perf_counter() - t0

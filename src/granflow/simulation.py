@@ -42,6 +42,14 @@ COLUMNS = {
 OVERLAP_TOL = 1e-9  # relative to the diameter: what round-off may leave, never more
 FORMAT_VERSION = 2  # 1: one array a field (read, and converted, by load)
 NOTHING_TO_DO = np.empty(0, dtype=np.int64)
+#: every attribute of a Simulation that :meth:`Simulation.state_arrays` restores (directly or
+#: derived); checkpoints refuse a Simulation with any other, which a saved state would lose
+SAVED_ATTRIBUTES = frozenset({
+    "material", "periodic_y", "lx", "prm", "iprm", "state", "_ncol", "ids", "now", "counts",
+    "acc", "_ncol_synced", "strip_vir", "angle_hist",
+})  # fmt: skip
+#: attributes a loaded state starts afresh: the wall-clock time spent in the engine
+CLOCK_ATTRIBUTES = frozenset({"wall_seconds"})
 MATERIAL_FIELDS = tuple(Material.model_fields)
 
 
@@ -347,11 +355,16 @@ class Simulation:
     # ------------------------------------------------------------------------------ save/load
     def save(self, path):
         """Write the complete state (atomically) so that :meth:`load` continues exactly."""
+        save_npz(path, **self.state_arrays())
+
+    def state_arrays(self) -> dict[str, np.ndarray]:
+        """The complete state as named arrays, what :meth:`save` writes and
+        :meth:`from_state_arrays` reads (checkpoints store the same arrays)."""
         # the calendar is not saved: it is rebuilt from the disks' keys, in the same order
         arrays = dict(zip(STATE_FIELDS, self.state[: len(STATE_FIELDS)], strict=True))
         self._sync_ncol()
-        save_npz(
-            path, format_version=np.array(FORMAT_VERSION), prm=self.prm, iprm=self.iprm,
+        return dict(
+            format_version=np.array(FORMAT_VERSION), prm=self.prm, iprm=self.iprm,
             counts=self.counts, acc=self.acc, strip_vir=self.strip_vir,
             angle_hist=self.angle_hist, ids=self.ids, ncol=self._ncol, now=np.array(self.now),
             lx=np.array(self.lx), periodic_y=np.array(self.periodic_y),
@@ -378,7 +391,12 @@ class Simulation:
     @classmethod
     def load(cls, path):
         """Read a state written by :meth:`save`; refuses one with overlapping disks."""
-        d = load_npz(path)
+        return cls.from_state_arrays(load_npz(path), path)
+
+    @classmethod
+    def from_state_arrays(cls, d, path):
+        """The simulation whose :meth:`state_arrays` are ``d``, checked as :meth:`load` checks
+        a file (``path`` names the source in the messages)."""
         version = int(d.get("format_version", -1))
         if version not in (1, FORMAT_VERSION):
             raise StateError(f"{path}: not a granflow state file (or an unknown version)")

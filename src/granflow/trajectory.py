@@ -5,16 +5,22 @@ Couette cell's walls are at y = -H/2 and y = +H/2), velocities, diameters (2R) a
 inertia; the spins, which 2-D HOOMD has no field for, go in the frame log as
 ``particles/spin``, and the wall positions and time as ``granflow/*`` log entries. Positions in
 GSD are single precision: use :meth:`granflow.simulation.Simulation.save` for exact states.
+
+A run that resumes from a checkpoint first drops the frames written after it
+(:func:`keep_frames_through`), so the trajectory goes on as if the run had never stopped.
 """
 
 from __future__ import annotations
 
+import gsd.fl
 import gsd.hoomd
 import numpy as np
 
 from granflow.engine import P_YLO
+from granflow.errors import GranflowError
+from granflow.io import atomic_path
 
-__all__ = ["GsdWriter"]
+__all__ = ["GsdWriter", "keep_frames_through"]
 
 
 class GsdWriter:
@@ -56,6 +62,11 @@ class GsdWriter:
             frame.log["granflow/upper_wall"] = np.array([sim.upper_wall])
         self._file.append(frame)
 
+    def flush(self):
+        """Write the frames appended so far to the file (before a checkpoint: a run resumed
+        from it finds every frame up to it)."""
+        self._file.flush()
+
     def close(self):
         self._file.close()
 
@@ -64,3 +75,40 @@ class GsdWriter:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def keep_frames_through(path, step) -> int:
+    """Drop the frames of the GSD file at ``path`` whose step is beyond ``step`` (frames written
+    after a checkpoint at ``step``); the file is rewritten atomically, chunk by chunk, only if
+    there are any. Returns the number of frames kept."""
+    try:
+        with gsd.fl.open(str(path), mode="r") as src:
+            nframes = src.nframes
+            steps = [_step(src, k) for k in range(nframes)]
+            keep = 0
+            while keep < nframes and steps[keep] <= step:
+                keep += 1
+            if keep == nframes:
+                return keep
+            names = src.find_matching_chunk_names("")
+            with atomic_path(path) as tmp:
+                with gsd.fl.open(str(tmp), mode="w", application=src.application,
+                                 schema=src.schema,
+                                 schema_version=src.schema_version) as dst:  # fmt: skip
+                    for k in range(keep):
+                        for name in names:
+                            if src.chunk_exists(k, name):
+                                dst.write_chunk(name, src.read_chunk(k, name))
+                        dst.end_frame()
+    except (RuntimeError, OSError, ValueError, KeyError) as err:
+        raise GranflowError(f"{path}: the trajectory cannot be read ({err}); move it away to "
+                            "resume without its earlier frames") from None  # fmt: skip
+    return keep
+
+
+def _step(f, frame):
+    """A frame's ``configuration/step`` (a frame without it has frame 0's, as in HOOMD)."""
+    for k in (frame, 0):
+        if f.chunk_exists(k, "configuration/step"):
+            return int(f.read_chunk(k, "configuration/step")[0])
+    return 0

@@ -11,12 +11,14 @@ changes what it does. Subclasses (:class:`granflow.flows.couette.CouetteRun`,
 from __future__ import annotations
 
 import math
-import pickle
 
-from granflow.io import atomic_write
 from granflow.simulation import next_multiple
 
-__all__ = ["Experiment", "load_checkpoint"]
+__all__ = ["POLL_COLLISIONS", "Experiment", "load_checkpoint"]
+
+#: The longest step, in disk-collisions (about a second of engine time): how soon a run can
+#: answer a signal (SIGINT, SIGTERM) at a point where it can be checkpointed.
+POLL_COLLISIONS = 2**20
 
 
 class Experiment:
@@ -53,12 +55,18 @@ class Experiment:
 
     def run(self, callback=None, checkpoint=None, checkpoint_every=None):
         """Run both phases to the end. ``callback(self)`` is called after every step (progress
-        bars); ``checkpoint(self)`` every ``checkpoint_every`` collisions per particle."""
+        bars; it may raise to stop the run there, a point a checkpoint can be taken at);
+        ``checkpoint(self)`` at every multiple of ``checkpoint_every`` collisions per particle.
+
+        The checkpoints' marks are stops, and so are multiples of :data:`POLL_COLLISIONS`
+        disk-collisions, so no step outlasts a few seconds of engine time; where the engine
+        stops never changes the trajectory."""
         next_checkpoint = math.inf if checkpoint is None else self.next_mark(checkpoint_every)
+        poll_every = POLL_COLLISIONS / self.sim.n
         while not self.reached(self.average_end):
             if self.phase == "settle" and self.reached(self.settle_end):
                 self._start_averaging()
-            stops = [self.average_end, *self._stops()]
+            stops = [self.average_end, *self._stops(), next_checkpoint, self.next_mark(poll_every)]
             if self.phase == "settle":
                 stops.append(self.settle_end)
             self._advance(max(min(stops) - self.cpp, 0.5 / self.sim.n))
@@ -73,16 +81,17 @@ class Experiment:
         return self
 
     def save_checkpoint(self, path):
-        """Everything needed to continue exactly (written atomically)."""
-        with atomic_write(path, "wb") as fh:
-            pickle.dump(self, fh, protocol=pickle.HIGHEST_PROTOCOL)
+        """Everything needed to continue exactly, written atomically
+        (:func:`granflow.checkpoint.save`: a portable file, no pickle)."""
+        from granflow import checkpoint
+
+        checkpoint.save(self, path)
 
 
 def load_checkpoint(path):
-    """Read an experiment written by :meth:`Experiment.save_checkpoint` and check its state."""
-    with open(path, "rb") as fh:
-        run = pickle.load(fh)
-    if not isinstance(run, Experiment):
-        raise ValueError(f"{path} is not a granflow checkpoint")
-    run.sim._check_no_overlap()
-    return run
+    """Read an experiment written by :meth:`Experiment.save_checkpoint`, every part checked
+    (:func:`granflow.checkpoint.load`; a bad file raises
+    :class:`granflow.errors.CheckpointError`)."""
+    from granflow import checkpoint
+
+    return checkpoint.load(path)

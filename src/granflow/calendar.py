@@ -93,14 +93,7 @@ def new_queue(n):
     bucket; ``b_first``: each bucket's first chunk and ``b_tail`` its next free slot (-1:
     empty), for the ``nb`` ring buckets and then the overflow list; ``near_*``: the current
     bucket, sorted; ``in_*``: the inbox; ``qi``, ``qf``: the ``QI_*`` and ``QF_*`` scalars."""
-    occupancy = OCCUPANCY_BIG if n >= BIG else OCCUPANCY
-    nb = 16
-    while nb < WINDOW * n // occupancy:
-        nb *= 2
-    nchunk = int(POOL * n) // CHUNK + 16
-    # a small system changes buckets every few events; the inbox also holds aside the entries
-    # left when the queue moves on early (queue_advance)
-    inbox = min(INBOX, n // 4 + ADVANCE_KEEP)
+    occupancy, nb, nchunk, inbox = _queue_sizes(n)
     qi = np.zeros(QI_SIZE, dtype=np.int64)
     qi[QI_FREE] = -1
     qi[QI_OCC] = occupancy
@@ -112,6 +105,26 @@ def new_queue(n):
         np.empty(inbox), np.empty(inbox, dtype=np.int32),
         qi, np.ones(QF_SIZE),
     )  # fmt: skip
+
+
+def _queue_sizes(n):
+    """Occupancy, ring buckets, pool chunks and inbox entries of the queue of ``n`` disks."""
+    occupancy = OCCUPANCY_BIG if n >= BIG else OCCUPANCY
+    nb = 16
+    while nb < WINDOW * n // occupancy:
+        nb *= 2
+    nchunk = int(POOL * n) // CHUNK + 16
+    # a small system changes buckets every few events; the inbox also holds aside the entries
+    # left when the queue moves on early (queue_advance)
+    inbox = min(INBOX, n // 4 + ADVANCE_KEEP)
+    return occupancy, nb, nchunk, inbox
+
+
+def queue_nbytes(n):
+    """Bytes of the arrays :func:`new_queue` allocates for ``n`` disks (none allocated)."""
+    _, nb, nchunk, inbox = _queue_sizes(n)
+    return (nchunk * CHUNK * 12 + nchunk * 4 + 2 * (nb + 1) * 4 + (n + 16) * 12 + inbox * 12
+            + QI_SIZE * 8 + QF_SIZE * 8)  # fmt: skip
 
 
 @njit

@@ -10,10 +10,42 @@ from pathlib import Path
 import typer
 from rich.console import Console
 from rich.table import Table
+from typer.core import TyperGroup
 
 from granflow.errors import GranflowError, Interrupted
 
+try:  # typer's own copy of click (recent typer), else click itself
+    from typer._click import exceptions as cx
+except ImportError:  # pragma: no cover
+    from click import exceptions as cx
+
+
+class _OneLineErrors(TyperGroup):
+    """Command-line mistakes (an unknown option, a missing argument, a value of the wrong
+    type) in one line and exit code 2, as every other bad input, not click's usage panel."""
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        try:
+            code = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        except cx.NoArgsIsHelpError as err:
+            sys.stderr.write(err.ctx.get_help() + "\n")
+            sys.exit(2)
+        except cx.UsageError as err:
+            where = err.ctx.command_path if err.ctx is not None else "granflow"
+            _one_line(f"{err.format_message()} (see {where} --help)")
+            sys.exit(2)
+        except cx.ClickException as err:
+            _one_line(err.format_message())
+            sys.exit(err.exit_code)
+        except typer.Abort:
+            sys.exit(130)
+        sys.exit(code if isinstance(code, int) else 0)
+
+
 app = typer.Typer(
+    cls=_OneLineErrors,
     add_completion=False,
     no_args_is_help=True,
     help="granflow: event-driven simulation of rapid granular flows (Campbell & Brennen 1985).",
@@ -29,12 +61,18 @@ def _announce_compile():
         console.print("[yellow]compiling kernels, once (about a minute; later starts are fast)")
 
 
-def _fail(err: Exception):
-    """One line, never wrapped, never a traceback; exit code 2."""
+def _one_line(text: str):
     from rich.markup import escape
 
-    text = " ".join(str(err).split())
+    text = " ".join(str(text).split())
     console.print(f"[red]error:[/red] {escape(text)}", soft_wrap=True, highlight=False)
+
+
+def _fail(err: Exception):
+    """One line, never wrapped, never a traceback; exit code 2."""
+    if isinstance(err, MemoryError):
+        err = f"out of memory ({err or 'MemoryError'}): use fewer disks or a smaller cell"
+    _one_line(err)
     raise typer.Exit(2)
 
 
@@ -116,7 +154,7 @@ def run(
         results = _run(cfg, output, resume, progress and cfg.run.progress)
     except Interrupted as err:
         _interrupted(err, config, output, set_)
-    except (GranflowError, ValueError, OSError) as err:
+    except (GranflowError, ValueError, OSError, MemoryError) as err:
         _fail(err)
     _summary(results, output)
 
@@ -178,7 +216,7 @@ def demo(
         console.print(f"running {path.name}: {cfg.cell.particles} disks, type-{cfg.cell.wall} "
                       f"walls, sigma_N = {cfg.cell.normal_stress}")  # fmt: skip
         results = _run(cfg, output, False, progress)
-    except (GranflowError, ValueError, OSError) as err:
+    except (GranflowError, ValueError, OSError, MemoryError) as err:
         _fail(err)
     _summary(results, output)
     console.print(f"profiles, stresses and snapshot written to {output}/")
@@ -197,6 +235,9 @@ def check(
             what = "is a directory" if config.is_dir() else "does not exist"
             raise GranflowError(f"config file {config} {what}")
         cfg = load_config(config, set_)
+        from granflow.flows import preflight
+
+        preflight(cfg)  # and it fits in this machine's memory
     except (GranflowError, ValueError, OSError) as err:
         _fail(err)
     sys.stdout.write(cfg.to_toml())

@@ -56,6 +56,7 @@ from granflow.sections import (
     _fmt,
     _Section,
     allowed_text,
+    check_run_length,
 )
 
 __all__ = [
@@ -107,6 +108,11 @@ class Config(_Section):
             if isinstance(kind, str):
                 data = {**data, "cell": {**data["cell"], "kind": kind.strip().lower()}}
         return data
+
+    @model_validator(mode="after")
+    def _check_run_length(self) -> Config:
+        check_run_length(self)
+        return self
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> Config:
@@ -214,7 +220,9 @@ def _apply_override(data: dict[str, Any], text: str) -> None:
     if table is None:
         table = data[section] = {}
     elif not isinstance(table, dict):
-        raise ConfigError(f"cannot override {section}.{key}: [{section}] is not a table")
+        raise ConfigError(
+            f"cannot override {section}.{key}: [{section}] is not a table", key=f"{section}.{key}"
+        )
     if section == "cell":
         kind = value if key == "kind" else table.get("kind")
         model = CELL_MODELS.get(kind.strip().lower()) if isinstance(kind, str) else None

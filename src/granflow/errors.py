@@ -6,7 +6,14 @@ command line, a sweep) can catch them all and print the one-line message without
 
 from __future__ import annotations
 
-__all__ = ["CheckpointError", "ConfigError", "GranflowError", "Interrupted", "StateError"]
+__all__ = [
+    "CheckpointError",
+    "ConfigError",
+    "GranflowError",
+    "Interrupted",
+    "RunError",
+    "StateError",
+]
 
 
 class GranflowError(Exception):
@@ -52,3 +59,8 @@ class Interrupted(GranflowError):
     @property
     def exit_code(self) -> int:
         return 128 + int(self.signum)
+
+
+class RunError(GranflowError, RuntimeError):
+    """A run that cannot go on or give results (a gap grown past what the cell grid can cover,
+    an averaging phase that spans no time)."""

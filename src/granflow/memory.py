@@ -16,10 +16,11 @@ arrays at once (measured at N = 10^6: +15 % collisions per second, see ``benchma
 from __future__ import annotations
 
 import mmap
+import os
 
 import numpy as np
 
-__all__ = ["HUGE_PAGE", "LINE", "huge_pages_in_use", "packed"]
+__all__ = ["HUGE_PAGE", "LINE", "huge_pages_in_use", "packed", "physical_memory"]
 
 HUGE_PAGE = 2 << 20  # bytes of a huge page (x86-64, arm64 with 4 KiB base pages)
 LINE = 64  # bytes of a cache line
@@ -76,3 +77,11 @@ def huge_pages_in_use() -> int:
     except OSError:
         pass
     return 0
+
+
+def physical_memory() -> int | None:
+    """Bytes of memory this machine has (None where the system does not say)."""
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (AttributeError, ValueError, OSError):
+        return None

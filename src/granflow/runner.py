@@ -31,7 +31,7 @@ from pathlib import Path
 
 from granflow.config import load_config
 from granflow.errors import GranflowError, Interrupted
-from granflow.flows import make_run
+from granflow.flows import make_run, preflight
 from granflow.io import write_netcdf, write_text
 from granflow.simulation import next_multiple
 
@@ -89,6 +89,7 @@ def _start(config, outdir, resume, log):
     from granflow.flows.base import load_checkpoint
 
     ckpt = outdir / CHECKPOINT
+    preflight(config)  # a system that cannot fit in memory stops here, before any work
     if not resume:
         outdir.mkdir(parents=True, exist_ok=True)
         return make_run(config)

@@ -12,12 +12,13 @@ the dotted setting and its allowed range. :data:`CELL_MODELS` is filled by
 from __future__ import annotations
 
 import math
+import sys
 import types
 import typing
 from collections.abc import Mapping
 from typing import Any, ClassVar, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 from pydantic.fields import FieldInfo
 from pydantic_core import PydanticCustomError
 
@@ -33,6 +34,26 @@ RSA_MAX_FRACTION = 0.45
 MAX_PARTICLES = 50_000_000
 #: A square lattice of disks cannot be denser than pi/4.
 SQUARE_PACKING = math.pi / 4.0
+
+# What the engine and the schedule can represent (see the checks at the end of the sections)
+#: Positive physical scales (speeds, stresses, temperatures) lie in [SCALE_MIN, SCALE_MAX]:
+#: their squares and products then stay far inside float64's range.
+SCALE_MIN = 1e-100
+SCALE_MAX = 1e100
+#: float64's smallest normal number: a smaller non-zero setting (subnormal) has lost precision.
+SMALLEST_NORMAL = sys.float_info.min
+#: Longest phase, in collisions per particle.
+MAX_DURATION = 1e12
+#: Most disk-collisions in a run (the engine counts them in 64-bit integers).
+MAX_INCREMENTS = 2**62
+#: Most samples, control steps, checkpoints or frames in a run (each is Python work).
+MAX_STOPS = 10**8
+#: Most bins of a histogram.
+MAX_BINS = 10**6
+#: Smallest side of a cell of the engine's grid, in R (a diameter, for the 3 x 3 scan).
+CELL_SIDE = 2.0
+#: Most cells of the grid (the engine indexes them with 32-bit integers).
+MAX_CELLS = 2**31 - 1
 
 _INF = math.inf
 
@@ -63,6 +84,22 @@ class _Section(BaseModel):
     # Direct construction converts errors; nested validation must not call this __init__
     # (pydantic's own marker for "the base __init__").
     __init__.__pydantic_base_init__ = True  # type: ignore[attr-defined]
+
+    @field_validator("*", mode="after")
+    @classmethod
+    def _normal_float(cls, value: Any, info: Any) -> Any:
+        """A non-zero number below float64's smallest normal one (1e-320, say) is refused: it
+        has lost its precision, and the arithmetic built on it divides by zero."""
+        if isinstance(value, float) and value != 0.0 and abs(value) < SMALLEST_NORMAL:
+            key = ".".join((*cls._section[:1], info.field_name))
+            field = cls.model_fields[info.field_name]
+            raise _custom(
+                key,
+                f"{key} = {_fmt(value)} is out of range: must be {_range_only(field)}, and 0 or "
+                f"at least {SMALLEST_NORMAL:.4g} in size (smaller numbers are subnormal in "
+                "float64 and have lost their precision)",
+            )
+        return value
 
     @classmethod
     def model_validate(cls, obj: Any, **kwargs: Any) -> Any:
@@ -148,10 +185,13 @@ class Run(_Section):
         1, ge=0, le=2**63 - 1, description="Seed of the random start (and nothing else)."
     )
     settle: float = Field(
-        500.0, ge=0.0, description="Collisions per particle run before measuring."
+        500.0, ge=0.0, le=MAX_DURATION, description="Collisions per particle run before measuring."
     )
     average: float = Field(
-        500.0, gt=0.0, description="Collisions per particle over which results are averaged."
+        500.0,
+        gt=0.0,
+        le=MAX_DURATION,
+        description="Collisions per particle over which results are averaged.",
     )
     sample_every: float = Field(
         0.2, gt=0.0, description="Collisions per particle between samples of the state."
@@ -192,6 +232,11 @@ class Run(_Section):
     )
     progress: bool = Field(True, description="Show a progress bar.")
 
+    @model_validator(mode="after")
+    def _check_sampling(self) -> Run:
+        check_sampling(self)
+        return self
+
 
 class Output(_Section):
     """What is written during and after a run."""
@@ -224,16 +269,24 @@ class Measure(_Section):
             "correlations (the profiles are sampled every run.sample_every)."
         ),
     )
-    velocity_bins: int = Field(40, ge=1, description="Bins of each velocity distribution.")
+    velocity_bins: int = Field(
+        40, ge=1, le=MAX_BINS, description="Bins of each velocity distribution."
+    )
     velocity_x_max: float = Field(
         4.0,
         gt=0.0,
+        le=SCALE_MAX,
         description="Velocity distributions span +-velocity_x_max standard deviations.",
     )
     angle_bins: int = Field(
-        36, ge=2, description="Bins of the collision-angle distribution over (-pi/2, pi/2]."
+        36,
+        ge=2,
+        le=MAX_BINS,
+        description="Bins of the collision-angle distribution over (-pi/2, pi/2].",
     )
-    pair_bins: int = Field(200, ge=1, description="Bins of the pair distribution g(r).")
+    pair_bins: int = Field(
+        200, ge=1, le=MAX_BINS, description="Bins of the pair distribution g(r)."
+    )
     pair_r_max: float = Field(
         20.0, gt=2.0, description="Largest distance r/R of the pair distribution g(r)."
     )
@@ -246,6 +299,81 @@ class Measure(_Section):
             "is left)."
         ),
     )
+
+
+# --------------------------------------------------------------------------------------------
+# Checks across settings: a run that spans no time, takes no sample, or counts past what the
+# engine and the schedule can represent
+
+
+def check_sampling(run: Run) -> None:
+    """The averaging phase takes at least one sample (``sample_every <= average``: the first
+    multiple of ``sample_every`` past the settling phase falls inside it) and at most
+    :data:`MAX_STOPS`."""
+    low = run.average / MAX_STOPS
+    if not low <= run.sample_every <= run.average:
+        raise _custom(
+            "run.sample_every",
+            f"run.sample_every = {_fmt(run.sample_every)} is out of range: must be in "
+            f"[{_num(low)}, {_num(run.average)}], at most run.average (or the averaging phase "
+            f"may take no sample) and at least run.average / {MAX_STOPS:.0e} (samples)",
+        )
+
+
+def check_run_length(config: Any) -> None:
+    """Across sections: the averaging phase spans at least one collision, the run fits the
+    engine's 64-bit collision counts, and no schedule makes more than :data:`MAX_STOPS` stops.
+    ``config`` is a :class:`granflow.config.Config`."""
+    run, n = config.run, config.cell.particles
+    if run.average * n < 1.0:
+        raise _custom(
+            "run.average",
+            f"run.average = {_fmt(run.average)} is out of range: must be >= 1 / cell.particles "
+            f"= {_num(1.0 / n)} (one collision), or the averaging phase spans no time",
+        )
+    total = run.settle + run.average
+    if total * n > MAX_INCREMENTS:
+        key = "run.settle" if run.settle >= run.average else "run.average"
+        raise _custom(
+            key,
+            f"{key} = {_fmt(getattr(run, key[4:]))} is out of range: run.settle + run.average "
+            f"must be <= {_num(MAX_INCREMENTS / n)} collisions per particle with {n} disks "
+            "(the engine counts collisions in 64-bit integers)",
+        )
+    schedules = {
+        "run.control_every": run.control_every,
+        "measure.every": config.measure.every,
+        "output.checkpoint_every": config.output.checkpoint_every,
+        "output.gsd_every": config.output.gsd_every,
+    }
+    low = total / MAX_STOPS
+    for key, every in schedules.items():
+        if every != 0.0 and every < low:  # gsd_every = 0: no trajectory
+            raise _custom(
+                key,
+                f"{key} = {_fmt(every)} is out of range: must be >= (run.settle + run.average) "
+                f"/ {MAX_STOPS:.0e} = {_num(low)} (at most {MAX_STOPS:.0e} stops a run)",
+            )
+
+
+def cells_along(extent: float) -> float:
+    """How many cells of the engine's grid span ``extent`` (R): as
+    :class:`granflow.simulation.Simulation` lays them out, at least :data:`CELL_SIDE` wide;
+    inf for an infinite extent."""
+    return float(max(math.floor(extent / CELL_SIDE), 1)) if math.isfinite(extent) else math.inf
+
+
+def check_cell_grid(nx: float, ny: float, key: str, value: Any, bound: str, what: str) -> None:
+    """The engine's cell grid, ``nx`` by ``ny`` cells (floats: they may be inf), is
+    indexable with 32-bit integers; ``key = value`` is the setting that sizes it, ``bound``
+    the range it must keep to (``"<= 4e9"``), ``what`` what it makes."""
+    cells = nx * ny
+    if not cells <= MAX_CELLS:  # also refuses nan
+        raise _custom(
+            key,
+            f"{key} = {_fmt(value)} is out of range: must be {bound} ({what} would need a cell "
+            f"grid of {nx:.3g} x {ny:.3g} = {cells:.3g} cells, more than {MAX_CELLS})",
+        )
 
 
 #: Section models by name (the cell section is the union of :data:`CELL_MODELS`).

@@ -21,11 +21,11 @@ import numpy as np
 
 from granflow import engine as eg
 from granflow import invariants
-from granflow.calendar import new_queue, queue_rebuild
+from granflow.calendar import new_queue, queue_nbytes, queue_rebuild
 from granflow.errors import StateError
 from granflow.io import load_npz, save_npz
 from granflow.memory import packed
-from granflow.sections import Material
+from granflow.sections import CELL_SIDE, Material
 
 STATE_FIELDS = ("kin", "link", "head")  # the saved part of the engine state, in order
 WRAP = 2**32  # the engine counts each disk's collisions modulo WRAP
@@ -61,7 +61,7 @@ class Simulation:
     """
 
     radius = 1.0
-    cell_size = 2.0  # smallest cell side, in R; at least a diameter (2) for the 3 x 3 scan
+    cell_size = CELL_SIDE  # smallest cell side, in R; at least a diameter for the 3 x 3 scan
 
     def __init__(self, x, y, u, v, w, *, lx, ly, periodic_y, material, wall_type=0,
                  y_lo=0.0, y_hi=None, wall_speed=0.0, tc=0.0, strips=0, angle_bins=0,
@@ -200,6 +200,13 @@ class Simulation:
     def memory_bytes(self) -> int:
         """Bytes held by the engine state, the disk ids and the collision counts."""
         return sum(a.nbytes for a in self.state) + self.ids.nbytes + self._ncol.nbytes
+
+    @staticmethod
+    def estimate_bytes(n: int, ncells: int) -> int:
+        """What :meth:`memory_bytes` of ``n`` disks on a grid of ``ncells`` cells will be,
+        without building them (to refuse a system that cannot fit before any work starts)."""
+        per_disk = eg.K_SIZE * 8 + eg.L_SIZE * 4 + 8 + 8  # records, ids, collision counts
+        return n * per_disk + ncells * 4 + queue_nbytes(n)
 
     @property
     def collisions_per_particle(self) -> float:

@@ -18,7 +18,11 @@ from importlib import import_module
 
 from granflow.errors import GranflowError
 
-__all__ = ["FLOWS", "build_simulation", "make_run"]
+__all__ = ["FLOWS", "MEASURE_BYTES_PER_DISK", "build_simulation", "make_run", "preflight"]
+
+#: Memory the measurements take per disk while sampling (copies of positions and velocities,
+#: strip weights), besides the engine state.
+MEASURE_BYTES_PER_DISK = 256
 
 #: ``cell.kind`` -> (module, experiment class, simulation builder)
 FLOWS: dict[str, tuple[str, str, str]] = {
@@ -43,3 +47,26 @@ def make_run(config):
 def build_simulation(config):
     """The starting state a validated config describes (no experiment around it)."""
     return _flow(config.cell.kind, 2)(config)
+
+
+def preflight(config, memory: int | None = None) -> int:
+    """Refuse a system that cannot be built on this machine before any work starts: its engine
+    state and measurements must fit in ``memory`` bytes (default: the machine's memory).
+    Raises :class:`granflow.errors.ConfigError` naming ``cell.particles``; returns the bytes
+    the run will need."""
+    from granflow.errors import ConfigError
+    from granflow.memory import physical_memory
+    from granflow.simulation import Simulation
+
+    n = config.cell.particles
+    nx, ny = config.cell.cell_grid
+    need = Simulation.estimate_bytes(n, int(nx * ny)) + MEASURE_BYTES_PER_DISK * n
+    memory = physical_memory() if memory is None else memory
+    if memory is not None and need > memory:
+        raise ConfigError(
+            f"cell.particles = {n} is out of range for this machine: {n} disks on a cell grid "
+            f"of {nx:.0f} x {ny:.0f} need about {need / 1e9:.3g} GB, more than its "
+            f"{memory / 1e9:.3g} GB of memory",
+            key="cell.particles",
+        )
+    return need

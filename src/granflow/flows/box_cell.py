@@ -8,14 +8,20 @@ from typing import Any, ClassVar, Literal
 from pydantic import Field, field_validator, model_validator
 
 from granflow.sections import (
+    CELL_SIDE,
     CLOSE_PACKING,
+    MAX_CELLS,
     MAX_PARTICLES,
     MAX_START_FRACTION,
     RSA_MAX_FRACTION,
+    SCALE_MAX,
+    SCALE_MIN,
     _CellBase,
     _custom,
     _fmt,
     _note,
+    cells_along,
+    check_cell_grid,
 )
 
 __all__ = ["BoxCell"]
@@ -46,7 +52,8 @@ class BoxCell(_CellBase):
     aspect: float = Field(1.0, gt=0.0, description="Box aspect ratio Ly / Lx (height / length).")
     temperature: float = Field(
         1.0,
-        gt=0.0,
+        ge=SCALE_MIN,
+        le=SCALE_MAX,
         description="Initial translational temperature per component <u'^2> = <v'^2>, in U^2.",
     )
 
@@ -86,10 +93,29 @@ class BoxCell(_CellBase):
                 )
         return self
 
+    @model_validator(mode="after")
+    def _check_cell_grid(self) -> BoxCell:
+        # the grid covers the area N pi / nu, whatever the aspect: nu sets its size
+        low = self.particles * math.pi / (CELL_SIDE**2 * MAX_CELLS)
+        what = f"a box {self.lx:.3g} x {self.ly:.3g} R for {self.particles} disks"
+        nx, ny = self.cell_grid
+        check_cell_grid(nx, ny, "cell.solid_fraction", self.solid_fraction, f">= {low:.4g}", what)
+        return self
+
+    @property
+    def cell_grid(self) -> tuple[float, float]:
+        """Columns and rows of the engine's cell grid (floats: inf for a box too large to
+        build)."""
+        return cells_along(self.lx), cells_along(self.ly)
+
     @property
     def lx(self) -> float:
         """Box length Lx = sqrt(N pi / (nu aspect)), in R."""
-        return math.sqrt(self.particles * math.pi / (self.solid_fraction * self.aspect))
+        denominator = self.solid_fraction * self.aspect
+        if denominator > 0.0:
+            return math.sqrt(self.particles * math.pi / denominator)
+        # nu aspect underflows: two square roots (inf, if need be; the grid check refuses it)
+        return math.sqrt(self.particles * math.pi / self.solid_fraction) / math.sqrt(self.aspect)
 
     @property
     def ly(self) -> float:

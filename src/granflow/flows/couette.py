@@ -47,6 +47,7 @@ import numpy as np
 import xarray as xr
 
 from granflow import engine as eg
+from granflow.errors import RunError
 from granflow.flows.base import Experiment
 from granflow.measure.distributions import (
     CollisionAngleHistogram,
@@ -55,6 +56,8 @@ from granflow.measure.distributions import (
 )
 from granflow.measure.paircorr import PairCorrelation
 from granflow.measure.strips import StripProfiles
+from granflow.memory import physical_memory
+from granflow.sections import MAX_CELLS, cells_along
 from granflow.simulation import Simulation
 
 __all__ = ["ConvergenceWarning", "CouetteRun", "couette_simulation"]
@@ -89,7 +92,7 @@ def couette_simulation(config) -> Simulation:
     return Simulation(
         x, y, u, v, w, lx=length, ly=height, periodic_y=False, material=mat, wall_type=wall,
         y_lo=0.0, y_hi=height, wall_speed=speed, tc=config.run.tc,
-        height_capacity=max(2.0 * height, height + 20.0),
+        height_capacity=cell.height_capacity,
     )  # fmt: skip
 
 
@@ -196,6 +199,7 @@ class CouetteRun(Experiment):
         y_end = y_now + velocity * horizon
         if y_end > sim.prm[eg.P_LY]:
             # the cells cover the gap with room to spare; grow them when H outgrows that
+            self._check_grid_growth(2.0 * y_end)
             sim.prm[eg.P_YHI] = y_now
             sim.prm[eg.P_TWALL] = sim.now
             sim.prm[eg.P_VWALL] = 0.0
@@ -210,6 +214,19 @@ class CouetteRun(Experiment):
         todo = eg.set_upper_wall_motion(sim.state, sim.now, velocity, reach, sim.prm, sim.iprm)
         self.wall_stop = sim.now + horizon
         sim.process(todo)
+
+    def _check_grid_growth(self, capacity):
+        """Refuse to grow the cell grid past what can be indexed or held in memory (a stress
+        too low for the disks to hold: the gap grows without end)."""
+        nx, ny = cells_along(self.length), cells_along(capacity)
+        memory = physical_memory()
+        if not nx * ny <= MAX_CELLS or (memory is not None and 4 * nx * ny > memory / 2):
+            raise RunError(
+                f"the gap grew to H = {self.height:.4g} R at {self.cpp:.1f} collisions per "
+                f"particle, and its cell grid would need {nx:.0f} x {ny:.0f} cells: "
+                f"cell.normal_stress = {self.target:.4g} is too low for "
+                f"{self.sim.n} disks to hold; raise it"
+            )
 
     def _stop_wall(self):
         sim = self.sim
@@ -349,7 +366,7 @@ class CouetteRun(Experiment):
         res = self.profiles.results()
         tau = sim.now - self.window["time"]
         if tau <= 0.0:
-            raise RuntimeError(
+            raise RunError(
                 "the averaging phase spans no time (the disks stopped moving: inelastic "
                 "collapse?); set run.tc > 0"
             )

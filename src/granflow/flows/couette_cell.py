@@ -8,14 +8,20 @@ from typing import Any, ClassVar, Literal, NamedTuple
 from pydantic import Field, field_validator, model_validator
 
 from granflow.sections import (
+    CELL_SIDE,
     CLOSE_PACKING,
+    MAX_CELLS,
     MAX_PARTICLES,
     MAX_START_FRACTION,
+    SCALE_MAX,
+    SCALE_MIN,
     SQUARE_PACKING,
     _CellBase,
     _custom,
     _fmt,
     _note,
+    cells_along,
+    check_cell_grid,
 )
 
 __all__ = ["CouetteCell", "Lattice", "square_lattice"]
@@ -87,7 +93,8 @@ class CouetteCell(_CellBase):
     )
     normal_stress: float | None = Field(
         None,
-        gt=0.0,
+        ge=SCALE_MIN,
+        le=SCALE_MAX,
         description=(
             "Normal stress sigma_N = sigma_N* / (rho_p U^2), rho_p = m / (pi R^2), held by "
             "moving the upper wall (stress control). Give this or gap, not both."
@@ -108,7 +115,9 @@ class CouetteCell(_CellBase):
             "H0 = N pi / (L nu) under stress control (a square lattice holds at most pi/4)."
         ),
     )
-    wall_speed: float = Field(1.0, gt=0.0, description="Upper-wall speed, in U.")
+    wall_speed: float = Field(
+        1.0, ge=SCALE_MIN, le=SCALE_MAX, description="Upper-wall speed, in U."
+    )
 
     @field_validator("wall", mode="before")
     @classmethod
@@ -160,6 +169,41 @@ class CouetteCell(_CellBase):
             f"{lattice.spacing:.3g} < 2); a square lattice holds at most pi/4 = "
             f"{SQUARE_PACKING:.4f}",
         )
+
+    @model_validator(mode="after")
+    def _check_cell_grid(self) -> CouetteCell:
+        nx, ny = self.cell_grid
+        if nx * ny <= MAX_CELLS:
+            return self
+        # the largest start height whose grid fits beside these columns (capacity 2 H0)
+        h_max = 0.5 * CELL_SIDE * math.floor(MAX_CELLS / nx) if nx <= MAX_CELLS else 0.0
+        if nx > MAX_CELLS or nx > ny:  # the length is what makes the grid large
+            key, value, what = "cell.length", self.length, f"a length of {_fmt(self.length)} R"
+            rows = 1.0 if nx > MAX_CELLS else ny  # the length alone, or beside these rows
+            bound = f"<= {CELL_SIDE * MAX_CELLS / rows:.4g}"
+        elif self.gap is not None:
+            key, value, what = "cell.gap", self.gap, f"a gap of {_fmt(self.gap)} R"
+            bound = f"<= {h_max:.4g}"
+        else:
+            key, value = "cell.start_solid_fraction", self.start_solid_fraction
+            what = f"the start height H0 = N pi / (L nu) = {self.start_height:.3g} R"
+            low = self.particles * math.pi / (self.length * h_max) if h_max > 0 else math.inf
+            bound = f">= {low:.4g}"
+        check_cell_grid(nx, ny, key, value, bound, what)
+        return self
+
+    @property
+    def height_capacity(self) -> float:
+        """The height, in R, that the engine's cell grid covers at the start (room for the gap
+        to grow; it is enlarged when the gap outgrows it)."""
+        h0 = self.start_height
+        return max(2.0 * h0, h0 + 20.0)
+
+    @property
+    def cell_grid(self) -> tuple[float, float]:
+        """Columns and rows of the engine's cell grid at the start (floats: they may be
+        inf for a cell too large to build)."""
+        return cells_along(self.length), cells_along(self.height_capacity)
 
     @property
     def stress_control(self) -> bool:

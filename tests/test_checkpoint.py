@@ -203,6 +203,20 @@ def test_an_attribute_a_checkpoint_cannot_hold_is_named_when_saving(tmp_path, va
     assert list(tmp_path.iterdir()) == []  # no temporary file left either
 
 
+def test_arrays_sharing_memory_are_refused_not_unlinked(tmp_path):
+    exp = make_run(load_config(BOX))
+    exp.acc_now = exp.sim.acc  # the simulation's own array: it would come back a copy
+    with pytest.raises(GranflowError, match=r"BoxRun\.acc_now: an array sharing memory with "):
+        exp.save_checkpoint(tmp_path / "c.gfc")
+    del exp.acc_now
+    exp.block = np.zeros(10)
+    exp.part = exp.block[2:5]  # a view of another attribute
+    with pytest.raises(GranflowError, match="sharing memory"):
+        exp.save_checkpoint(tmp_path / "c.gfc")
+    exp.part = exp.block[2:5].copy()
+    exp.save_checkpoint(tmp_path / "c.gfc")
+
+
 def test_a_simulation_attribute_the_state_does_not_save_is_named(tmp_path):
     exp = make_run(load_config(BOX))
     exp.sim.time_samples = np.zeros(3)

@@ -163,6 +163,7 @@ class _Encoder:
         self.config = config
         self.arrays: dict[str, np.ndarray] = {}  # member name -> array
         self.array_names: dict[int, str] = {}  # id(array) -> member name
+        self.paths: dict[str, str] = {}  # member name -> attribute path
         self.object_ids: dict[int, int] = {}  # id(object) -> its number in the tree
         self.keep: list[Any] = []  # objects whose id() is in use, alive till the end
         self.allowed = _allowed_names()
@@ -187,6 +188,20 @@ class _Encoder:
             k += 1
         return name
 
+    def check_views(self) -> None:
+        """Refuse arrays that share memory with one another (a view, or the simulation's own
+        array kept by the experiment): stored apart, they would come back unlinked."""
+        items = list(self.arrays.items())
+        for k, (name_a, a) in enumerate(items):
+            for name_b, b in items[k + 1 :]:
+                if name_a.startswith("sim") and name_b.startswith("sim"):
+                    continue  # the engine's records share one block: Simulation restores it
+                if np.may_share_memory(a, b):
+                    path = name_b if name_a.startswith("sim") else name_a
+                    self.fail(self.paths.get(path, path), a,
+                              f"an array sharing memory with {self.paths.get(name_b, name_b)}; "
+                              "keep a copy")  # fmt: skip
+
     def array(self, value: np.ndarray, path: str, prefix: str = "arrays") -> str:
         if value.dtype.hasobject:
             self.fail(path, value, "an array of Python objects")
@@ -194,7 +209,9 @@ class _Encoder:
         if name is None:
             name = self.member(path, prefix)
             self.arrays[name] = value
-            self.array_names[id(value)] = name
+            self.paths[name] = path if prefix == "arrays" else f"Simulation.{path}"
+            if prefix == "arrays":  # the simulation's arrays are its own, never shared
+                self.array_names[id(value)] = name
             self.keep.append(value)
         return name
 
@@ -300,6 +317,7 @@ def save(experiment, path) -> None:
     if name not in encoder.allowed:
         encoder.fail(type(experiment).__name__, experiment)
     tree = encoder.encode(experiment, type(experiment).__name__)
+    encoder.check_views()
     tree_bytes = json.dumps(tree, allow_nan=False, separators=(",", ":")).encode()
     members: dict[str, dict[str, Any]] = {}
     with atomic_path(path) as tmp:

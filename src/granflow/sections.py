@@ -93,11 +93,12 @@ class _Section(BaseModel):
         if isinstance(value, float) and value != 0.0 and abs(value) < SMALLEST_NORMAL:
             key = ".".join((*cls._section[:1], info.field_name))
             field = cls.model_fields[info.field_name]
+            zero = ", and 0 or" if _admits(field, 0.0) else ", and"
             raise _custom(
                 key,
-                f"{key} = {_fmt(value)} is out of range: must be {_range_only(field)}, and 0 or "
-                f"at least {SMALLEST_NORMAL:.4g} in size (smaller numbers are subnormal in "
-                "float64 and have lost their precision)",
+                f"{key} = {_fmt(value)} is out of range: must be {_range_only(field)}{zero} at "
+                f"least {SMALLEST_NORMAL:.4g} in size (smaller numbers are subnormal in float64 "
+                "and have lost their precision)",
             )
         return value
 
@@ -460,6 +461,17 @@ def allowed_text(field: FieldInfo) -> str:
     if hi is not None:
         return f"{noun} {'<' if hi_open else '<='} {_num(hi)}"
     return noun
+
+
+def _admits(field: FieldInfo, x: float) -> bool:
+    """Does ``x`` lie within the bounds of ``field``?"""
+    for m in field.metadata:
+        for name, ok in (("gt", lambda b: x > b), ("ge", lambda b: x >= b),
+                         ("lt", lambda b: x < b), ("le", lambda b: x <= b)):  # fmt: skip
+            bound = getattr(m, name, None)
+            if bound is not None and not ok(bound):
+                return False
+    return True
 
 
 def _range_only(field: FieldInfo) -> str:

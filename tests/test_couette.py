@@ -32,7 +32,7 @@ from typer.testing import CliRunner
 from granflow import engine as eg
 from granflow.cli import app
 from granflow.config import load_config
-from granflow.errors import CheckpointError, ConfigError
+from granflow.errors import CheckpointError, ConfigError, RunError
 from granflow.flows.base import load_checkpoint
 from granflow.flows.couette import ConvergenceWarning, CouetteRun
 from granflow.runner import run_config
@@ -647,3 +647,14 @@ def test_bad_config_file_through_the_cli(tmp_path):
     path.write_text(path.read_text().replace('wall = "B"', 'wall = "Z"'))
     result = CliRunner().invoke(app, ["check", str(path)])
     _one_line_error(result, "cell.wall")
+
+
+def test_a_gap_that_outgrows_any_cell_grid_stops_the_run_in_one_line():
+    # a stress far too low for the disks to hold lets the gap grow without end: the run stops
+    # with a RunError naming the setting before the grid is grown past what can be held
+    run = CouetteRun(load_config(SMALL))
+    with pytest.raises(RunError) as info:
+        run._check_grid_growth(1e12)
+    message = str(info.value)
+    assert "cell.normal_stress" in message and "\n" not in message
+    run._check_grid_growth(2.0 * run.height)  # an ordinary growth passes

@@ -216,6 +216,8 @@ def demo(
         console.print(f"running {path.name}: {cfg.cell.particles} disks, type-{cfg.cell.wall} "
                       f"walls, sigma_N = {cfg.cell.normal_stress}")  # fmt: skip
         results = _run(cfg, output, False, progress)
+    except Interrupted as err:
+        _interrupted(err, path, output, [])
     except (GranflowError, ValueError, OSError, MemoryError) as err:
         _fail(err)
     _summary(results, output)

@@ -21,11 +21,11 @@ import numpy as np
 
 from granflow import engine as eg
 from granflow import invariants
-from granflow.calendar import new_queue, queue_rebuild
+from granflow.calendar import new_queue, queue_nbytes, queue_rebuild
 from granflow.errors import StateError
 from granflow.io import load_npz, save_npz
 from granflow.memory import packed
-from granflow.sections import Material
+from granflow.sections import CELL_SIDE, Material
 
 STATE_FIELDS = ("kin", "link", "head")  # the saved part of the engine state, in order
 WRAP = 2**32  # the engine counts each disk's collisions modulo WRAP
@@ -42,6 +42,14 @@ COLUMNS = {
 OVERLAP_TOL = 1e-9  # relative to the diameter: what round-off may leave, never more
 FORMAT_VERSION = 2  # 1: one array a field (read, and converted, by load)
 NOTHING_TO_DO = np.empty(0, dtype=np.int64)
+#: every attribute of a Simulation that :meth:`Simulation.state_arrays` restores (directly or
+#: derived); checkpoints refuse a Simulation with any other, which a saved state would lose
+SAVED_ATTRIBUTES = frozenset({
+    "material", "periodic_y", "lx", "prm", "iprm", "state", "_ncol", "ids", "now", "counts",
+    "acc", "_ncol_synced", "strip_vir", "angle_hist",
+})  # fmt: skip
+#: attributes a loaded state starts afresh: the wall-clock time spent in the engine
+CLOCK_ATTRIBUTES = frozenset({"wall_seconds"})
 MATERIAL_FIELDS = tuple(Material.model_fields)
 
 
@@ -53,7 +61,7 @@ class Simulation:
     """
 
     radius = 1.0
-    cell_size = 2.0  # smallest cell side, in R; at least a diameter (2) for the 3 x 3 scan
+    cell_size = CELL_SIDE  # smallest cell side, in R; at least a diameter for the 3 x 3 scan
 
     def __init__(self, x, y, u, v, w, *, lx, ly, periodic_y, material, wall_type=0,
                  y_lo=0.0, y_hi=None, wall_speed=0.0, tc=0.0, strips=0, angle_bins=0,
@@ -192,6 +200,13 @@ class Simulation:
     def memory_bytes(self) -> int:
         """Bytes held by the engine state, the disk ids and the collision counts."""
         return sum(a.nbytes for a in self.state) + self.ids.nbytes + self._ncol.nbytes
+
+    @staticmethod
+    def estimate_bytes(n: int, ncells: int) -> int:
+        """What :meth:`memory_bytes` of ``n`` disks on a grid of ``ncells`` cells will be,
+        without building them (to refuse a system that cannot fit before any work starts)."""
+        per_disk = eg.K_SIZE * 8 + eg.L_SIZE * 4 + 8 + 8  # records, ids, collision counts
+        return n * per_disk + ncells * 4 + queue_nbytes(n)
 
     @property
     def collisions_per_particle(self) -> float:
@@ -347,11 +362,16 @@ class Simulation:
     # ------------------------------------------------------------------------------ save/load
     def save(self, path):
         """Write the complete state (atomically) so that :meth:`load` continues exactly."""
+        save_npz(path, **self.state_arrays())
+
+    def state_arrays(self) -> dict[str, np.ndarray]:
+        """The complete state as named arrays, what :meth:`save` writes and
+        :meth:`from_state_arrays` reads (checkpoints store the same arrays)."""
         # the calendar is not saved: it is rebuilt from the disks' keys, in the same order
         arrays = dict(zip(STATE_FIELDS, self.state[: len(STATE_FIELDS)], strict=True))
         self._sync_ncol()
-        save_npz(
-            path, format_version=np.array(FORMAT_VERSION), prm=self.prm, iprm=self.iprm,
+        return dict(
+            format_version=np.array(FORMAT_VERSION), prm=self.prm, iprm=self.iprm,
             counts=self.counts, acc=self.acc, strip_vir=self.strip_vir,
             angle_hist=self.angle_hist, ids=self.ids, ncol=self._ncol, now=np.array(self.now),
             lx=np.array(self.lx), periodic_y=np.array(self.periodic_y),
@@ -378,7 +398,12 @@ class Simulation:
     @classmethod
     def load(cls, path):
         """Read a state written by :meth:`save`; refuses one with overlapping disks."""
-        d = load_npz(path)
+        return cls.from_state_arrays(load_npz(path), path)
+
+    @classmethod
+    def from_state_arrays(cls, d, path):
+        """The simulation whose :meth:`state_arrays` are ``d``, checked as :meth:`load` checks
+        a file (``path`` names the source in the messages)."""
         version = int(d.get("format_version", -1))
         if version not in (1, FORMAT_VERSION):
             raise StateError(f"{path}: not a granflow state file (or an unknown version)")

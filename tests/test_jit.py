@@ -4,6 +4,7 @@ import os
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numba
 
@@ -89,3 +90,10 @@ def test_a_new_version_prunes_on_its_first_import_only(tmp_path):
     _cache_dir_with({"GRANFLOW_CACHE_DIR": str(tmp_path)})
     assert len(list(tmp_path.glob("kernels-*"))) == 5
     assert time.time() - (tmp_path / _jit.KERNEL_CACHE.name).stat().st_mtime < 600
+
+
+def test_kernel_digest_covers_the_subpackages():
+    # kernels live in measure/ too, and flows/ calls them: a change there must recompile
+    top = Path(_jit.__file__).resolve().parent
+    names = {p.relative_to(top).as_posix() for p in _jit.kernel_sources()}
+    assert {"engine.py", "measure/_cells.py", "flows/base.py", "flows/couette.py"} <= names

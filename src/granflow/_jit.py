@@ -42,10 +42,18 @@ __all__ = [
 JIT_DISABLED = os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0")
 
 
+def kernel_sources() -> list[Path]:
+    """Every source file of the package, subpackages too (measure/ holds kernels, and a kernel
+    may call into any module): the kernel cache's digest covers them all, so a change anywhere
+    compiles afresh and never leaves a stale callee."""
+    return sorted(Path(__file__).resolve().parent.rglob("*.py"))
+
+
 def _kernel_cache() -> Path:
     digest = hashlib.sha256()
-    for source in sorted(Path(__file__).resolve().parent.glob("*.py")):
-        digest.update(source.name.encode() + b"\0" + source.read_bytes())
+    top = Path(__file__).resolve().parent
+    for source in kernel_sources():
+        digest.update(source.relative_to(top).as_posix().encode() + b"\0" + source.read_bytes())
     base = os.environ.get("GRANFLOW_CACHE_DIR") or os.path.join(
         os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
         "granflow",

@@ -1,4 +1,4 @@
-"""The ``granflow`` command line: run configs, the demo and the benchmarks."""
+"""The ``granflow`` command line: run configs and sweeps, the demo and the benchmarks."""
 
 from __future__ import annotations
 
@@ -178,6 +178,55 @@ def check(
     except (GranflowError, ValueError, OSError) as err:
         _fail(err)
     sys.stdout.write(cfg.to_toml())
+
+
+@app.command()
+def sweep(
+    sweep_file: Path = typer.Argument(..., help="Sweep file (TOML): base, mode, seeds, [vary]."),
+    output: Path = typer.Option(..., "-o", "--output", help="Output directory of the sweep."),
+    workers: int | None = typer.Option(
+        None, "--workers", help="Worker processes of the embedded cluster (default: one per core)."
+    ),
+    scheduler: str | None = typer.Option(
+        None, "--scheduler", help="Address of a running Dask scheduler to submit the points to."
+    ),
+    dashboard: bool = typer.Option(
+        False, "--dashboard", help="Start the embedded cluster's dashboard (on 127.0.0.1)."
+    ),
+    progress: bool = typer.Option(True, "--progress/--no-progress", help="Progress bar."),
+):
+    """Run a parameter sweep: one directory per point in DIR, merged into DIR/sweep.nc.
+
+    Running it again skips finished points, resumes unfinished ones and retries failed ones.
+    Exit code 0 when every point succeeded, 1 when some failed, 2 for bad input.
+    """
+    from granflow.sweep import load_sweep, run_sweep
+
+    try:
+        if workers is not None and workers < 1:
+            raise GranflowError(f"--workers = {workers} is out of range: must be >= 1")
+        if workers is not None and scheduler is not None:
+            raise GranflowError("--workers is for the embedded cluster; with --scheduler, "
+                                "start the workers where the scheduler runs")  # fmt: skip
+        sw = load_sweep(sweep_file)
+        console.print(f"sweep {sweep_file}: {len(sw.points)} points ({sw.mode} over "
+                      f"{', '.join(sw.settings)}) into {output}/",
+                      highlight=False, soft_wrap=True)  # fmt: skip
+        ds = run_sweep(sw, output, workers=workers, scheduler=scheduler, dashboard=dashboard,
+                       progress=progress and console.is_terminal, log=_log,
+                       console=console)  # fmt: skip
+    except (GranflowError, ValueError, OSError) as err:
+        _fail(err)
+    failed = int(ds.attrs["failed"])
+    counts = (f"{ds.attrs['points_ran']} run, {ds.attrs['points_skipped']} finished before, "
+              f"{ds.attrs['points_resumed']} resumed")  # fmt: skip
+    if failed:
+        for line in str(ds.attrs["errors"]).splitlines():
+            _log(f"failed: {line}")
+        _log(f"{failed} of {ds.attrs['points']} points failed ({counts}); the others are in "
+             f"{output / 'sweep.nc'}; run the same command again to retry")  # fmt: skip
+        raise typer.Exit(1)
+    _log(f"{ds.attrs['points']} points ({counts}) merged into {output / 'sweep.nc'}")
 
 
 @app.command()

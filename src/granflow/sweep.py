@@ -501,12 +501,20 @@ def _announce(topic: str | None, index: int, state: str) -> None:
         pass
 
 
+def _log_line(point_dir: Path, text: str) -> None:
+    """Append a line to the point's sweep.log (a log, so appended, not replaced)."""
+    with open(point_dir / LOG_NAME, "a", encoding="utf-8") as fh:
+        fh.write(f"{time.strftime('%Y-%m-%d %H:%M:%S')} {text}\n")
+
+
 def run_point(config: Mapping[str, Any], point_dir: str, index: int = 0,
               topic: str | None = None) -> dict[str, Any]:  # fmt: skip
     """Run one point into ``point_dir`` (the task a worker runs; a plain function, so it
     pickles). Under the point's lock: skip it if finished, resume it if it has a checkpoint,
     run it otherwise. Its own failure is returned, not raised: ``{"status": "failed",
-    "error": ...}``; else ``"done"`` or ``"skipped"``, with ``resumed`` and ``seconds``."""
+    "error": ...}``; else ``"done"`` or ``"skipped"``, with ``resumed``, ``seconds`` and its
+    ``results`` (the Dataset in results.nc)."""
+    from granflow.io import netcdf_attrs
     from granflow.runner import run_config
 
     t0 = time.perf_counter()
@@ -515,23 +523,30 @@ def run_point(config: Mapping[str, Any], point_dir: str, index: int = 0,
     with point_lock(out):
         _announce(topic, index, "start")
         cfg = load_config(config)
-        if finished_results(out, cfg) is not None:
-            return {"status": "skipped", "resumed": False, "seconds": 0.0, "error": None}
+        ds = finished_results(out, cfg)
+        if ds is not None:
+            return {"status": "skipped", "resumed": False, "seconds": 0.0, "error": None,
+                    "results": ds}  # fmt: skip
         resume = _checkpoint_exists(out)
+        host = f"{socket.gethostname()} pid {os.getpid()}"
+        _log_line(out, f"{'resumed' if resume else 'started'} on {host}")
         messages: list[str] = []
-        status, error = "done", None
+        status, error, ds = "done", None, None
         try:
-            run_config(cfg, out, resume=resume, progress=None, log=messages.append)
+            ds = run_config(cfg, out, resume=resume, progress=None, log=messages.append)
         except Exception as err:  # the point's own failure: recorded, the sweep goes on
             status, error = "failed", _one_line(err)
-            messages.append(f"failed: {error}")
         seconds = time.perf_counter() - t0
-        stamp = time.strftime("%Y-%m-%d %H:%M:%S")
-        with open(out / LOG_NAME, "a", encoding="utf-8") as fh:
-            fh.write(f"{stamp} {'resumed' if resume else 'started'} on {socket.gethostname()} "
-                     f"pid {os.getpid()}; {status} after {seconds:.2f} s\n")  # fmt: skip
-            fh.writelines(f"    {m}\n" for m in messages)
-    return {"status": status, "resumed": resume, "seconds": seconds, "error": error}
+        for message in messages:
+            _log_line(out, f"    {message}")
+        _log_line(out, f"{status} after {seconds:.2f} s" + (f": {error}" if error else ""))
+    if ds is not None:
+        # the attributes as results.nc holds them (the sweep merges the two kinds alike)
+        ds.attrs = netcdf_attrs(ds.attrs)
+        for var in ds.variables.values():
+            var.attrs = netcdf_attrs(var.attrs)
+    return {"status": status, "resumed": resume, "seconds": seconds, "error": error,
+            "results": ds}  # fmt: skip
 
 
 # --------------------------------------------------------------------------------------------
@@ -579,19 +594,25 @@ def local_cluster(workers: int | None = None, dashboard: bool = False):
     for name in ("GRANFLOW_DISABLE_JIT", "NUMBA_DISABLE_JIT"):
         if name in os.environ:
             env[name] = os.environ[name]
-    settings = {
+    settings: dict[str, Any] = {
         "distributed.scheduler.allowed-failures": ALLOWED_FAILURES,
         # one task per single-threaded worker: the others wait at the scheduler, so a dying
         # worker takes only the point it was running with it
         "distributed.scheduler.worker-saturation": 1.0,
     }
+    if not dashboard:
+        # dask's scheduler always runs an HTTP server; without the dashboard it serves only
+        # its health check, on a free port of 127.0.0.1 (not 8787, which others may use)
+        settings["distributed.scheduler.http.routes"] = ["distributed.http.health"]
+        settings["distributed.worker.http.routes"] = ["distributed.http.health"]
     with dask.config.set(settings):
         return distributed.LocalCluster(
             n_workers=n,
             threads_per_worker=1,
             processes=True,
             host="127.0.0.1",
-            dashboard_address="127.0.0.1:8787" if dashboard else None,
+            dashboard_address="127.0.0.1:8787" if dashboard else "127.0.0.1:0",
+            scheduler_kwargs={"dashboard": dashboard},
             worker_dashboard_address=None,
             silence_logs=logging.ERROR,
             env=env,
@@ -708,9 +729,11 @@ def _execute(client, sweep: Sweep, todo: list[Point], outdir: Path, tally: _Tall
     attempts = {p.index: 0 for p in todo}
     pending: dict[Any, Point] = {}
     queue = list(todo)
-    if not JIT_DISABLED and not kernels_cached() and len(queue) > 1:
-        # one worker compiles the kernels into the shared cache; the others then load them
+    compiling = not JIT_DISABLED and not kernels_cached()
+    if compiling:
         log("compiling kernels, once, on the first point (about a minute; later starts are fast)")
+    if compiling and len(queue) > 1:
+        # one worker compiles the kernels into the shared cache; the others then load them
         first = queue.pop(0)
         pending[submit(first, 0)] = first
         batches = [[], queue]
@@ -743,7 +766,7 @@ def _execute(client, sweep: Sweep, todo: list[Point], outdir: Path, tally: _Tall
                 outcome[p.index] = result
                 ok = result["status"] != "failed"
                 tally.finished(p.index, ok)
-                if tally.bar is None:
+                if tally.bar is None and result["status"] != "skipped":
                     word = "failed" if not ok else result["status"]
                     extra_text = f": {result['error']}" if not ok else ""
                     log(f"point {p.index} ({p.label}) {word} "
@@ -796,44 +819,36 @@ def run_sweep(
     out.mkdir(parents=True, exist_ok=True)
     write_text(out / "sweep.toml", sw.to_toml())
 
-    results: dict[int, Any] = {}
-    todo = []
-    for p in sw.points:
-        ds = finished_results(out / p.name, p.config)
-        if ds is not None:
-            results[p.index] = ds
-        else:
-            todo.append(p)
-    counts = {"skipped": len(results), "ran": 0, "resumed": 0}
-    errors: dict[int, str] = {}
-    if todo:
-        resumable = sum(_checkpoint_exists(out / p.name) for p in todo)
-        log(f"{len(sw.points)} points: {len(results)} finished before, {len(todo)} to run"
-            + (f" ({resumable} from their checkpoints)" if resumable else ""))  # fmt: skip
-        bar = None
-        if progress:
-            from rich.console import Console
+    # every point goes to the workers, which skip finished ones after reading their results
+    # (in parallel, under each point's lock), resume or run the others
+    with_results = sum((out / p.name / "results.nc").is_file() for p in sw.points)
+    resumable = sum(_checkpoint_exists(out / p.name) for p in sw.points)
+    if with_results or resumable:
+        log(f"{len(sw.points)} points in {out}: {with_results} with results from before "
+            f"(checked as they are read), {resumable} with checkpoints")  # fmt: skip
+    bar = None
+    if progress:
+        from rich.console import Console
 
-            bar = _progress_bar(console or Console(stderr=True))
-        tally = _Tally(len(todo), bar)
-        with contextlib.ExitStack() as stack:
-            if bar is not None:
-                stack.enter_context(bar)
-            cl = stack.enter_context(_connect(client, scheduler, workers, dashboard, log))
-            outcome = _execute(cl, sw, todo, out, tally, log)
-        for p in todo:
-            res = outcome.get(p.index, {"status": "failed", "error": "not run"})
-            if res["status"] == "failed":
-                errors[p.index] = res["error"]
-                continue
-            counts["ran"] += res["status"] == "done"
-            counts["resumed"] += bool(res.get("resumed"))
-            counts["skipped"] += res["status"] == "skipped"
-            ds = finished_results(out / p.name, p.config)
-            if ds is None:
-                errors[p.index] = f"{out / p.name / 'results.nc'} is missing or unreadable"
-            else:
-                results[p.index] = ds
+        bar = _progress_bar(console or Console(stderr=True))
+    tally = _Tally(len(sw.points), bar)
+    with contextlib.ExitStack() as stack:
+        if bar is not None:
+            stack.enter_context(bar)
+        cl = stack.enter_context(_connect(client, scheduler, workers, dashboard, log))
+        outcome = _execute(cl, sw, list(sw.points), out, tally, log)
+    results: dict[int, Any] = {}
+    errors: dict[int, str] = {}
+    counts = {"skipped": 0, "ran": 0, "resumed": 0}
+    for p in sw.points:
+        res = outcome.get(p.index, {"status": "failed", "error": "not run"})
+        if res["status"] == "failed":
+            errors[p.index] = res["error"]
+            continue
+        counts["ran"] += res["status"] == "done"
+        counts["resumed"] += bool(res.get("resumed"))
+        counts["skipped"] += res["status"] == "skipped"
+        results[p.index] = res["results"]
     merged = merge_results(sw, results, errors)
     merged.attrs.update({f"points_{k}": v for k, v in counts.items()})
     write_netcdf(merged, out / "sweep.nc")
@@ -870,43 +885,47 @@ def merge_results(sweep: Sweep, results: Mapping[int, Any], errors: Mapping[int,
     dim_map: dict[str, str] = {}
     if done:
         ref = done[0]
+        # plain Variables (a Dataset builds a DataArray on every lookup)
+        tables = [ds.variables for ds in done]
+        rv = tables[0]
         sizes = {d: n for d, n in ref.sizes.items() if all(ds.sizes.get(d) == n for ds in done)}
-        # result dimensions: keep an index coordinate that agrees; else index by a 1-D
-        # coordinate that does; else none
+
+        def agree(name: str, dims: tuple[str, ...]) -> bool:
+            return all(name in t and t[name].dims == dims and _same(t[name].values,
+                       rv[name].values) for t in tables)  # fmt: skip
+
+        # result dimensions: keep an index coordinate that agrees across points; else index
+        # the dimension by a 1-D coordinate that does; else leave it without one
         index_names: set[str] = set()
         renamed: dict[str, str] = {}
         for d in sizes:
-            if d in ref.indexes and all(d in ds.indexes and _same(ds[d].values, ref[d].values)
-                                        for ds in done):  # fmt: skip
+            if d in rv and agree(d, (d,)):
                 index_names.add(d)
                 continue
             for c in ref.coords:
-                if c == d or ref[c].dims != (d,) or c in ref.dims:
-                    continue
-                if all(c in ds.coords and ds[c].dims == (d,) and _same(ds[c].values, ref[c].values)
-                       for ds in done):  # fmt: skip
+                if c not in ref.dims and rv[c].dims == (d,) and agree(c, (d,)):
                     dim_map[d] = c
                     index_names.add(c)
                     break
-            if d in ref.indexes and d not in dim_map:
+            if d in rv and d not in dim_map:
                 renamed[d] = f"{d}_value"  # a coordinate of that name cannot vary per point
         for d in sizes:
             new = dim_map.get(d, d)
             source = dim_map.get(d) or (d if d in index_names else None)
             if source is not None:
-                coords[new] = ((new,), ref[source].values, dict(ref[source].attrs))
-        for name, var in ref.variables.items():
+                coords[new] = ((new,), rv[source].values, dict(rv[source].attrs))
+        for name, var in rv.items():
             if name in index_names or any(dim not in sizes for dim in var.dims):
                 continue
             if var.dtype.kind not in "biuf":
                 continue
-            if not all(name in ds.variables and ds[name].dims == var.dims
-                       and ds[name].shape == var.shape for ds in done):  # fmt: skip
+            if not all(name in t and t[name].dims == var.dims and t[name].shape == var.shape
+                       for t in tables):  # fmt: skip
                 continue
             new_dims = tuple(dim_map.get(d, d) for d in var.dims)
             out_name = renamed.get(name, name)
             is_coord = name in ref.coords
-            if is_coord and all(_same(ds[name].values, var.values) for ds in done):
+            if is_coord and agree(name, var.dims):
                 coords[out_name] = (new_dims, var.values, dict(var.attrs))
                 continue
             stacked = _stack(sweep, results, pos, shape, name, var)
@@ -986,7 +1005,7 @@ def _stack(sweep, results, pos, shape, name, var) -> np.ndarray:
     fill = 0 if complete else np.nan
     arr = np.full((*shape, *var.shape), fill, dtype=dtype)
     for index, ds in results.items():
-        arr[pos[index]] = ds[name].values
+        arr[pos[index]] = ds.variables[name].values
     return arr
 
 

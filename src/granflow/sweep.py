@@ -628,7 +628,7 @@ def _connect(client, scheduler, workers, dashboard, log) -> Iterator[Any]:
     if scheduler is not None:
         try:
             c = distributed.Client(scheduler, timeout="20s")
-        except (OSError, TimeoutError, ValueError) as err:
+        except Exception as err:  # refused, timed out, a TLS scheduler without credentials...
             raise GranflowError(f"--scheduler {scheduler}: cannot connect: {_one_line(err)}"
                                 ) from None  # fmt: skip
         try:

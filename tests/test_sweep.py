@@ -56,8 +56,19 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
 @pytest.fixture(scope="module")
 def cluster():
-    with local_cluster(2) as c:
-        yield c
+    from granflow._jit import KERNEL_CACHE
+
+    # the workers must find the kernels where this process keeps them
+    before = os.environ.get("GRANFLOW_CACHE_DIR")
+    os.environ["GRANFLOW_CACHE_DIR"] = str(KERNEL_CACHE.parent)
+    try:
+        with local_cluster(2) as c:
+            yield c
+    finally:
+        if before is None:
+            del os.environ["GRANFLOW_CACHE_DIR"]
+        else:
+            os.environ["GRANFLOW_CACHE_DIR"] = before
 
 
 @pytest.fixture(scope="module")

@@ -501,6 +501,35 @@ def _announce(topic: str | None, index: int, state: str) -> None:
         pass
 
 
+@contextlib.contextmanager
+def _compiling_alone(topic: str | None, index: int) -> Iterator[None]:
+    """While the kernels are not compiled yet, one worker of the cluster at a time runs (and
+    so compiles them into the shared cache); the others wait, then load them."""
+    from granflow._jit import JIT_DISABLED, kernels_cached
+
+    if JIT_DISABLED or kernels_cached():
+        yield
+        return
+    try:
+        from distributed import Lock, get_worker
+
+        get_worker()
+        lock = Lock("granflow-compile-kernels")
+    except (ImportError, ValueError):  # not in a worker
+        yield
+        return
+    _announce(topic, index, "compiling")
+    lock.acquire()
+    if kernels_cached():  # compiled by the worker that held the lock
+        lock.release()
+        yield
+        return
+    try:
+        yield
+    finally:
+        lock.release()
+
+
 def _log_line(point_dir: Path, text: str) -> None:
     """Append a line to the point's sweep.log (a log, so appended, not replaced)."""
     with open(point_dir / LOG_NAME, "a", encoding="utf-8") as fh:
@@ -533,7 +562,8 @@ def run_point(config: Mapping[str, Any], point_dir: str, index: int = 0,
         messages: list[str] = []
         status, error, ds = "done", None, None
         try:
-            ds = run_config(cfg, out, resume=resume, progress=None, log=messages.append)
+            with _compiling_alone(topic, index):
+                ds = run_config(cfg, out, resume=resume, progress=None, log=messages.append)
         except Exception as err:  # the point's own failure: recorded, the sweep goes on
             status, error = "failed", _one_line(err)
         seconds = time.perf_counter() - t0
@@ -578,8 +608,6 @@ def local_cluster(workers: int | None = None, dashboard: bool = False):
     distributed = _distributed()
     import dask
 
-    from granflow._jit import KERNEL_CACHE
-
     n = _cores() if workers is None else workers
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise ConfigError(f"--workers = {n!r} is out of range: must be an integer >= 1",
@@ -590,8 +618,11 @@ def local_cluster(workers: int | None = None, dashboard: bool = False):
         if importlib.util.find_spec("bokeh") is None:
             raise GranflowError("--dashboard needs the bokeh package, which is not installed "
                                 "(pip install 'bokeh>=3.1')")  # fmt: skip
-    env = {"GRANFLOW_CACHE_DIR": str(KERNEL_CACHE.parent)}
-    for name in ("GRANFLOW_DISABLE_JIT", "NUMBA_DISABLE_JIT"):
+    # the workers inherit this process's environment; these are passed on explicitly, so
+    # that every worker uses the same kernel cache (granflow._jit reads it) and JIT mode
+    env = {}
+    for name in ("GRANFLOW_CACHE_DIR", "XDG_CACHE_HOME", "GRANFLOW_DISABLE_JIT",
+                 "NUMBA_DISABLE_JIT"):  # fmt: skip
         if name in os.environ:
             env[name] = os.environ[name]
     settings: dict[str, Any] = {
@@ -713,8 +744,19 @@ def _execute(client, sweep: Sweep, todo: list[Point], outdir: Path, tally: _Tall
     distributed = _distributed()
     token = uuid.uuid4().hex[:8]
     topic = f"granflow-sweep-{token}"
+    said: set[str] = set()
+
+    def on_event(event) -> None:
+        msg = event[1]
+        if msg.get("state") == "start":
+            tally.started(int(msg["point"]))
+        elif msg.get("state") == "compiling" and "compiling" not in said:
+            said.add("compiling")
+            log("compiling kernels, once, on one worker (about a minute; the others wait, "
+                "then load them)")  # fmt: skip
+
     try:
-        client.subscribe_topic(topic, lambda event: tally.started(int(event[1]["point"])))
+        client.subscribe_topic(topic, on_event)
     except Exception:  # older schedulers: the bar then counts no running points
         topic = None
 
@@ -723,54 +765,42 @@ def _execute(client, sweep: Sweep, todo: list[Point], outdir: Path, tally: _Tall
                              topic, key=f"granflow-point-{p.index}-{p.key}-{token}-{attempt}",
                              pure=False, retries=0)  # fmt: skip
 
-    from granflow._jit import JIT_DISABLED, kernels_cached
-
     outcome: dict[int, dict[str, Any]] = {}
     attempts = {p.index: 0 for p in todo}
     pending: dict[Any, Point] = {}
-    queue = list(todo)
-    compiling = not JIT_DISABLED and not kernels_cached()
-    if compiling:
-        log("compiling kernels, once, on the first point (about a minute; later starts are fast)")
-    if compiling and len(queue) > 1:
-        # one worker compiles the kernels into the shared cache; the others then load them
-        first = queue.pop(0)
-        pending[submit(first, 0)] = first
-        batches = [[], queue]
-    else:
-        batches = [queue]
     try:
-        for extra in batches:
-            for p in extra:
-                pending[submit(p, 0)] = p
-            done_iter = distributed.as_completed(list(pending))
-            for future in done_iter:
-                p = pending.pop(future)
-                try:
-                    result = future.result()
-                except distributed.KilledWorker as err:
-                    attempts[p.index] += 1
-                    if attempts[p.index] <= RESUBMITS:
-                        log(f"point {p.index}: its worker died; submitting it again")
-                        again = submit(p, attempts[p.index])
-                        pending[again] = p
-                        done_iter.add(again)
-                        continue
-                    result = {"status": "failed", "error": "its worker died every time it ran "
-                              f"(out of memory? crashed?): {_one_line(err)}"}  # fmt: skip
-                except (KeyboardInterrupt, SystemExit):
-                    raise
-                except BaseException as err:  # lost by the scheduler (cancelled, ...)
-                    result = {"status": "failed", "error": f"lost by dask: {_one_line(err)}"}
-                future.release()
-                outcome[p.index] = result
-                ok = result["status"] != "failed"
-                tally.finished(p.index, ok)
-                if tally.bar is None and result["status"] != "skipped":
-                    word = "failed" if not ok else result["status"]
-                    extra_text = f": {result['error']}" if not ok else ""
-                    log(f"point {p.index} ({p.label}) {word} "
-                        f"[{tally.done}/{tally.total}]{extra_text}")  # fmt: skip
+        for p in todo:
+            pending[submit(p, 0)] = p
+        with contextlib.suppress(ImportError):
+            import h5netcdf  # noqa: F401  (for sweep.nc; imported while the points run)
+        done_iter = distributed.as_completed(list(pending))
+        for future in done_iter:
+            p = pending.pop(future)
+            try:
+                result = future.result()
+            except distributed.KilledWorker as err:
+                attempts[p.index] += 1
+                if attempts[p.index] <= RESUBMITS:
+                    log(f"point {p.index}: its worker died; submitting it again")
+                    again = submit(p, attempts[p.index])
+                    pending[again] = p
+                    done_iter.add(again)
+                    continue
+                result = {"status": "failed", "error": "its worker died every time it ran "
+                          f"(out of memory? crashed?): {_one_line(err)}"}  # fmt: skip
+            except (KeyboardInterrupt, SystemExit):
+                raise
+            except BaseException as err:  # lost by the scheduler (cancelled, ...)
+                result = {"status": "failed", "error": f"lost by dask: {_one_line(err)}"}
+            future.release()
+            outcome[p.index] = result
+            ok = result["status"] != "failed"
+            tally.finished(p.index, ok)
+            if tally.bar is None and result["status"] != "skipped":
+                word = "failed" if not ok else result["status"]
+                extra_text = f": {result['error']}" if not ok else ""
+                log(f"point {p.index} ({p.label}) {word} "
+                    f"[{tally.done}/{tally.total}]{extra_text}")  # fmt: skip
     finally:
         if pending:
             client.cancel(list(pending))

@@ -393,42 +393,39 @@ def test_two_runs_of_one_point_at_once_run_it_once(client, tmp_path, time_limit)
     assert not list(Path(out).glob(".*.tmp"))
 
 
-@pytest.mark.slow
-def test_a_worker_killed_mid_sweep_leaves_every_point_once(tmp_path, time_limit):
-    # longer points (about 3 s each) with checkpoints, so the kill lands mid-run
+def test_a_worker_killed_mid_sweep_leaves_every_point_once(client, tmp_path, time_limit):
+    # longer points (one or two seconds each) with checkpoints, so the kill lands mid-run
     base = {"cell": {"kind": "couette", "particles": 600, "length": 60.0, "wall": "B",
                      "normal_stress": 0.001},
-            "run": {"settle": 900, "average": 900, "strips": 10},
-            "output": {"snapshot": False, "checkpoint_every": 100}}  # fmt: skip
+            "run": {"settle": 500, "average": 500, "strips": 10},
+            "output": {"snapshot": False, "checkpoint_every": 50}}  # fmt: skip
     sweep = {"base": base, "seeds": [1, 2, 3, 4]}
     points = load_sweep(sweep).points
-    with local_cluster(2) as cluster, distributed.Client(cluster) as client:
-        done = []
-        runner = threading.Thread(target=lambda: done.append(run_sweep(sweep, tmp_path,
-                                                                      client=client)))  # fmt: skip
-        runner.start()
-        # wait for a point that has written a checkpoint but no results
-        victim = None
-        deadline = time.monotonic() + TIME_LIMIT
-        while victim is None and time.monotonic() < deadline:
-            for p in points:
-                d = tmp_path / p.name
-                if (d / "checkpoint.pkl").exists() and not (d / "results.nc").exists():
-                    victim = p
-                    break
-            time.sleep(0.05)
-        assert victim is not None
-        # the worker holding the victim's lock is the one running it
-        holder = int((tmp_path / victim.name / ".lock").read_text().split()[0])
-        before = client.run(os.getpid)
-        assert holder in before.values()
-        os.kill(holder, signal.SIGKILL)
-        with time_limit(TIME_LIMIT):
-            runner.join(TIME_LIMIT)
+    done = []
+    runner = threading.Thread(target=lambda: done.append(run_sweep(sweep, tmp_path,
+                                                                  client=client)))  # fmt: skip
+    runner.start()
+    # wait for a point that has written a checkpoint but no results
+    victim = None
+    deadline = time.monotonic() + TIME_LIMIT
+    while victim is None and time.monotonic() < deadline:
+        for p in points:
+            d = tmp_path / p.name
+            if (d / "checkpoint.pkl").exists() and not (d / "results.nc").exists():
+                victim = p
+                break
+        time.sleep(0.05)
+    assert victim is not None
+    # the worker holding the victim's lock is the one running it
+    holder = int((tmp_path / victim.name / ".lock").read_text().split()[0])
+    assert holder in client.run(os.getpid).values()
+    os.kill(holder, signal.SIGKILL)
+    with time_limit(TIME_LIMIT):
+        runner.join(TIME_LIMIT)
         assert done, "the sweep did not finish"
-        ds = done[0]
-        after = client.run(os.getpid)
-    assert holder not in after.values() and len(after) == 2  # the nanny started a new one
+        client.wait_for_workers(2, timeout=TIME_LIMIT)  # the nanny starts a new one
+    ds = done[0]
+    assert holder not in client.run(os.getpid).values()
     assert ds.attrs["failed"] == 0 and ds.failed.values.tolist() == [0, 0, 0, 0]
     assert sorted(d.name for d in point_dirs(tmp_path)) == sorted(p.name for p in points)
     assert sorted(ds.point_dir.values.tolist()) == sorted(p.name for p in points)

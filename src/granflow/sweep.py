@@ -559,16 +559,14 @@ def run_point(config: Mapping[str, Any], point_dir: str, index: int = 0,
         resume = _checkpoint_exists(out)
         host = f"{socket.gethostname()} pid {os.getpid()}"
         _log_line(out, f"{'resumed' if resume else 'started'} on {host}")
-        messages: list[str] = []
         status, error, ds = "done", None, None
         try:
             with _compiling_alone(topic, index):
-                ds = run_config(cfg, out, resume=resume, progress=None, log=messages.append)
+                ds = run_config(cfg, out, resume=resume, progress=None,
+                                log=lambda message: _log_line(out, f"    {message}"))  # fmt: skip
         except Exception as err:  # the point's own failure: recorded, the sweep goes on
             status, error = "failed", _one_line(err)
         seconds = time.perf_counter() - t0
-        for message in messages:
-            _log_line(out, f"    {message}")
         _log_line(out, f"{status} after {seconds:.2f} s" + (f": {error}" if error else ""))
     if ds is not None:
         # the attributes as results.nc holds them (the sweep merges the two kinds alike)

@@ -393,7 +393,9 @@ def test_two_runs_of_one_point_at_once_run_it_once(client, tmp_path, time_limit)
     assert not list(Path(out).glob(".*.tmp"))
 
 
-def test_a_worker_killed_mid_sweep_leaves_every_point_once(client, tmp_path, time_limit):
+def kill_a_worker_mid_sweep(client, tmp_path, time_limit):
+    """Run a sweep of four points on ``client``, SIGKILL the worker running one of them once
+    it has written a checkpoint, and check that every point ends present exactly once."""
     # longer points (one or two seconds each) with checkpoints, so the kill lands mid-run
     base = {"cell": {"kind": "couette", "particles": 600, "length": 60.0, "wall": "B",
                      "normal_stress": 0.001},
@@ -401,9 +403,9 @@ def test_a_worker_killed_mid_sweep_leaves_every_point_once(client, tmp_path, tim
             "output": {"snapshot": False, "checkpoint_every": 50}}  # fmt: skip
     sweep = {"base": base, "seeds": [1, 2, 3, 4]}
     points = load_sweep(sweep).points
-    done = []
-    runner = threading.Thread(target=lambda: done.append(run_sweep(sweep, tmp_path,
-                                                                  client=client)))  # fmt: skip
+    done, messages = [], []
+    runner = threading.Thread(target=lambda: done.append(
+        run_sweep(sweep, tmp_path, client=client, log=messages.append)))  # fmt: skip
     runner.start()
     # wait for a point that has written a checkpoint but no results
     victim = None
@@ -436,3 +438,42 @@ def test_a_worker_killed_mid_sweep_leaves_every_point_once(client, tmp_path, tim
     res = read_netcdf(tmp_path / victim.name / "results.nc")
     for name in fresh.data_vars:
         np.testing.assert_array_equal(res[name].values, fresh[name].values, err_msg=name)
+    return victim, messages
+
+
+def test_a_worker_killed_mid_sweep_leaves_every_point_once(client, tmp_path, time_limit):
+    # dask itself runs the point again (the embedded scheduler allows 10 worker deaths)
+    _, messages = kill_a_worker_mid_sweep(client, tmp_path, time_limit)
+    assert not any("submitting it again" in m for m in messages), messages
+
+
+@pytest.mark.slow
+def test_when_dask_gives_up_on_a_point_the_sweep_submits_it_again(tmp_path, time_limit):
+    # a scheduler that allows no worker death at all: the killed point's future ends with
+    # KilledWorker, and the sweep submits the point again
+    import dask
+
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                           host="127.0.0.1", dashboard_address=None)  # fmt: skip
+    with cluster, distributed.Client(cluster) as client:
+        assert client.run_on_scheduler(lambda dask_scheduler: dask_scheduler.allowed_failures) == 0
+        victim, messages = kill_a_worker_mid_sweep(client, tmp_path, time_limit)
+    assert f"point {victim.index}: its worker died; submitting it again" in messages, messages
+
+
+@pytest.mark.slow
+def test_one_worker_compiles_the_kernels_while_the_others_wait(tmp_path, time_limit, monkeypatch):
+    cache = tmp_path / "cache"  # empty: every kernel is compiled afresh
+    monkeypatch.setenv("GRANFLOW_CACHE_DIR", str(cache))
+    messages = []
+    with time_limit(2 * TIME_LIMIT), local_cluster(2) as cluster:
+        with distributed.Client(cluster) as client:
+            ds = run_sweep(sweep_of(seeds=[1, 2]), tmp_path / "out", client=client,
+                           log=messages.append)  # fmt: skip
+    assert ds.attrs["failed"] == 0
+    assert sum("compiling kernels, once" in m for m in messages) == 1, messages
+    assert len(list(cache.glob("kernels-*/*/engine.run_events-*.nbi"))) >= 1
+    # one run compiled, the other waited and loaded the kernels: a fraction of the time
+    seconds = sorted(ds.run_seconds.values.tolist())
+    assert seconds[1] > 5 * seconds[0], seconds

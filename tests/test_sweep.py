@@ -373,12 +373,20 @@ def test_cli_bad_input_is_one_line_and_exit_2(tmp_path):
         ([str(tmp_path / "none.toml")], "does not exist"),
         ([str(sweep_file), "--workers", "0"], "--workers = 0 is out of range"),
         ([str(sweep_file), "--workers", "2", "--scheduler", "tcp://127.0.0.1:1"], "--workers"),
+        ([str(sweep_file), "--dashboard", "--scheduler", "tcp://127.0.0.1:1"], "--dashboard"),
     ]:
         result = CliRunner().invoke(app, ["sweep", *args, "-o", str(tmp_path / "out")])
         assert result.exit_code == 2, result.output
         lines = result.output.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("error:") and needle in lines[0], lines
     assert not (tmp_path / "out").exists()
+    good = tmp_path / "good.toml"
+    good.write_text(tomli_w.dumps({"base": BASE, "seeds": [1]}))
+    args = ["sweep", str(good), "-o", str(tmp_path / "out"), "--scheduler", "nowhere://x"]
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 2, result.output
+    last = result.output.strip().splitlines()[-1]
+    assert last.startswith("error: --scheduler nowhere://x: cannot connect:"), last
 
 
 def test_two_runs_of_one_point_at_once_run_it_once(client, tmp_path, time_limit):

@@ -208,6 +208,9 @@ def sweep(
         if workers is not None and scheduler is not None:
             raise GranflowError("--workers is for the embedded cluster; with --scheduler, "
                                 "start the workers where the scheduler runs")  # fmt: skip
+        if dashboard and scheduler is not None:
+            raise GranflowError("--dashboard is for the embedded cluster; a running scheduler "
+                                "serves its own (dask scheduler --dashboard-address)")  # fmt: skip
         sw = load_sweep(sweep_file)
         console.print(f"sweep {sweep_file}: {len(sw.points)} points ({sw.mode} over "
                       f"{', '.join(sw.settings)}) into {output}/",

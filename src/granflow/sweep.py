@@ -236,6 +236,8 @@ def _parse(data: dict[str, Any], root: Path, path: Path | None) -> Sweep:
     keys = list(vary)
     points: list[Point] = []
     seen: dict[str, Point] = {}
+    # the resolved values of each list, in its own order (1 and 1.0 both read as 1.0)
+    resolved: dict[str, list[Any]] = {k: list(v) for k, v in vary.items()}
     for index, position in enumerate(itertools.product(*axes)):
         if mode == "grid":
             raw = {k: vary[k][j] for k, j in zip(keys, position, strict=False)}
@@ -253,14 +255,8 @@ def _parse(data: dict[str, Any], root: Path, path: Path | None) -> Sweep:
             )
         seen[point.key] = point
         points.append(point)
-
-    # the resolved values of each list, in its own order (1 and 1.0 both read as 1.0)
-    resolved: dict[str, list[Any]] = {k: [] for k in keys}
-    for k, axis in zip(keys, range(len(keys)), strict=True):
-        n = len(vary[k])
-        for j in range(n):
-            p = next(p for p in points if p.position[axis if mode == "grid" else 0] == j)
-            resolved[k].append(p.values[k])
+        for axis, k in enumerate(keys):
+            resolved[k][position[axis] if mode == "grid" else position[0]] = point.values[k]
     return Sweep(mode=mode, vary=resolved, seeds=list(seeds) if seeds is not None else None,
                  points=tuple(points), source=path)  # fmt: skip
 
@@ -841,6 +837,9 @@ def run_sweep(
     if scheduler is not None and workers is not None:
         raise GranflowError("--workers is for the embedded cluster; it cannot be combined with "
                             "--scheduler (start the workers there)")  # fmt: skip
+    if dashboard and (client is not None or scheduler is not None):
+        raise GranflowError("--dashboard is for the embedded cluster; a running scheduler "
+                            "serves its own (dask scheduler --dashboard-address)")  # fmt: skip
     out = Path(outdir).resolve()
     if out.exists() and not out.is_dir():
         raise GranflowError(f"output {out} exists and is not a directory")

@@ -182,7 +182,7 @@ def check(
 
 @app.command()
 def sweep(
-    sweep_file: Path = typer.Argument(..., help="Sweep file (TOML): base, mode, seeds, [vary]."),
+    sweep_file: Path = typer.Argument(..., help="Sweep file (TOML): base, mode, seeds, \\[vary]."),
     output: Path = typer.Option(..., "-o", "--output", help="Output directory of the sweep."),
     workers: int | None = typer.Option(
         None, "--workers", help="Worker processes of the embedded cluster (default: one per core)."

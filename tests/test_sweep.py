@@ -421,7 +421,7 @@ def kill_a_worker_mid_sweep(client, tmp_path, time_limit):
     while victim is None and time.monotonic() < deadline:
         for p in points:
             d = tmp_path / p.name
-            if (d / "checkpoint.pkl").exists() and not (d / "results.nc").exists():
+            if (d / "checkpoint.gfc").exists() and not (d / "results.nc").exists():
                 victim = p
                 break
         time.sleep(0.05)
@@ -485,3 +485,9 @@ def test_one_worker_compiles_the_kernels_while_the_others_wait(tmp_path, time_li
     # one run compiled, the other waited and loaded the kernels: a fraction of the time
     seconds = sorted(ds.run_seconds.values.tolist())
     assert seconds[1] > 5 * seconds[0], seconds
+
+
+def test_the_sweep_resumes_from_the_runner_checkpoint():
+    from granflow import runner, sweep
+
+    assert sweep.RESUME_FILES == (runner.CHECKPOINT,)

@@ -69,7 +69,7 @@ __all__ = [
 #: that a finished point was run with its config (the same set ``run_config`` ignores on resume)
 NON_RESULT_SETTINGS = ("run.progress",)
 #: The files ``run_config(..., resume=True)`` continues a run from
-RESUME_FILES = ("checkpoint.pkl",)
+RESUME_FILES = ("checkpoint.gfc",)  # granflow.runner.CHECKPOINT (not imported: no numba here)
 #: Worker deaths a task may see before the embedded scheduler gives up on it (dask counts
 #: every task on a dying worker as suspect; its default, 3, is soon reached by innocent ones)
 ALLOWED_FAILURES = 10

@@ -6,9 +6,9 @@
 Each side runs in a fresh Python process, as a user would run it, start-up included:
 
 * serial: one process calling ``granflow.runner.run_config`` on each point in turn;
-* sweep: one process doing what ``granflow.sweep.run_sweep(sweep, dir, workers=...)`` does:
-  start an embedded cluster of ``--workers`` processes, run the points on it, merge them and
-  write sweep.nc, close the cluster (each step timed; the workers' imports are in the sweep).
+* sweep: one process calling ``granflow.sweep.run_sweep(sweep, dir, workers=...)``: it starts
+  an embedded cluster of ``--workers`` processes, runs the points on it (the workers' imports
+  included), merges them, writes sweep.nc and closes the cluster.
 
 It prints both wall times, their ratio (ideal: 1 / workers) and the sweep's own overhead per
 point, ``(T_sweep - T_serial / workers) / points``: everything the sweep costs beyond a
@@ -42,19 +42,14 @@ print(json.dumps({"wall": time.perf_counter() - t0, "runs": runs}))
 SWEEP = """
 import json, sys, time
 t0 = time.perf_counter()
-from distributed import Client
-from granflow.sweep import local_cluster, run_sweep
+from granflow.sweep import run_sweep
 sweep, out, workers = json.loads(sys.argv[1]), sys.argv[2], int(sys.argv[3])
 t1 = time.perf_counter()
-# what run_sweep(sweep, out, workers=workers) does, timed in steps
-with local_cluster(workers) as cluster, Client(cluster) as client:
-    t2 = time.perf_counter()
-    ds = run_sweep(sweep, out, client=client)
-    t3 = time.perf_counter()
-t4 = time.perf_counter()
+ds = run_sweep(sweep, out, workers=workers)
+t2 = time.perf_counter()
 assert ds.attrs["failed"] == 0 and ds.attrs["points_ran"] == ds.attrs["points"]
-print(json.dumps({"wall": t4 - t0, "runs": ds.run_seconds.values.tolist(), "imports": t1 - t0,
-                  "cluster_start": t2 - t1, "sweep": t3 - t2, "cluster_close": t4 - t3}))
+print(json.dumps({"wall": t2 - t0, "runs": ds.run_seconds.values.tolist(), "imports": t1 - t0,
+                  "run_sweep": t2 - t1}))
 """
 
 
@@ -107,8 +102,7 @@ def main(argv=None) -> int:
                 "overhead_per_point": (t_sweep - t_serial / args.workers) / args.points,
                 "serial_run_seconds": sum(serial["runs"]),
                 "sweep_run_seconds": sum(swept["runs"]),
-                "sweep_steps": {k: swept[k] for k in ("imports", "cluster_start", "sweep",
-                                                      "cluster_close")},
+                "sweep_steps": {k: swept[k] for k in ("imports", "run_sweep")},
                 "load_average": os.getloadavg()[0],
             })  # fmt: skip
     if args.json:

@@ -645,7 +645,10 @@ def local_cluster(workers: int | None = None, dashboard: bool = False):
 
 
 @contextlib.contextmanager
-def _connect(client, scheduler, workers, dashboard, log) -> Iterator[Any]:
+def _connect(client, scheduler, workers, dashboard, log, closing: list) -> Iterator[Any]:
+    """A client: the one given, one of the scheduler at ``scheduler``, or one of a new
+    embedded cluster. The embedded cluster is closed in a thread appended to ``closing``
+    (its worker processes take a second or two to exit; the results are merged meanwhile)."""
     if client is not None:
         yield client
         return
@@ -671,7 +674,9 @@ def _connect(client, scheduler, workers, dashboard, log) -> Iterator[Any]:
         finally:
             c.close()
     finally:
-        cluster.close()
+        closer = threading.Thread(target=cluster.close, name="granflow-cluster-close")
+        closer.start()
+        closing.append(closer)
 
 
 class _Tally:
@@ -828,7 +833,7 @@ def run_sweep(
     The Dataset has a ``failed`` flag and an ``error`` message per point (NaN values where a
     point failed); ``attrs["failed"]`` counts them.
     """
-    from granflow.io import write_netcdf, write_text
+    from granflow.io import write_text
 
     sw = load_sweep(sweep)
     log = log or (lambda message: None)
@@ -859,11 +864,24 @@ def run_sweep(
 
         bar = _progress_bar(console or Console(stderr=True))
     tally = _Tally(len(sw.points), bar)
-    with contextlib.ExitStack() as stack:
-        if bar is not None:
-            stack.enter_context(bar)
-        cl = stack.enter_context(_connect(client, scheduler, workers, dashboard, log))
-        outcome = _execute(cl, sw, list(sw.points), out, tally, log)
+    closing: list[threading.Thread] = []
+    try:
+        with contextlib.ExitStack() as stack:
+            if bar is not None:
+                stack.enter_context(bar)
+            cl = stack.enter_context(_connect(client, scheduler, workers, dashboard, log,
+                                              closing))  # fmt: skip
+            outcome = _execute(cl, sw, list(sw.points), out, tally, log)
+        return _finish(sw, outcome, out)
+    finally:
+        for thread in closing:
+            thread.join()
+
+
+def _finish(sw: Sweep, outcome: Mapping[int, Mapping[str, Any]], out: Path):
+    """Merge the outcomes into DIR/sweep.nc; the merged Dataset."""
+    from granflow.io import write_netcdf
+
     results: dict[int, Any] = {}
     errors: dict[int, str] = {}
     counts = {"skipped": 0, "ran": 0, "resumed": 0}

@@ -12,8 +12,11 @@ Each side runs in a fresh Python process, as a user would run it, start-up inclu
 
 It prints both wall times, their ratio (ideal: 1 / workers) and the sweep's own overhead per
 point, ``(T_sweep - T_serial / workers) / points``: everything the sweep costs beyond a
-perfect split of the serial work. The kernels are compiled (and cached) before either is
-timed. Points are the paper's type-B Couette cell (600 disks) with different seeds.
+perfect split of the serial work; and the same against the points' own wall times in the
+workers, ``(T_sweep - sum(task seconds) / workers) / points``, which load from other processes
+on the machine (slowing the points of both sides alike) does not inflate. The kernels are
+compiled (and cached) before either is timed. Points are the paper's type-B Couette cell
+(600 disks) with different seeds.
 """
 
 from __future__ import annotations
@@ -32,11 +35,13 @@ t0 = time.perf_counter()
 from granflow.runner import run_config
 from granflow.sweep import load_sweep
 sweep, out = json.loads(sys.argv[1]), sys.argv[2]
-runs = []
+runs, tasks = [], []
 for p in load_sweep(sweep).points:
+    t = time.perf_counter()
     r = run_config(p.config, f"{out}/{p.name}", log=lambda m: None)
+    tasks.append(time.perf_counter() - t)
     runs.append(r.attrs["run_seconds"])
-print(json.dumps({"wall": time.perf_counter() - t0, "runs": runs}))
+print(json.dumps({"wall": time.perf_counter() - t0, "runs": runs, "tasks": tasks}))
 """
 
 SWEEP = """
@@ -49,7 +54,7 @@ ds = run_sweep(sweep, out, workers=workers)
 t2 = time.perf_counter()
 assert ds.attrs["failed"] == 0 and ds.attrs["points_ran"] == ds.attrs["points"]
 print(json.dumps({"wall": t2 - t0, "runs": ds.run_seconds.values.tolist(), "imports": t1 - t0,
-                  "run_sweep": t2 - t1}))
+                  "run_sweep": t2 - t1, "tasks": ds.task_seconds.values.tolist()}))
 """
 
 
@@ -100,6 +105,11 @@ def main(argv=None) -> int:
                 "sweep_seconds": t_sweep,
                 "ratio": t_sweep / t_serial,
                 "overhead_per_point": (t_sweep - t_serial / args.workers) / args.points,
+                # the same, against the points' own wall times where they ran (which load
+                # from other processes on the machine stretches alike on both sides)
+                "overhead_per_point_own": (t_sweep - sum(swept["tasks"]) / args.workers)
+                / args.points,
+                "serial_start_seconds": t_serial - sum(serial["tasks"]),
                 "serial_run_seconds": sum(serial["runs"]),
                 "sweep_run_seconds": sum(swept["runs"]),
                 "sweep_steps": {k: swept[k] for k in ("imports", "run_sweep")},
@@ -115,8 +125,10 @@ def main(argv=None) -> int:
               f"(target < 0.3); simulation alone {r['serial_run_seconds']:.2f} s serial, "
               f"{r['sweep_run_seconds']:.2f} s summed over the workers; "
               f"load average {r['load_average']:.1f}")  # fmt: skip
-        print("  sweep process: " + ", ".join(f"{k} {v:.2f} s"
-                                              for k, v in r["sweep_steps"].items()))  # fmt: skip
+        print(f"  sweep process: imports {r['sweep_steps']['imports']:.2f} s, run_sweep "
+              f"{r['sweep_steps']['run_sweep']:.2f} s; overhead beyond the points' own wall "
+              f"times {r['overhead_per_point_own']:.3f} s per point; serial start-up "
+              f"{r['serial_start_seconds']:.2f} s")  # fmt: skip
     return 0
 
 

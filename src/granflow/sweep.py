@@ -884,9 +884,12 @@ def _finish(sw: Sweep, outcome: Mapping[int, Mapping[str, Any]], out: Path):
 
     results: dict[int, Any] = {}
     errors: dict[int, str] = {}
+    seconds: dict[int, float] = {}
     counts = {"skipped": 0, "ran": 0, "resumed": 0}
     for p in sw.points:
         res = outcome.get(p.index, {"status": "failed", "error": "not run"})
+        if res.get("seconds") is not None:
+            seconds[p.index] = float(res["seconds"])
         if res["status"] == "failed":
             errors[p.index] = res["error"]
             continue
@@ -894,7 +897,7 @@ def _finish(sw: Sweep, outcome: Mapping[int, Mapping[str, Any]], out: Path):
         counts["resumed"] += bool(res.get("resumed"))
         counts["skipped"] += res["status"] == "skipped"
         results[p.index] = res["results"]
-    merged = merge_results(sw, results, errors)
+    merged = merge_results(sw, results, errors, seconds)
     merged.attrs.update({f"points_{k}": v for k, v in counts.items()})
     write_netcdf(merged, out / "sweep.nc")
     return merged
@@ -912,13 +915,15 @@ def _same(a: np.ndarray, b: np.ndarray) -> bool:
     return bool(np.array_equal(a, b))
 
 
-def merge_results(sweep: Sweep, results: Mapping[int, Any], errors: Mapping[int, str]):
+def merge_results(sweep: Sweep, results: Mapping[int, Any], errors: Mapping[int, str],
+                  seconds: Mapping[int, float] | None = None):  # fmt: skip
     """One Dataset of every point: each finished point's scalar variables, and its profile
     (and other array) variables where their shapes agree across points, along the sweep's
     dimensions (grid: one per swept setting; zip: ``point``; ``seed`` for seeds). A result
     coordinate that differs between points (``y``, which scales with each point's gap) is
     kept per point, and its dimension indexed by a coordinate that agrees (``y_over_H``).
-    Failed points hold NaN, ``failed = 1`` and their ``error``."""
+    Failed points hold NaN, ``failed = 1`` and their ``error``; ``seconds`` (by point index)
+    are the wall times of the points' tasks."""
     import xarray as xr
 
     shape = sweep.shape
@@ -999,12 +1004,15 @@ def merge_results(sweep: Sweep, results: Mapping[int, Any], errors: Mapping[int,
     failed = np.zeros(shape, dtype=np.int8)
     error = np.full(shape, "", dtype=object)
     point_dir = np.full(shape, "", dtype=object)
-    seconds = np.full(shape, np.nan)
+    run_seconds = np.full(shape, np.nan)
+    task_seconds = np.full(shape, np.nan)
     lines = []
     for p in sweep.points:
         point_dir[p.position] = p.name
+        if seconds is not None and p.index in seconds:
+            task_seconds[p.position] = seconds[p.index]
         if p.index in results:
-            seconds[p.position] = float(results[p.index].attrs.get("run_seconds", np.nan))
+            run_seconds[p.position] = float(results[p.index].attrs.get("run_seconds", np.nan))
         else:
             failed[p.position] = 1
             error[p.position] = errors.get(p.index, "not run")
@@ -1014,8 +1022,16 @@ def merge_results(sweep: Sweep, results: Mapping[int, Any], errors: Mapping[int,
     variables["error"] = (pdims, error.astype(str), {"long_name": "why the point failed"})
     variables["point_dir"] = (pdims, point_dir.astype(str),
                               {"long_name": "the point's directory, beside sweep.nc"})  # fmt: skip
-    variables["run_seconds"] = (pdims, seconds, {"long_name": "run time of the point",
-                                                 "units": "s"})  # fmt: skip
+    variables["run_seconds"] = (
+        pdims,
+        run_seconds,
+        {"long_name": "simulation time of the point (its run_seconds)", "units": "s"},
+    )
+    variables["task_seconds"] = (
+        pdims,
+        task_seconds,
+        {"long_name": "wall time of the point's task in its worker", "units": "s"},
+    )
 
     attrs: dict[str, Any] = {
         "title": "granflow sweep",

@@ -441,6 +441,7 @@ def kill_a_worker_mid_sweep(client, tmp_path, time_limit):
     assert sorted(ds.point_dir.values.tolist()) == sorted(p.name for p in points)
     assert started_runs(tmp_path / victim.name) == 2  # killed once, resumed once
     assert "resumed on" in (tmp_path / victim.name / LOG_NAME).read_text()
+    assert not list(tmp_path.glob("*/.*.tmp"))  # no half-written file left behind
     # the resumed point's results equal an uninterrupted run of its config
     fresh = run_config(victim.config, tmp_path / "fresh", log=lambda m: None)
     res = read_netcdf(tmp_path / victim.name / "results.nc")

@@ -552,6 +552,11 @@ def run_point(config: Mapping[str, Any], point_dir: str, index: int = 0,
         if ds is not None:
             return {"status": "skipped", "resumed": False, "seconds": 0.0, "error": None,
                     "results": ds}  # fmt: skip
+        # temporary files of atomic writes cut short by a run that died (none can be in
+        # progress: the lock is held)
+        for stale in out.glob(".*.tmp"):
+            with contextlib.suppress(OSError):
+                stale.unlink()
         resume = _checkpoint_exists(out)
         host = f"{socket.gethostname()} pid {os.getpid()}"
         _log_line(out, f"{'resumed' if resume else 'started'} on {host}")

@@ -363,6 +363,22 @@ def test_a_failing_point_is_reported_and_the_others_finish(cluster, tmp_path, ti
     assert ds.failed.values.tolist() == [0, 0, 0] and np.isfinite(ds.f_xy.values).all()
 
 
+def test_the_command_runs_an_embedded_cluster_and_closes_it(tmp_path, time_limit):
+    sweep_file = tmp_path / "s.toml"
+    sweep_file.write_text(tomli_w.dumps({"base": BASE, "seeds": [1, 2]}))
+    before = {p.pid for p in psutil.Process().children(recursive=True)}
+    with time_limit(TIME_LIMIT):
+        result = CliRunner().invoke(app, ["sweep", str(sweep_file), "-o", str(tmp_path / "out"),
+                                          "--workers", "1", "--no-progress"])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert "2 points (2 run, 0 finished before, 0 resumed) merged into" in result.output
+    ds = xr.open_dataset(tmp_path / "out" / "sweep.nc", engine="h5netcdf")
+    assert ds.failed.values.tolist() == [0, 0] and np.isfinite(ds.f_xy.values).all()
+    assert (ds.task_seconds.values >= ds.run_seconds.values).all()
+    after = {p.pid for p in psutil.Process().children(recursive=True)}
+    assert after <= before  # the cluster's worker process is gone
+
+
 def test_cli_bad_input_is_one_line_and_exit_2(tmp_path):
     sweep_file = tmp_path / "s.toml"
     sweep_file.write_text(

@@ -48,11 +48,7 @@ import xarray as xr
 
 from granflow import engine as eg
 from granflow.flows.base import Experiment
-from granflow.measure.distributions import (
-    CollisionAngleHistogram,
-    VelocityDistribution,
-    contact_pair_distribution,
-)
+from granflow.measure.distributions import CollisionAngleHistogram, VelocityDistribution
 from granflow.measure.paircorr import PairCorrelation
 from granflow.measure.strips import StripProfiles
 from granflow.simulation import Simulation
@@ -317,27 +313,20 @@ class CouetteRun(Experiment):
         self.sim.prm[eg.P_BULK_HI] = (1.0 - margin) * h
 
     def _sample(self):
-        pos = self.sim.positions()
-        x, y = pos[:, 0], pos[:, 1]
-        u, v, w = self.sim.u, self.sim.v, self.sim.w
-        h = self.height
-        self.profiles.accumulate(x, y, u, v, w, self.length, h)
+        # the compiled measurements read the engine's records (positions at sim.now)
+        kin, now, h = self.sim.state[eg.S_KIN], self.sim.now, self.height
+        self.profiles.accumulate_records(kin, now, self.length, h)
         self.heights.append(h)
         if not self.reached(self.next_distribution):
             return
         # the distributions and pair correlations, sampled every measure.every
         self.next_distribution = self.next_mark(self.config.measure.every)
-        snap = self.profiles.instantaneous(y, u, v, w, self.length, h)
-        self.velocity.accumulate_strips(y, u, v, w, snap)
-        self.pairs.accumulate(x, y, self.length, h)
+        self.velocity.accumulate_records(kin, now, self.profiles, h)
+        self.pairs.accumulate_records(kin, now, self.length, h)
         margin = self.config.measure.bulk_margin
-        bulk = (y >= margin * h) & (y <= (1.0 - margin) * h)
-        if bulk.sum() >= 2:
-            self.contacts.accumulate(
-                contact_pair_distribution(
-                    x[bulk], y[bulk], self.length, self.contacts.bins, CONTACT_TOL
-                ).counts
-            )
+        self.contacts.accumulate_contact_records(
+            kin, now, self.length, margin * h, (1.0 - margin) * h, CONTACT_TOL
+        )
 
     # ------------------------------------------------------------------ results
     def results(self) -> xr.Dataset:

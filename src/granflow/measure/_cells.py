@@ -5,6 +5,9 @@ A cell is at least ``cell_min`` wide, so every pair closer than ``cell_min`` lie
 in y it is either periodic with length ``ly`` (a box) or bounded (walls), in which case
 the cells span the range of the centres. An axis with fewer than three cells is given a
 single cell, so that the 3 x 3 block never visits the same cell twice.
+
+:func:`fill_cells` sorts the first ``n`` centres into arrays the caller keeps between samples
+(:class:`CellScratch`), so that a sample allocates nothing; :func:`build_cells` allocates them.
 """
 
 from __future__ import annotations
@@ -15,21 +18,32 @@ from granflow._jit import njit
 
 
 @njit
-def build_cells(x, y, lx, ly, periodic_y, cell_min):
-    """Sort the disks into cells; returns (ncx, ncy, y_origin, cell_height, start, order).
-
-    ``order[start[c]:start[c + 1]]`` are the disks of cell ``c = cy * ncx + cx``.
-    """
-    n = x.shape[0]
+def cell_count(lx, span, periodic_y, cell_min):
+    """``(ncx, ncy)``: the cells for a period ``lx`` in x and, in y, a period or a range of
+    centres ``span``."""
     ncx = int(lx // cell_min)
     if ncx < 3:
         ncx = 1
-    cell_width = lx / ncx
     if periodic_y:
-        y_origin = 0.0
-        ncy = int(ly // cell_min)
+        ncy = int(span // cell_min)
         if ncy < 3:
             ncy = 1
+    else:
+        ncy = max(1, int(span // cell_min))
+    return ncx, ncy
+
+
+@njit
+def fill_cells(x, y, n, lx, ly, periodic_y, cell_min, start, order, cell_of):
+    """Sort the first ``n`` disks into cells, in place; returns ``(ncx, ncy)``, or ``(-k, 0)``
+    when ``start`` is too short for the ``k`` cells needed (nothing written but ``cell_of``).
+
+    ``order[start[c]:start[c + 1]]`` are the disks of cell ``c = cy * ncx + cx``, in
+    increasing order; ``cell_of[i]`` is the cell of disk ``i``.
+    """
+    if periodic_y:
+        y_origin = 0.0
+        ncx, ncy = cell_count(lx, ly, True, cell_min)
         cell_height = ly / ncy
     else:
         y_origin = np.inf
@@ -41,11 +55,13 @@ def build_cells(x, y, lx, ly, periodic_y, cell_min):
             y_origin = 0.0
             y_top = 0.0
         span = y_top - y_origin
-        ncy = max(1, int(span // cell_min))
+        ncx, ncy = cell_count(lx, span, False, cell_min)
         cell_height = span / ncy if span > 0.0 else 1.0
+    cell_width = lx / ncx
     ncell = ncx * ncy
-    cell_of = np.empty(n, dtype=np.int64)
-    start = np.zeros(ncell + 1, dtype=np.int64)
+    if start.shape[0] < ncell + 1:
+        return -ncell, 0
+    start[: ncell + 1] = 0
     for i in range(n):
         xi = x[i] - lx * np.floor(x[i] / lx)
         cx = min(int(xi / cell_width), ncx - 1)
@@ -58,20 +74,70 @@ def build_cells(x, y, lx, ly, periodic_y, cell_min):
         start[cell_of[i] + 1] += 1
     for c in range(ncell):
         start[c + 1] += start[c]
-    fill = start[:-1].copy()
+    # fill from the back: start[c + 1] comes down to the start of cell c
+    for i in range(n - 1, -1, -1):
+        c = cell_of[i] + 1
+        start[c] -= 1
+        order[start[c]] = i
+    for c in range(ncell):
+        start[c] = start[c + 1]
+    start[ncell] = n
+    return ncx, ncy
+
+
+@njit
+def build_cells(x, y, lx, ly, periodic_y, cell_min):
+    """:func:`fill_cells` of every disk into new arrays; returns
+    ``(ncx, ncy, start, order, cell_of)``."""
+    n = x.shape[0]
+    if periodic_y:
+        ncx, ncy = cell_count(lx, ly, True, cell_min)
+    else:
+        span = (np.max(y) - np.min(y)) if n > 0 else 0.0
+        ncx, ncy = cell_count(lx, span, False, cell_min)
+    start = np.empty(ncx * ncy + 1, dtype=np.int64)
     order = np.empty(n, dtype=np.int64)
-    for i in range(n):
-        c = cell_of[i]
-        order[fill[c]] = i
-        fill[c] += 1
-    return ncx, ncy, y_origin, cell_height, start, order, cell_of
+    cell_of = np.empty(n, dtype=np.int64)
+    ncx, ncy = fill_cells(x, y, n, lx, ly, periodic_y, cell_min, start, order, cell_of)
+    return ncx, ncy, start, order, cell_of
+
+
+class CellScratch:
+    """Centres, an index and a cell list kept between samples, grown as needed: with it a
+    sample allocates nothing (but when more disks or cells than ever before call for room)."""
+
+    def __init__(self):
+        self.size = -1
+        self.x = self.y = self.index = self.order = self.cell_of = None
+        self.start = np.zeros(1, dtype=np.int64)
+
+    def ready(self, n):
+        """Room for ``n`` disks; returns self."""
+        if n > self.size:
+            m = max(n, 16)
+            self.x, self.y = np.empty(m), np.empty(m)
+            self.index = np.empty(m, dtype=np.int64)
+            self.order = np.empty(m, dtype=np.int64)
+            self.cell_of = np.empty(m, dtype=np.int64)
+            self.size = m
+        return self
+
+    def run(self, kernel, *args):
+        """``kernel(*args, x, y, index, start, order, cell_of)``, which returns ``-k`` when
+        ``start`` cannot hold ``k`` cells (before counting anything): then again with room."""
+        while True:
+            code = kernel(*args, self.x, self.y, self.index, self.start, self.order,
+                          self.cell_of)  # fmt: skip
+            if code >= 0:
+                return code
+            self.start = np.empty(-code + -code // 4 + 2, dtype=np.int64)
 
 
 @njit
 def _visit_pairs(x, y, lx, ly, periodic_y, cutoff, out_i, out_j, out_dx, out_dy, fill):
     """Walk every pair closer than ``cutoff`` once (minimum image); count them, and when
     ``fill`` store them. Returns the number of pairs."""
-    ncx, ncy, _, _, start, order, cell_of = build_cells(x, y, lx, ly, periodic_y, cutoff)
+    ncx, ncy, start, order, cell_of = build_cells(x, y, lx, ly, periodic_y, cutoff)
     reach_x = 1 if ncx >= 3 else 0
     reach_y = 1 if (ncy >= 3 or not periodic_y) else 0
     cut2 = cutoff * cutoff

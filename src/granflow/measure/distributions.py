@@ -24,16 +24,18 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import xarray as xr
 
 from granflow._jit import njit
-from granflow.measure._cells import pairs_within
+from granflow.engine import K_T, K_U, K_V, K_W, K_X, K_Y
+from granflow.measure._cells import CellScratch, fill_cells
+from granflow.measure._records import centre, records
 from granflow.measure.strips import (
     StripSnapshot,
     _as_float_array,
     _positive,
-    _with_periodic_images,
-    disk_strip_weights,
+    _scaled_edges,
+    segment_fraction,
+    strip_y,
 )
 
 __all__ = [
@@ -47,27 +49,27 @@ __all__ = [
 
 
 # --------------------------------------------------------------------------------------
-# reference densities (from granflow.theory; stated here too so that plots never depend on it)
+# reference densities (those of granflow.theory, stated here so that neither plots nor the
+# import of this module need it, nor scipy behind it)
 # --------------------------------------------------------------------------------------
 
-try:
-    from granflow.theory import maxwellian_component, maxwellian_total, maxwellian_x
-except ImportError:  # pragma: no cover
 
-    def maxwellian_x(x):
-        """2-D Maxwellian density of X (eq. 6): f(X) = 2 X exp(-X^2), X >= 0."""
-        x = np.asarray(x, dtype=np.float64)
-        return np.where(x >= 0.0, 2.0 * x * np.exp(-(x**2)), 0.0)
+def maxwellian_x(x):
+    """2-D Maxwellian density of X (eq. 6): f(X) = 2 X exp(-X^2), X >= 0."""
+    x = np.asarray(x, dtype=np.float64)
+    return np.where(x >= 0.0, 2.0 * x * np.exp(-(x**2)), 0.0)
 
-    def maxwellian_component(c):
-        """Unit normal density exp(-c^2/2)/sqrt(2 pi) of a component scaled by its rms."""
-        c = np.asarray(c, dtype=np.float64)
-        return np.exp(-0.5 * c**2) / math.sqrt(2.0 * math.pi)
 
-    def maxwellian_total(x):
-        """X_tot density with equipartition: 3 sqrt(6/pi) X^2 exp(-3 X^2/2), X >= 0."""
-        x = np.asarray(x, dtype=np.float64)
-        return np.where(x >= 0.0, 3.0 * math.sqrt(6.0 / math.pi) * x**2 * np.exp(-1.5 * x**2), 0.0)
+def maxwellian_component(c):
+    """Unit normal density exp(-c^2/2)/sqrt(2 pi) of a component scaled by its rms."""
+    c = np.asarray(c, dtype=np.float64)
+    return np.exp(-0.5 * c**2) / math.sqrt(2.0 * math.pi)
+
+
+def maxwellian_total(x):
+    """X_tot density with equipartition: 3 sqrt(6/pi) X^2 exp(-3 X^2/2), X >= 0."""
+    x = np.asarray(x, dtype=np.float64)
+    return np.where(x >= 0.0, 3.0 * math.sqrt(6.0 / math.pi) * x**2 * np.exp(-1.5 * x**2), 0.0)
 
 
 # --------------------------------------------------------------------------------------
@@ -83,28 +85,220 @@ _VELOCITY_VARIABLES = {
 }
 
 
+_NAMES = tuple(_VELOCITY_VARIABLES)  # the rows of the count tables, in this order
+_F_X, _F_TOTAL, _F_U, _F_V, _F_W = range(5)
+
+
+@njit(inline="always")
+def _bin(value, variance, weight, lo, hi, width, nbins, counts, counts_sq, row):
+    """Add one weighted value to row ``row`` of ``counts`` (and its square to ``counts_sq``):
+    ``nbins`` equal bins of [lo, hi] of width ``width``, the right edge closed (as numpy's last
+    bin). A value whose variance is not positive and finite is skipped. Returns the weight
+    counted (0 if skipped), including a value outside the range."""
+    if not (variance > 0.0 and np.isfinite(variance) and np.isfinite(value)):
+        return 0.0
+    if value < lo or value > hi:
+        return weight
+    b = int((value - lo) / width)
+    if b >= nbins:
+        b = nbins - 1
+    counts[row, b] += weight
+    counts_sq[row, b] += weight * weight
+    return weight
+
+
 @njit
-def _add_uniform_histogram(values, variance, weight, lo, hi, counts, counts_sq):
-    """Add weighted values to equal bins of [lo, hi] (right edge closed, as numpy's last
-    bin); values whose variance is not positive and finite are skipped. Returns the total
-    weight counted, including values outside the range."""
-    nbins = counts.shape[0]
+def _add_uniform_histogram(values, variance, weight, lo, hi, nbins, counts, counts_sq, row):
+    """:func:`_bin` of each entry; returns the total weight counted."""
     width = (hi - lo) / nbins
     total = 0.0
     for k in range(values.shape[0]):
-        var = variance[k]
-        val = values[k]
-        if not (var > 0.0 and np.isfinite(var) and np.isfinite(val)):
+        total += _bin(values[k], variance[k], weight[k], lo, hi, width, nbins, counts,
+                      counts_sq, row)  # fmt: skip
+    return total
+
+
+# Columns of the strip-local values: <u>, <v>, <w>, <u'^2>, <v'^2>, <w'^2>.
+_MU, _MV, _MW, _VU, _VV, _VW = range(6)
+
+# A bin found from products (reciprocals instead of quotients) lies within a few ulp of the
+# exact quotient's; farther than this, relative to the values' scale, from every bin edge it
+# is the exact one's, and nearer the exact quotient decides (see _product_bin)
+_EDGE_SLACK = 1e-13
+_BELOW, _ABOVE, _UNDECIDED = -1, -2, -3
+
+
+@njit
+def _product_bin(q, nbins, slack):
+    """The bin of the exact quotient q0 = (value - lo) / width, from ``q``, the same quotient
+    formed from products (``|q - q0|`` well below ``slack``): a bin in [0, nbins), ``_BELOW``
+    or ``_ABOVE`` the range, or ``_UNDECIDED`` when q lies within ``slack`` of an edge (or is
+    not finite), where only the exact quotient can tell."""
+    if q < nbins - slack and q > slack:
+        b = int(q)
+        f = q - b
+        if slack < f < 1.0 - slack:
+            return b
+        return _UNDECIDED
+    if q < -slack:
+        return _BELOW
+    if nbins + slack < q < 1e300:  # (far from overflow, where the quotient might not be)
+        return _ABOVE
+    return _UNDECIDED
+
+
+@njit
+def _local_values(sums, moments, br2, local):
+    """Per strip: the values and reciprocals every disk in it is scaled with (columns
+    <u>, <v>, <w>, <u'^2>, <v'^2>, <w'^2>, then <u'^2> + <v'^2>, T, their reciprocals, the
+    three r.m.s. and their reciprocals). With ``sums`` of the strips' shape the moments
+    are found from them first (as ``strips._moments``)."""
+    for k in range(local.shape[0]):
+        if sums.shape[0] > 0:
+            weight = sums[k, 0]
+            inv = 1.0 / weight if weight > 0.0 else np.nan
+            for c in range(3):
+                mean = sums[k, 1 + c] * inv
+                var = sums[k, 4 + c] * inv - mean * mean
+                if var < 0.0:  # round-off can leave a vanishing variance a few ulp below 0
+                    var = 0.0
+                moments[k, c] = mean
+                moments[k, 3 + c] = var
+        for c in range(6):
+            local[k, c] = moments[k, c]
+        uu, vv, oo = moments[k, _VU], moments[k, _VV], moments[k, _VW]
+        local[k, 6] = uu + vv
+        local[k, 7] = uu + vv + br2 * oo
+        local[k, 8] = 1.0 / local[k, 6]
+        local[k, 9] = 1.0 / local[k, 7]
+        for c in range(3):
+            rms = np.sqrt(moments[k, 3 + c])
+            local[k, 10 + c] = rms
+            local[k, 13 + c] = 1.0 / rms
+
+
+_NLOCAL = 16
+
+
+@njit
+def _strip_velocity_sample(kin, now, wrap_x, wrap_y, edges, radius, period, sums, moments,
+                           local, br2, x_max, nbins, counts, counts_sq, totals, added,
+                           entry_disk, entry_strip, entry_weight):  # fmt: skip
+    """One sampling time of the strip-scaled distributions (see
+    :meth:`VelocityDistribution.accumulate_strips`): each disk in every strip it overlaps,
+    with its area fraction as weight and the strip's means and fluctuations as the local
+    values; X and X_tot over ``nbins`` bins of [0, x_max], the components over ``2 nbins`` of
+    [-x_max, x_max]. Returns 0, or the number of (disk, strip) entries when ``entry_*`` cannot
+    hold them (nothing counted).
+
+    With ``sums`` of the strips' shape, this instant's strip sums are computed into it (as
+    :func:`granflow.measure.strips._strip_sums`, in the same order) and the ``moments``
+    (columns ``_MU`` ... ``_VW``) from them; with an empty ``sums`` the ``moments`` are
+    given. The weight each distribution counted is added to ``totals`` at the end.
+    ``local``, ``added`` and ``entry_*`` are scratch.
+    """
+    nstrips = edges.shape[0] - 1
+    capacity = entry_weight.shape[0]
+    with_sums = sums.shape[0] > 0
+    if with_sums:
+        sums[:, :] = 0.0
+    # the (disk, strip, area fraction) entries, in the order of _strip_sums
+    m = 0
+    for image in range(3 if period > 0.0 else 1):
+        for i in range(kin.shape[0]):
+            _, y = centre(kin[i, K_X], kin[i, K_Y], kin[i, K_U], kin[i, K_V], kin[i, K_T], now,
+                          wrap_x, wrap_y)  # fmt: skip
+            y = strip_y(y, period, image, radius)
+            if y != y:  # no image of this disk on that side
+                continue
+            u, v, w = kin[i, K_U], kin[i, K_V], kin[i, K_W]
+            # (written out: a call passing the arrays costs more than this work, measured)
+            k = max(np.searchsorted(edges, y - radius, side="right") - 1, 0)
+            f_low = segment_fraction(edges[k] - y, radius)
+            while k < nstrips and edges[k] < y + radius:
+                f_up = segment_fraction(edges[k + 1] - y, radius)
+                wt = f_up - f_low
+                f_low = f_up
+                if wt > 0.0:
+                    if m < capacity:
+                        entry_disk[m] = i
+                        entry_strip[m] = k
+                        entry_weight[m] = wt
+                    m += 1
+                    if with_sums:
+                        sums[k, 0] += wt
+                        sums[k, 1] += wt * u
+                        sums[k, 2] += wt * v
+                        sums[k, 3] += wt * w
+                        sums[k, 4] += wt * u * u
+                        sums[k, 5] += wt * v * v
+                        sums[k, 6] += wt * w * w
+                        sums[k, 7] += wt * u * v
+                k += 1
+    if m > capacity:
+        return m
+    _local_values(sums, moments, br2, local)
+    for h in range(5):
+        totals[h] += _bin_entries(h, m, entry_disk, entry_strip, entry_weight, kin, local, br2,
+                                  x_max, nbins, counts, counts_sq)  # fmt: skip
+    return 0
+
+
+@njit
+def _bin_entries(h, m, entry_disk, entry_strip, entry_weight, kin, local, br2, x_max, nbins,
+                 counts, counts_sq):  # fmt: skip
+    """Bin the first ``m`` (disk, strip, weight) entries in distribution ``h`` with the strips'
+    ``local`` values; returns the weight counted. Each bin is found from products where
+    that is sure to be the quotients' bin (:func:`_product_bin`), else as :func:`_bin` finds
+    it; a strip whose variance is zero skips its disks (as :func:`_bin`)."""
+    if h <= _F_TOTAL:
+        lo, hi, nb = 0.0, x_max, nbins
+    else:
+        lo, hi, nb = -x_max, x_max, 2 * nbins
+    width = (hi - lo) / nb
+    inv_width = 1.0 / width
+    span = abs(lo) + hi
+    c = h - _F_U  # the component, for h >= _F_U
+    total = 0.0
+    for e in range(m):
+        i = entry_disk[e]
+        k = entry_strip[e]
+        wt = entry_weight[e]
+        if h == _F_X:
+            var = local[k, 6]
+        elif h == _F_TOTAL:
+            var = local[k, 7]
+        else:
+            var = local[k, 3 + c]
+        if not (var > 0.0 and np.isfinite(var)):
             continue
-        wk = weight[k]
-        total += wk
-        if val < lo or val > hi:
-            continue
-        b = int((val - lo) / width)
-        if b >= nbins:
-            b = nbins - 1
-        counts[b] += wk
-        counts_sq[b] += wk * wk
+        du = kin[i, K_U] - local[k, _MU]
+        dv = kin[i, K_V] - local[k, _MV]
+        if h == _F_X:
+            c2 = du * du + dv * dv
+            approx = np.sqrt(c2 * local[k, 8])
+        elif h == _F_TOTAL:
+            dw = kin[i, K_W] - local[k, _MW]
+            c2 = du * du + dv * dv + br2 * dw * dw
+            approx = np.sqrt(c2 * local[k, 9])
+        else:
+            c2 = du if c == 0 else (dv if c == 1 else kin[i, K_W] - local[k, _MW])
+            approx = c2 * local[k, 13 + c]
+        b = _product_bin(
+            (approx - lo) * inv_width, nb, _EDGE_SLACK * (abs(approx) + span) * inv_width
+        )
+        if b >= 0:
+            counts[h, b] += wt
+            counts_sq[h, b] += wt * wt
+            total += wt
+        elif b != _UNDECIDED:
+            total += wt  # outside the range: counted in the total only
+        else:  # the exact quotient decides
+            if h <= _F_TOTAL:
+                value = np.sqrt(c2 / var)
+            else:
+                value = c2 / local[k, 10 + c]
+            total += _bin(value, var, wt, lo, hi, width, nb, counts, counts_sq, h)
     return total
 
 
@@ -169,14 +363,48 @@ class VelocityDistribution:
 
     def reset(self):
         """Forget every sample."""
-        self._counts = {
-            name: np.zeros(self.bins if axis == "X" else 2 * self.bins)
-            for name, (axis, _) in _VELOCITY_VARIABLES.items()
-        }
-        self._counts_sq = {name: np.zeros_like(c) for name, c in self._counts.items()}
-        self._totals = dict.fromkeys(_VELOCITY_VARIABLES, 0.0)
+        # one row per distribution (in the order of _VELOCITY_VARIABLES; X and X_tot use the
+        # first ``bins`` columns), filled in place by the compiled kernels
+        self._count_table = np.zeros((len(_NAMES), 2 * self.bins))
+        self._count_sq_table = np.zeros((len(_NAMES), 2 * self.bins))
+        self._total_table = np.zeros(len(_NAMES))
         self._n_samples = 0
+        self._scratch = None  # a sample's strip sums and moments, kept between samples
+        self._added = np.zeros(len(_NAMES))
         return self
+
+    def __setstate__(self, state):
+        # a state pickled with one array per distribution (dicts by name)
+        if "_counts" in state:
+            counts, counts_sq, totals = (state.pop(k) for k in ("_counts", "_counts_sq", "_totals"))
+            shape = (len(_NAMES), 2 * state["bins"])
+            state["_count_table"] = np.zeros(shape)
+            state["_count_sq_table"] = np.zeros(shape)
+            state["_total_table"] = np.array([totals[name] for name in _NAMES], dtype=float)
+            for row, name in enumerate(_NAMES):
+                state["_count_table"][row, : counts[name].size] = counts[name]
+                state["_count_sq_table"][row, : counts_sq[name].size] = counts_sq[name]
+            state["_scratch"] = None
+            state["_added"] = np.zeros(len(_NAMES))
+        self.__dict__.update(state)
+
+    def _nbins(self, name):
+        return self.bins if _VELOCITY_VARIABLES[name][0] == "X" else 2 * self.bins
+
+    @property
+    def _counts(self):
+        """Summed weights per bin, by distribution (views of the count table)."""
+        return {n: self._count_table[r, : self._nbins(n)] for r, n in enumerate(_NAMES)}
+
+    @property
+    def _counts_sq(self):
+        """Summed squared weights per bin, by distribution."""
+        return {n: self._count_sq_table[r, : self._nbins(n)] for r, n in enumerate(_NAMES)}
+
+    @property
+    def _totals(self):
+        """Total weight counted (including values beyond the range), by distribution."""
+        return {n: float(self._total_table[r]) for r, n in enumerate(_NAMES)}
 
     @property
     def n_samples(self):
@@ -184,12 +412,13 @@ class VelocityDistribution:
         return self._n_samples
 
     def _add(self, name, values, variance, weight):
+        row = _NAMES.index(name)
         edges = self.x_edges if _VELOCITY_VARIABLES[name][0] == "X" else self.z_edges
-        self._totals[name] += _add_uniform_histogram(
+        self._total_table[row] += _add_uniform_histogram(
             np.ascontiguousarray(values, dtype=np.float64),
             np.ascontiguousarray(variance, dtype=np.float64),
             np.ascontiguousarray(weight, dtype=np.float64),
-            edges[0], edges[-1], self._counts[name], self._counts_sq[name],
+            edges[0], edges[-1], self._nbins(name), self._count_table, self._count_sq_table, row,
         )  # fmt: skip
 
     def accumulate(
@@ -258,24 +487,72 @@ class VelocityDistribution:
         if not isinstance(snapshot, StripSnapshot):
             raise ValueError("snapshot must be a StripSnapshot (StripProfiles.instantaneous)")
         y = _as_float_array("y", y)
-        u = _as_float_array("u", u, y.shape[0])
-        v = _as_float_array("v", v, y.shape[0])
-        w = _as_float_array("w", w, y.shape[0])
-        if snapshot.period is not None:
-            y, u, v, w, _ = _with_periodic_images(y, u, v, w, snapshot.period, self.radius)
-        disk, strip, weight = disk_strip_weights(y, snapshot.edges, self.radius)
-        return self.accumulate(
-            u[disk],
-            v[disk],
-            w[disk],
-            mean_u=snapshot.u[strip],
-            mean_v=snapshot.v[strip],
-            mean_w=snapshot.omega[strip],
-            var_u=snapshot.uu[strip],
-            var_v=snapshot.vv[strip],
-            var_w=snapshot.omega_var[strip],
-            weight=weight,
+        n = y.shape[0]
+        kin = records(None, y, _as_float_array("u", u, n), _as_float_array("v", v, n),
+                      _as_float_array("w", w, n))  # fmt: skip
+        moments = np.column_stack(
+            [snapshot.u, snapshot.v, snapshot.omega, snapshot.uu, snapshot.vv, snapshot.omega_var]
         )
+        edges = np.ascontiguousarray(snapshot.edges, dtype=np.float64)
+        period = 0.0 if snapshot.period is None else float(snapshot.period)
+        self._sample(kin, 0.0, 0.0, 0.0, edges, period, np.empty((0, 8)), moments)
+        return self
+
+    def accumulate_records(self, kin, now, profiles, height=None):
+        """Add the sampling time ``now`` of the engine's disk records ``kin``
+        (``Simulation.state[S_KIN]``), scaled with the strip values of that instant in the
+        strips of ``profiles`` (a :class:`StripProfiles`; ``height``: this sample's H, its
+        period if periodic in y); returns self. The same sample as :meth:`accumulate_strips`
+        of ``Simulation.positions()`` with ``profiles.instantaneous(...)``, in one compiled
+        pass that allocates nothing."""
+        height = profiles.height if height is None else height
+        if not (height > 0.0 and math.isfinite(height)):
+            _positive("height", height)
+        if profiles.radius != self.radius:
+            raise ValueError(
+                f"profiles.radius = {profiles.radius} differs from this distribution's radius "
+                f"= {self.radius}: the strips and the disks' weights must use the same R"
+            )
+        edges, sums, moments = self._strip_scratch(profiles.nstrips)
+        _scaled_edges(profiles.edges_over_H, height, edges)
+        period = height if profiles.periodic else 0.0
+        self._sample(kin, now, 0.0, period, edges, period, sums, moments)
+        return self
+
+    def _strip_scratch(self, nstrips):
+        """Edges, sums and moments of this many strips, kept between samples."""
+        scratch = self._scratch
+        if scratch is None or scratch["edges"].shape[0] != nstrips + 1:
+            scratch = self._scratch = {
+                "edges": np.empty(nstrips + 1),
+                "sums": np.empty((nstrips, 8)),
+                "moments": np.empty((nstrips, 6)),
+                "local": np.empty((nstrips, _NLOCAL)),
+                "entries": (
+                    np.empty(0, dtype=np.int64),
+                    np.empty(0, dtype=np.int64),
+                    np.empty(0),
+                ),
+            }
+        return scratch["edges"], scratch["sums"], scratch["moments"]
+
+    def _sample(self, kin, now, wrap_x, wrap_y, edges, period, sums, moments):
+        nstrips = edges.shape[0] - 1
+        self._strip_scratch(nstrips)
+        local = self._scratch["local"]
+        while True:
+            disk, strip, weight = self._scratch["entries"]
+            needed = _strip_velocity_sample(
+                kin, now, wrap_x, wrap_y, edges, self.radius, period, sums, moments, local,
+                self.beta * self.radius**2, self.x_max, self.bins, self._count_table,
+                self._count_sq_table, self._total_table, self._added, disk, strip, weight,
+            )  # fmt: skip
+            if needed == 0:
+                break
+            size = needed + needed // 4 + 16
+            self._scratch["entries"] = (np.empty(size, dtype=np.int64),
+                                        np.empty(size, dtype=np.int64), np.empty(size))  # fmt: skip
+        self._n_samples += 1
 
     # ---------------------------------------------------------------- results
     @property
@@ -326,6 +603,8 @@ class VelocityDistribution:
 
     def to_dataset(self):
         """The distributions (and their Poisson errors) as an :class:`xarray.Dataset`."""
+        import xarray as xr
+
         data_vars = {}
         for name, (axis, long_name) in _VELOCITY_VARIABLES.items():
             f, err = self.density(name)
@@ -477,6 +756,7 @@ class CollisionAngleHistogram:
     def reset(self):
         """Forget every count."""
         self._counts = np.zeros(self.bins, dtype=np.int64)
+        self._scratch = None  # centres and cells of the contact pairs, kept between samples
         return self
 
     @property
@@ -497,6 +777,25 @@ class CollisionAngleHistogram:
         if np.any(counts < 0) or np.any(counts != np.round(counts)):
             raise ValueError("counts must be non-negative integers")
         self._counts += counts.astype(np.int64)
+        return self
+
+    def accumulate_contact_records(self, kin, now, length, y_min, y_max, contact_tol,
+                                   radius=1.0, period_y=None):  # fmt: skip
+        """Add the contact pairs of the engine's disk records ``kin`` at time ``now``
+        (:func:`contact_pair_distribution` of the disks with centres in [y_min, y_max], e.g. the
+        bulk, at positions wrapped as ``Simulation.positions`` wraps them), counted in place;
+        returns self."""
+        if not (contact_tol > 0.0 and math.isfinite(contact_tol)):
+            _positive("contact_tol", contact_tol)
+        _check_contact(length, contact_tol, radius, period_y)
+        periodic_y = period_y is not None
+        ly = float(period_y) if periodic_y else 1.0
+        if getattr(self, "_scratch", None) is None:  # (None in a state pickled without it)
+            self._scratch = CellScratch()
+        self._scratch.ready(kin.shape[0]).run(
+            _contact_counts, kin, now, length, ly if periodic_y else 0.0, y_min, y_max, length,
+            ly, periodic_y, 2.0 * radius, contact_tol, self._counts,
+        )  # fmt: skip
         return self
 
     def accumulate_angles(self, theta):
@@ -520,6 +819,8 @@ class CollisionAngleHistogram:
 
     def to_dataset(self):
         """P(theta) (named g for contact pairs), its error and the counts as a Dataset."""
+        import xarray as xr
+
         name = "P" if self.kind == "collision" else "g"
         long_name = (
             "collision-angle distribution P(theta)"
@@ -575,14 +876,62 @@ class CollisionAngleHistogram:
 
 
 @njit
-def _contact_angle_counts(x, y, lx, ly, periodic_y, contact, tol, nbins):
-    _, _, dx, dy = pairs_within(x, y, lx, ly, periodic_y, contact + tol)
-    counts = np.zeros(nbins, dtype=np.int64)
-    for k in range(dx.shape[0]):
-        r = math.sqrt(dx[k] * dx[k] + dy[k] * dy[k])
-        if abs(r - contact) <= tol:
-            counts[angle_bin(collision_angle(dx[k], dy[k]), nbins)] += 1
-    return counts
+def _contact_counts(kin, now, wrap_x, wrap_y, y_lo, y_hi, lx, ly, periodic_y, contact, tol,
+                    counts, xs, ys, index, start, order, cell_of):  # fmt: skip
+    """Add to ``counts`` the angle of every pair of disks within ``tol`` of contact,
+    ``|r - contact| <= tol``, among those with centres in [y_lo, y_hi] at time ``now``
+    (minimum image in x, and in y if periodic). Each pair once, with its line of centres
+    from the disk of lower index to the other. Returns 0, or ``-k`` when ``start`` cannot
+    hold the ``k`` cells needed (nothing counted)."""
+    m = 0
+    for i in range(kin.shape[0]):
+        x, y = centre(kin[i, K_X], kin[i, K_Y], kin[i, K_U], kin[i, K_V], kin[i, K_T], now,
+                      wrap_x, wrap_y)  # fmt: skip
+        if y_lo <= y <= y_hi:
+            xs[m] = x
+            ys[m] = y
+            index[m] = i
+            m += 1
+    cutoff = contact + tol
+    ncx, ncy = fill_cells(xs, ys, m, lx, ly, periodic_y, cutoff, start, order, cell_of)
+    if ncy == 0:
+        return ncx
+    nbins = counts.shape[0]
+    reach_x = 1 if ncx >= 3 else 0
+    reach_y = 1 if (ncy >= 3 or not periodic_y) else 0
+    cut2 = cutoff * cutoff
+    for a in range(m):
+        cx = cell_of[a] % ncx
+        cy = cell_of[a] // ncx
+        for oy in range(-reach_y, reach_y + 1):
+            ky = cy + oy
+            if periodic_y:
+                ky = ky % ncy
+            elif ky < 0 or ky >= ncy:
+                continue
+            for ox in range(-reach_x, reach_x + 1):
+                c = ky * ncx + (cx + ox) % ncx
+                for s in range(start[c], start[c + 1]):
+                    b = order[s]
+                    if b <= a:
+                        continue
+                    dx = xs[b] - xs[a]
+                    dx -= lx * np.round(dx / lx)
+                    dy = ys[b] - ys[a]
+                    if periodic_y:
+                        dy -= ly * np.round(dy / ly)
+                    r2 = dx * dx + dy * dy
+                    if r2 < cut2 and abs(math.sqrt(r2) - contact) <= tol:
+                        counts[angle_bin(collision_angle(dx, dy), nbins)] += 1
+    return 0
+
+
+def _check_contact(length, contact_tol, radius, period_y):
+    if 2.0 * (2.0 * radius + contact_tol) > min(length, np.inf if period_y is None else period_y):
+        raise ValueError(
+            "contact_tol is too large: 2 (2R + contact_tol) must not exceed the period "
+            f"(length = {length}, period_y = {period_y})"
+        )
 
 
 def contact_pair_distribution(x, y, length, bins, contact_tol, radius=1.0, period_y=None):
@@ -601,12 +950,8 @@ def contact_pair_distribution(x, y, length, bins, contact_tol, radius=1.0, perio
     y = _as_float_array("y", y, x.shape[0])
     periodic_y = period_y is not None
     ly = _positive("period_y", period_y) if periodic_y else 1.0
-    if 2.0 * (2.0 * radius + contact_tol) > min(length, ly if periodic_y else np.inf):
-        raise ValueError(
-            "contact_tol is too large: 2 (2R + contact_tol) must not exceed the period "
-            f"(length = {length}, period_y = {period_y})"
-        )
-    counts = _contact_angle_counts(
-        x, y, length, ly, periodic_y, 2.0 * radius, contact_tol, hist.bins
-    )
-    return hist.accumulate(counts)
+    _check_contact(length, contact_tol, radius, period_y)
+    scratch = CellScratch().ready(x.shape[0])
+    scratch.run(_contact_counts, records(x, y), 0.0, 0.0, 0.0, -np.inf, np.inf, length, ly,
+                periodic_y, 2.0 * radius, contact_tol, hist._counts)  # fmt: skip
+    return hist

@@ -23,10 +23,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import xarray as xr
 
 from granflow._jit import njit
-from granflow.measure._cells import build_cells
+from granflow.engine import K_T, K_U, K_V, K_X, K_Y
+from granflow.measure._cells import CellScratch, fill_cells
+from granflow.measure._records import centre, records
 from granflow.measure.strips import _as_float_array, _positive
 
 __all__ = ["PairCorrelation", "RadialDistribution"]
@@ -45,53 +46,106 @@ def _overlap(a0, a1, b0, b1):
 
 
 @njit
-def _normal_parallel_counts(
-    x, y, length, y_mid, test_halfwidth, layer_halfwidth, y_lo, y_hi, r_max, nbins
-):
-    """Counts and available measure for P(|y - y0|) and P(|x - x0|).
+def _sort_by_height(ys, n, order, ysorted):
+    """``order`` (a permutation of the first ``n`` disks) sorted by ``ys`` in place, and
+    ``ysorted[s] = ys[order[s]]``: insertion from the order of the last sample, which the
+    disks have barely changed since, so the work is about n."""
+    for s in range(n):
+        ysorted[s] = ys[order[s]]
+    for s in range(1, n):
+        value = ysorted[s]
+        disk = order[s]
+        t = s - 1
+        while t >= 0 and ysorted[t] > value:
+            ysorted[t + 1] = ysorted[t]
+            order[t + 1] = order[t]
+            t -= 1
+        ysorted[t + 1] = value
+        order[t + 1] = disk
 
-    Returns (counts_y, counts_x, avail_y, band, n_test): ``avail_y[k]`` is the summed
-    length of separations in bin k that stay inside [y_lo, y_hi] (both sides), ``band``
-    the summed height of the layer |y - y0| < layer_halfwidth inside [y_lo, y_hi].
+
+@njit
+def _first_bin_beyond(m, dr, nbins, upper):
+    """The number of leading bins [k dr, (k + 1) dr) with (k + 1) dr <= m (``upper``: with
+    k dr < m), found as ``_overlap`` would find it, bin edge by bin edge."""
+    k = int(m / dr) if m > 0.0 else 0
+    k = min(max(k, 0), nbins)
+    if upper:
+        while k > 0 and (k - 1) * dr >= m:
+            k -= 1
+        while k < nbins and k * dr < m:
+            k += 1
+    else:
+        while k > 0 and k * dr > m:
+            k -= 1
+        while k < nbins and (k + 1) * dr <= m:
+            k += 1
+    return k
+
+
+@njit
+def _normal_parallel_sample(kin, now, wrap_x, length, y_mid, test_halfwidth, layer_halfwidth,
+                            y_lo, y_hi, r_max, counts_y, counts_x, area_y, avail, xs, ys, order,
+                            ysorted, fresh):  # fmt: skip
+    """One sample of P(|y - y0|) and P(|x - x0|) at time ``now``, added in place.
+
+    The pair counts go to ``counts_y`` and ``counts_x``; ``L avail_y[k]`` to ``area_y[k]``,
+    with ``avail_y[k]`` the summed length of separations in bin k that stay inside
+    [y_lo, y_hi] (both sides) over the test particles. Returns ``(band, n_test)``: the summed
+    height of the layers |y - y0| < layer_halfwidth inside [y_lo, y_hi], and the number of
+    test particles. ``order`` is the disks' order by height at the last sample (``fresh``:
+    none yet), kept sorted here; the other arrays are scratch.
     """
-    n = y.shape[0]
-    order = np.argsort(y)
-    ys = y[order]
+    n = kin.shape[0]
+    nbins = counts_y.shape[0]
+    for i in range(n):
+        xs[i], ys[i] = centre(kin[i, K_X], kin[i, K_Y], kin[i, K_U], kin[i, K_V], kin[i, K_T],
+                              now, wrap_x, 0.0)  # fmt: skip
+    if fresh:
+        order[:] = np.argsort(ys)
+    _sort_by_height(ys, n, order, ysorted)
     dr = r_max / nbins
     window = max(r_max, layer_halfwidth)
-    counts_y = np.zeros(nbins, dtype=np.int64)
-    counts_x = np.zeros(nbins, dtype=np.int64)
-    avail_y = np.zeros(nbins)
+    avail[:] = 0.0
     band = 0.0
     n_test = 0
     for i in range(n):
-        y0 = y[i]
+        y0 = ys[i]
         if not abs(y0 - y_mid) < test_halfwidth:
             continue
         n_test += 1
         up = y_hi - y0
         down = y0 - y_lo
-        for k in range(nbins):
+        # _overlap(k dr, (k + 1) dr, 0, up) + _overlap(..., 0, down) for every bin k: both
+        # are the bin's whole width below min(up, down), both vanish from max(up, down) on
+        full = _first_bin_beyond(min(up, down), dr, nbins, False)
+        end = _first_bin_beyond(max(up, down), dr, nbins, True)
+        for k in range(full):
+            width = (k + 1) * dr - k * dr
+            avail[k] += width + width
+        for k in range(full, end):
             s0 = k * dr
             s1 = (k + 1) * dr
-            avail_y[k] += _overlap(s0, s1, 0.0, up) + _overlap(s0, s1, 0.0, down)
+            avail[k] += _overlap(s0, s1, 0.0, up) + _overlap(s0, s1, 0.0, down)
         band += _overlap(y0 - layer_halfwidth, y0 + layer_halfwidth, y_lo, y_hi)
-        lo = np.searchsorted(ys, y0 - window, side="left")
-        hi = np.searchsorted(ys, y0 + window, side="right")
-        x0 = x[i]
+        lo = np.searchsorted(ysorted, y0 - window, side="left")
+        hi = np.searchsorted(ysorted, y0 + window, side="right")
+        x0 = xs[i]
         for s in range(lo, hi):
             j = order[s]
             if j == i:
                 continue
-            dy = abs(ys[s] - y0)
+            dy = abs(ysorted[s] - y0)
             if dy < r_max:
                 counts_y[min(int(dy / dr), nbins - 1)] += 1
             if dy < layer_halfwidth:
-                dx = x[j] - x0
+                dx = xs[j] - x0
                 dx = abs(dx - length * np.round(dx / length))
                 if dx < r_max:
                     counts_x[min(int(dx / dr), nbins - 1)] += 1
-    return counts_y, counts_x, avail_y, band, n_test
+    for k in range(nbins):
+        area_y[k] += length * avail[k]
+    return band, n_test
 
 
 class PairCorrelation:
@@ -154,6 +208,7 @@ class PairCorrelation:
         self._n_test = 0
         self._band_area = 0.0
         self._n_samples = 0
+        self._scratch = None  # centres, the order by height and a bin table, between samples
         return self
 
     @property
@@ -165,6 +220,42 @@ class PairCorrelation:
     def bin_centers(self):
         """Separation bin centres (units of R)."""
         return 0.5 * (self.bin_edges[1:] + self.bin_edges[:-1])
+
+    def _check(self, length, height):
+        if self.r_max > 0.5 * length:
+            raise ValueError(
+                f"r_max = {self.r_max} exceeds half the periodic length L/2 = {0.5 * length}: "
+                "horizontal separations are minimum-image, at most L/2"
+            )
+        if height <= 2.0 * self.radius:
+            raise ValueError(f"height must exceed 2R = {2.0 * self.radius}, got {height}")
+
+    def _ready(self, n):
+        """Scratch for ``n`` disks; True if the order by height must be found afresh."""
+        scratch = getattr(self, "_scratch", None)  # (absent in a state pickled without it)
+        if scratch is not None and scratch[0].shape[0] == n:
+            return False
+        self._scratch = (np.empty(n), np.empty(n), np.empty(n, dtype=np.int64), np.empty(n),
+                         np.empty(self.bins))  # fmt: skip
+        return True
+
+    def _add(self, kin, now, wrap_x, length, height, fresh):
+        y_lo, y_hi = self.radius, height - self.radius
+        y_mid = 0.5 * height
+        xs, ys, order, ysorted, avail = self._scratch
+        band, n_test = _normal_parallel_sample(
+            kin, now, wrap_x, length, y_mid, self.test_halfwidth, self.layer_halfwidth, y_lo,
+            y_hi, self.r_max, self._counts_y, self._counts_x, self._area_y, avail, xs, ys,
+            order, ysorted, fresh,
+        )  # fmt: skip
+        self._area_x += 2.0 * band * (self.r_max / self.bins)
+        self._n_test += n_test
+        test_band = max(
+            0.0, min(y_mid + self.test_halfwidth, y_hi) - max(y_mid - self.test_halfwidth, y_lo)
+        )
+        self._band_area += length * test_band
+        self._n_samples += 1
+        return self
 
     def accumulate(self, x, y, length, height, periodic_y=False):
         """Add one snapshot of the Couette cell (walls at y = 0 and y = H); returns self.
@@ -183,38 +274,23 @@ class PairCorrelation:
         y = _as_float_array("y", y, x.shape[0])
         length = _positive("length", length)
         height = _positive("height", height)
-        if self.r_max > 0.5 * length:
-            raise ValueError(
-                f"r_max = {self.r_max} exceeds half the periodic length L/2 = {0.5 * length}: "
-                "horizontal separations are minimum-image, at most L/2"
-            )
-        if height <= 2.0 * self.radius:
-            raise ValueError(f"height must exceed 2R = {2.0 * self.radius}, got {height}")
-        y_lo, y_hi = self.radius, height - self.radius
-        y_mid = 0.5 * height
-        counts_y, counts_x, avail_y, band, n_test = _normal_parallel_counts(
-            x,
-            y,
-            length,
-            y_mid,
-            self.test_halfwidth,
-            self.layer_halfwidth,
-            y_lo,
-            y_hi,
-            self.r_max,
-            self.bins,
-        )
-        self._counts_y += counts_y
-        self._counts_x += counts_x
-        self._area_y += length * avail_y
-        self._area_x += 2.0 * band * (self.r_max / self.bins)
-        self._n_test += n_test
-        test_band = max(
-            0.0, min(y_mid + self.test_halfwidth, y_hi) - max(y_mid - self.test_halfwidth, y_lo)
-        )
-        self._band_area += length * test_band
-        self._n_samples += 1
-        return self
+        self._check(length, height)
+        self._ready(x.shape[0])
+        return self._add(records(x, y), 0.0, 0.0, length, height, True)
+
+    def accumulate_records(self, kin, now, length, height):
+        """Add the snapshot of the engine's disk records ``kin`` (``Simulation.state[S_KIN]``)
+        at time ``now`` in a Couette cell of length ``length`` and gap ``height``; returns
+        self. The same sample as :meth:`accumulate` of ``Simulation.positions()``, in one
+        compiled pass that allocates nothing (the disks' order by height is kept from one
+        sample to the next)."""
+        if not (length > 0.0 and math.isfinite(length)):
+            _positive("length", length)
+        if not (height > 0.0 and math.isfinite(height)):
+            _positive("height", height)
+        self._check(length, height)
+        fresh = self._ready(kin.shape[0])
+        return self._add(kin, now, length, length, height, fresh)
 
     def _require(self):
         if self._n_samples == 0:
@@ -243,6 +319,8 @@ class PairCorrelation:
 
     def to_dataset(self):
         """P_y, P_x, the counts and the reference density n as an :class:`xarray.Dataset`."""
+        import xarray as xr
+
         self._require()
         data_vars = {
             "P_y": (
@@ -320,16 +398,26 @@ class PairCorrelation:
 
 
 @njit
-def _radial_counts(x, y, lx, ly, r_min, r_max, nbins):
-    """Ordered pairs (i != j) by minimum-image distance in [r_min, r_max)."""
-    ncx, ncy, _, _, start, order, cell_of = build_cells(x, y, lx, ly, True, r_max)
-    counts = np.zeros(nbins, dtype=np.int64)
+def _radial_sample(kin, now, wrap_x, wrap_y, lx, ly, r_min, r_max, counts, xs, ys, index,
+                   start, order, cell_of):  # fmt: skip
+    """Add to ``counts`` the ordered pairs (i != j) of a box periodic in x and y by their
+    minimum-image distance in [r_min, r_max) at time ``now``: each pair is found once and
+    counts twice. Returns 0, or ``-k`` when ``start`` cannot hold the ``k`` cells needed
+    (nothing counted)."""
+    n = kin.shape[0]
+    for i in range(n):
+        xs[i], ys[i] = centre(kin[i, K_X], kin[i, K_Y], kin[i, K_U], kin[i, K_V], kin[i, K_T],
+                              now, wrap_x, wrap_y)  # fmt: skip
+    ncx, ncy = fill_cells(xs, ys, n, lx, ly, True, r_max, start, order, cell_of)
+    if ncy == 0:
+        return ncx
+    nbins = counts.shape[0]
     dr = (r_max - r_min) / nbins
     reach_x = 1 if ncx >= 3 else 0
     reach_y = 1 if ncy >= 3 else 0
     r_min2 = r_min * r_min
     r_max2 = r_max * r_max
-    for i in range(x.shape[0]):
+    for i in range(n):
         cx = cell_of[i] % ncx
         cy = cell_of[i] // ncx
         for oy in range(-reach_y, reach_y + 1):
@@ -338,18 +426,18 @@ def _radial_counts(x, y, lx, ly, r_min, r_max, nbins):
                 c = ky * ncx + (cx + ox) % ncx
                 for s in range(start[c], start[c + 1]):
                     j = order[s]
-                    if j == i:
+                    if j <= i:
                         continue
-                    dx = x[j] - x[i]
+                    dx = xs[j] - xs[i]
                     dx -= lx * np.round(dx / lx)
-                    dy = y[j] - y[i]
+                    dy = ys[j] - ys[i]
                     dy -= ly * np.round(dy / ly)
                     r2 = dx * dx + dy * dy
                     if r2 < r_min2 or r2 >= r_max2:
                         continue
                     k = int((math.sqrt(r2) - r_min) / dr)
-                    counts[min(max(k, 0), nbins - 1)] += 1
-    return counts
+                    counts[min(max(k, 0), nbins - 1)] += 2
+    return 0
 
 
 class RadialDistribution:
@@ -396,6 +484,7 @@ class RadialDistribution:
         self._counts = np.zeros(self.bins, dtype=np.int64)
         self._pairs_norm = 0.0
         self._n_samples = 0
+        self._scratch = CellScratch()  # centres and cells, kept between samples
         return self
 
     @property
@@ -416,15 +505,27 @@ class RadialDistribution:
         """Add one snapshot of a box periodic in x (length lx) and y (ly); returns self."""
         x = _as_float_array("x", x)
         y = _as_float_array("y", y, x.shape[0])
-        lx = _positive("lx", lx)
-        ly = _positive("ly", ly)
+        return self._add(records(x, y), 0.0, 0.0, 0.0, _positive("lx", lx), _positive("ly", ly))
+
+    def accumulate_records(self, kin, now, lx, ly):
+        """Add the snapshot of the engine's disk records ``kin`` (``Simulation.state[S_KIN]``)
+        at time ``now`` in a box of sides lx, ly; returns self. The same sample as
+        :meth:`accumulate` of ``Simulation.positions()``, in one compiled pass that allocates
+        nothing."""
+        if not (lx > 0.0 and ly > 0.0 and math.isfinite(lx) and math.isfinite(ly)):
+            _positive("lx", lx)
+            _positive("ly", ly)
+        return self._add(kin, now, lx, ly, lx, ly)
+
+    def _add(self, kin, now, wrap_x, wrap_y, lx, ly):
         if self.r_max > 0.5 * min(lx, ly):
             raise ValueError(
                 f"r_max = {self.r_max} exceeds half the smaller box side, "
                 f"{0.5 * min(lx, ly)} (minimum image)"
             )
-        n = x.shape[0]
-        self._counts += _radial_counts(x, y, lx, ly, self.r_min, self.r_max, self.bins)
+        n = kin.shape[0]
+        self._scratch.ready(n).run(_radial_sample, kin, now, wrap_x, wrap_y, lx, ly, self.r_min,
+                                   self.r_max, self._counts)  # fmt: skip
         partners = n if self.normalization_mode == "exact" else n - 1
         self._pairs_norm += n * partners / (lx * ly)
         self._n_samples += 1
@@ -440,6 +541,8 @@ class RadialDistribution:
 
     def to_dataset(self):
         """g(r) and the pair counts as an :class:`xarray.Dataset`."""
+        import xarray as xr
+
         data_vars = {
             "g": ("r", self.rdf, {"units": "1", "long_name": "radial distribution g(r)"}),
             "counts": ("r", self._counts, {"units": "1", "long_name": "ordered pairs per bin"}),

@@ -19,12 +19,14 @@ Engine units throughout: R = 1, m = 1, U = 1 unless given otherwise.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
-import xarray as xr
 
 from granflow._jit import njit
+from granflow.engine import K_T, K_U, K_V, K_W, K_X, K_Y
+from granflow.measure._records import centre, records
 
 __all__ = [
     "StripProfiles",
@@ -106,29 +108,83 @@ _NSUMS = 8
 
 
 @njit
-def _strip_sums(y, u, v, w, edges, radius):
-    """Area-weighted sums over the disks of each strip (columns as ``_W`` ... ``_UV``)."""
-    n = y.shape[0]
+def strip_y(y, period, image, radius):
+    """Height of a disk centre as the strips see it. ``period > 0``: the cell is periodic in y
+    with that period; the centre is wrapped into [0, period), and a disk crossing y = 0
+    (y = period) has an image at y + period (``image`` 1) (y - period, ``image`` 2).
+    NaN for an image the disk does not have."""
+    if period > 0.0:
+        y -= period * np.floor(y / period)
+        if image == 1:
+            return y + period if y < radius else np.nan
+        if image == 2:
+            return y - period if y > period - radius else np.nan
+    return y
+
+
+@njit
+def _strip_sums(kin, now, wrap_x, wrap_y, edges, radius, period, sums):
+    """Area-weighted sums over the disks of each strip at time ``now``, written into ``sums``
+    (columns as ``_W`` ... ``_UV``; the weights as :func:`disk_strip_weights`).
+
+    ``period > 0``: periodic in y with that period, so that a disk crossing y = 0 or y = H
+    counts, by the same area fractions, at both sides (:func:`strip_y`): every disk first,
+    then the images below and then those above.
+    """
+    sums[:, :] = 0.0
     nstrips = edges.shape[0] - 1
-    sums = np.zeros((nstrips, _NSUMS))
-    for i in range(n):
-        k = _first_strip(edges, y[i] - radius)
-        f_low = segment_fraction(edges[k] - y[i], radius)
-        while k < nstrips and edges[k] < y[i] + radius:
-            f_up = segment_fraction(edges[k + 1] - y[i], radius)
-            wt = f_up - f_low
-            if wt > 0.0:
-                sums[k, 0] += wt
-                sums[k, 1] += wt * u[i]
-                sums[k, 2] += wt * v[i]
-                sums[k, 3] += wt * w[i]
-                sums[k, 4] += wt * u[i] * u[i]
-                sums[k, 5] += wt * v[i] * v[i]
-                sums[k, 6] += wt * w[i] * w[i]
-                sums[k, 7] += wt * u[i] * v[i]
-            f_low = f_up
-            k += 1
-    return sums
+    for image in range(3 if period > 0.0 else 1):
+        for i in range(kin.shape[0]):
+            _, y = centre(kin[i, K_X], kin[i, K_Y], kin[i, K_U], kin[i, K_V], kin[i, K_T], now,
+                          wrap_x, wrap_y)  # fmt: skip
+            y = strip_y(y, period, image, radius)
+            if y != y:  # no image of this disk on that side
+                continue
+            u, v, w = kin[i, K_U], kin[i, K_V], kin[i, K_W]
+            # the strips the disk overlaps (written out: a call passing the arrays costs
+            # more than this work, measured)
+            k = max(np.searchsorted(edges, y - radius, side="right") - 1, 0)
+            f_low = segment_fraction(edges[k] - y, radius)
+            while k < nstrips and edges[k] < y + radius:
+                f_up = segment_fraction(edges[k + 1] - y, radius)
+                wt = f_up - f_low
+                f_low = f_up
+                if wt > 0.0:
+                    sums[k, 0] += wt
+                    sums[k, 1] += wt * u
+                    sums[k, 2] += wt * v
+                    sums[k, 3] += wt * w
+                    sums[k, 4] += wt * u * u
+                    sums[k, 5] += wt * v * v
+                    sums[k, 6] += wt * w * w
+                    sums[k, 7] += wt * u * v
+                k += 1
+
+
+@njit
+def _scaled_edges(edges_over_H, height, edges):
+    for k in range(edges.shape[0]):
+        edges[k] = edges_over_H[k] * height
+
+
+@njit
+def _accumulate(kin, now, wrap_x, wrap_y, edges_over_H, height, length, radius, period,
+                edges, sample, totals, densities):  # fmt: skip
+    """One sample into the running sums: the strip edges at this ``height`` into ``edges``,
+    the snapshot's sums into ``sample``, then ``totals += sample`` and the per-area sums
+    (w, w u, w v, w u^2, w u v, w v^2 over the strip area) into ``densities``."""
+    _scaled_edges(edges_over_H, height, edges)
+    _strip_sums(kin, now, wrap_x, wrap_y, edges, radius, period, sample)
+    for k in range(sample.shape[0]):
+        for c in range(_NSUMS):
+            totals[k, c] += sample[k, c]
+        area = length * (edges[k + 1] - edges[k])
+        densities[k, 0] += sample[k, _W] / area
+        densities[k, 1] += sample[k, _U] / area
+        densities[k, 2] += sample[k, _V] / area
+        densities[k, 3] += sample[k, _UU] / area
+        densities[k, 4] += sample[k, _UV] / area
+        densities[k, 5] += sample[k, _VV] / area
 
 
 # --------------------------------------------------------------------------------------
@@ -179,20 +235,6 @@ def disk_strip_weights(y, edges, radius=1.0):
     edges = _check_edges("edges", edges)
     radius = _positive("radius", radius)
     return _strip_weights_coo(y, edges, radius)
-
-
-def _with_periodic_images(y, u, v, w, period, radius):
-    """Wrap y into [0, period) and append the images of the disks that cross y = 0 or y = H.
-
-    Returns the extended (y, u, v, w) and the index of the original disk of each entry.
-    """
-    y = y - period * np.floor(y / period)
-    index = np.arange(y.shape[0])
-    low = index[y < radius]
-    high = index[y > period - radius]
-    source = np.concatenate([index, low, high])
-    y_all = np.concatenate([y, y[low] + period, y[high] - period])
-    return y_all, u[source], v[source], w[source], source
 
 
 # --------------------------------------------------------------------------------------
@@ -384,22 +426,28 @@ class StripProfiles:
         self._densities = np.zeros((self.nstrips, 6))
         self._height_sum = 0.0
         self._n_samples = 0
+        # scratch of one sample: its strip edges and sums (kept, so a sample allocates nothing)
+        self._edges = np.empty(self.nstrips + 1)
+        self._sample_sums = np.empty((self.nstrips, _NSUMS))
         return self
 
-    def _sample(self, y, u, v, w, length, height):
+    def _height(self, height):
+        return self.height if height is None else _positive("height", height)
+
+    def _arrays(self, y, u, v, w):
         y = _as_float_array("y", y)
         n = y.shape[0]
-        u = _as_float_array("u", u, n)
-        v = _as_float_array("v", v, n)
-        w = _as_float_array("w", w, n)
-        length = _positive("length", length)
-        height = self.height if height is None else _positive("height", height)
-        edges = self.edges_over_H * height
-        if self.periodic:
-            y, u, v, w, _ = _with_periodic_images(y, u, v, w, height, self.radius)
-        sums = _strip_sums(y, u, v, w, edges, self.radius)
-        area = length * np.diff(edges)
-        return sums, area, height, edges
+        return records(None, y, _as_float_array("u", u, n), _as_float_array("v", v, n),
+                       _as_float_array("w", w, n))  # fmt: skip
+
+    def _add(self, kin, now, wrap_x, wrap_y, length, height):
+        period = height if self.periodic else 0.0
+        _accumulate(kin, now, wrap_x, wrap_y, self.edges_over_H, height, length, self.radius,
+                    period, self._edges, self._sample_sums, self._sums,
+                    self._densities)  # fmt: skip
+        self._height_sum += height
+        self._n_samples += 1
+        return self
 
     # ---------------------------------------------------------------- sampling
     def accumulate(self, x, y, u, v, w, length, height=None):
@@ -410,13 +458,31 @@ class StripProfiles:
         the strips are parallel to the walls.
         """
         _as_float_array("x", x, np.size(y))
-        sums, area, height, _ = self._sample(y, u, v, w, length, height)
-        self._sums += sums
-        per_area = sums[:, [_W, _U, _V, _UU, _UV, _VV]] / area[:, None]
-        self._densities += per_area
-        self._height_sum += height
-        self._n_samples += 1
-        return self
+        kin = self._arrays(y, u, v, w)
+        return self._add(kin, 0.0, 0.0, 0.0, _positive("length", length), self._height(height))
+
+    def accumulate_records(self, kin, now, length, height=None):
+        """Add the snapshot of the engine's disk records ``kin`` (``Simulation.state[S_KIN]``)
+        at time ``now``; returns self. The same sample as :meth:`accumulate` of
+        ``Simulation.positions()`` and the velocities at ``now``, read in one compiled pass
+        (nothing is copied). In a cell periodic in y, ``height`` must be its period."""
+        if not (length > 0.0 and math.isfinite(length)):
+            _positive("length", length)
+        height = self.height if height is None else height
+        if not (height > 0.0 and math.isfinite(height)):
+            _positive("height", height)
+        # as Simulation.positions: y wrapped into the period (x is not needed)
+        wrap_y = height if self.periodic else 0.0
+        return self._add(kin, now, 0.0, wrap_y, length, height)
+
+    def _snapshot_sums(self, y, u, v, w, length, height):
+        length = _positive("length", length)
+        height = self._height(height)
+        edges = self.edges_over_H * height
+        sums = np.empty((self.nstrips, _NSUMS))
+        period = height if self.periodic else 0.0
+        _strip_sums(self._arrays(y, u, v, w), 0.0, 0.0, 0.0, edges, self.radius, period, sums)
+        return sums, length * np.diff(edges), height, edges
 
     def instantaneous(self, y, u, v, w, length, height=None):
         """Strip averages of one snapshot alone, as a :class:`StripSnapshot`.
@@ -424,7 +490,7 @@ class StripProfiles:
         The means and eq. (1) fluctuations are those of this instant (the local values
         that the velocity distribution of eq. 6 is scaled with); nothing is accumulated.
         """
-        sums, area, height, edges = self._sample(y, u, v, w, length, height)
+        sums, area, height, edges = self._snapshot_sums(y, u, v, w, length, height)
         mean_u, mean_v, mean_w, uu, vv, oo, uv = _moments(sums)
         ww = self.beta * self.radius**2 * oo
         return StripSnapshot(
@@ -486,6 +552,8 @@ class StripProfiles:
 
     def to_dataset(self):
         """The profiles as an :class:`xarray.Dataset` over the strip index."""
+        import xarray as xr
+
         res = self.results()
         h = self.mean_height
         data_vars = {

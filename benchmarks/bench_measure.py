@@ -1,0 +1,224 @@
+"""Measuring at the engine's speed: the cost of the averaging phase, whole runs, start-up.
+
+    python benchmarks/bench_measure.py            # every case (a few minutes)
+    python benchmarks/bench_measure.py --quick    # 256 and 600 disks only
+    python benchmarks/bench_measure.py --json     # the records as JSON
+
+All in one process, on one core, with the kernels loaded before any timing:
+
+* phases: a Couette run (its settling and averaging phases at the default sampling) with wall
+  time per collision (disk-disk and wall) in each phase, timed at every step of the
+  experiment's loop; the averaging phase's cost relative to settling. Cases: 256 disks in a
+  40 x 40 cell at a fixed gap, the type-B example (600 disks, stress control) and the same
+  flow with 10^4 disks (L = 240 R);
+* whole run: ``granflow run`` of ``examples/couette_typeB.toml`` (``granflow.runner.run_config``,
+  no progress bar) with its collision rate (``run_seconds`` of results.nc: both phases), beside
+  the periodic box's rate at the same N and solid fraction (:func:`granflow.bench.run_benchmarks`,
+  the rough e = 0.8 case);
+* 256 disks, L = H = 40 R, fixed gap, 1000 collisions per particle: the run time;
+* start-up: a fresh ``granflow run`` process from its launch to the first collision (imports,
+  config, the starting state, kernel loading), the median of three.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+from granflow import engine as eg
+from granflow.config import load_config
+from granflow.flows import make_run
+
+ROOT = Path(__file__).resolve().parent.parent
+EXAMPLE_B = ROOT / "examples" / "couette_typeB.toml"
+MATERIAL_B = {"restitution": 0.6, "wall_restitution": 0.8, "inertia": 0.5,
+              "tangential_restitution": 0.0, "friction": math.inf}  # fmt: skip
+
+
+def fixed_gap_256(settle=500.0, average=500.0):
+    """256 disks, L = H = 40 R, fixed gap, type-B walls (the example's material)."""
+    return load_config({
+        "cell": {"kind": "couette", "particles": 256, "length": 40.0, "wall": "B", "gap": 40.0},
+        "material": MATERIAL_B,
+        "run": {"settle": settle, "average": average, "progress": False},
+        "output": {"snapshot": False},
+    })  # fmt: skip
+
+
+def type_b(particles=600, length=60.0, settle=500.0, average=500.0):
+    """The type-B example (stress control), optionally with more disks in a longer cell."""
+    return load_config(EXAMPLE_B, [
+        f"cell.particles={particles}", f"cell.length={length}", f"run.settle={settle}",
+        f"run.average={average}", "run.progress=false", "output.snapshot=false",
+    ])  # fmt: skip
+
+
+def _collisions(sim):
+    c = sim.counts
+    return int(c[eg.C_PAIR] + c[eg.C_WALL_LO] + c[eg.C_WALL_HI])
+
+
+def phases(config, name):
+    """Wall time per collision in the settling and in the averaging phase of one run."""
+    run = make_run(config)
+    marks = {"settle": [0.0, 0, 0.0, 0], "average": [0.0, 0, 0.0, 0]}
+    last = [time.perf_counter(), _collisions(run.sim)]
+
+    def step(r):
+        now, coll = time.perf_counter(), _collisions(r.sim)
+        m = marks[r.phase]
+        m[0] += now - last[0]
+        m[1] += coll - last[1]
+        last[0], last[1] = now, coll
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        last[0] = time.perf_counter()
+        run.run(callback=step)
+    t0 = time.perf_counter()
+    run.results()
+    results_seconds = time.perf_counter() - t0
+    s, a = marks["settle"], marks["average"]
+    per_s = s[0] / s[1]
+    per_a = a[0] / a[1]
+    return {
+        "case": name,
+        "n": run.sim.n,
+        "settle_seconds": s[0],
+        "average_seconds": a[0],
+        "settle_collisions_per_second": 1.0 / per_s,
+        "average_collisions_per_second": 1.0 / per_a,
+        "average_over_settle": per_a / per_s,
+        "engine_seconds": run.sim.wall_seconds,
+        "results_seconds": results_seconds,
+        "samples": run.profiles.n_samples,
+        "solid_fraction": run.sim.n * math.pi / (run.length * float(run.results().H)),
+    }
+
+
+def whole_run(config, name):
+    """``granflow run`` of ``config``: collisions per second of its run time."""
+    from granflow.runner import run_config
+
+    with tempfile.TemporaryDirectory() as out, warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        t0 = time.perf_counter()
+        res = run_config(config, out, log=lambda m: None)
+        total = time.perf_counter() - t0
+    run_seconds = float(res.attrs["run_seconds"])
+    coll = int(res.pair_collisions) + int(res.wall_collisions)  # averaging phase only
+    n = config.cell.particles
+    cpp = float(res.collisions_per_particle)
+    # every collision of both phases: pair collisions count twice in cpp, wall ones once
+    pair_all = cpp * n / 2.0  # an upper bound when there are wall collisions
+    return {
+        "case": name,
+        "n": n,
+        "run_seconds": run_seconds,
+        "total_seconds": total,
+        "collisions_per_particle": cpp,
+        "pair_collisions_per_second_bound": pair_all / run_seconds,
+        "averaging_collisions": coll,
+        "nu": n * math.pi / (config.cell.length * float(res.H)),
+    }
+
+
+def box_rate(n, nu, seconds=2.0):
+    """The periodic box's collision rate at (N, nu): granflow.bench, rough e = 0.8 case."""
+    from granflow.bench import run_benchmarks
+
+    recs = run_benchmarks(sizes=[n], fractions=[round(nu, 3)], seconds=seconds)
+    return {r["case"]: r["collisions_per_second"] for r in recs}
+
+
+_FIRST_COLLISION = r"""
+import os, sys, time
+import granflow.simulation as s
+_advance = s.Simulation._advance
+def first(self, t_stop, max_collisions, *args):
+    if max_collisions > 0:
+        print(time.time(), flush=True)
+        os._exit(0)
+    return _advance(self, t_stop, max_collisions, *args)
+s.Simulation._advance = first
+from granflow.cli import main
+sys.argv = ["granflow", "run", sys.argv[1], "-o", sys.argv[2], "--no-progress"]
+main()
+"""
+
+
+def startup(config_path=EXAMPLE_B, repeats=3):
+    """Seconds from launching ``granflow run`` to its first collision (median of repeats)."""
+    times = []
+    with tempfile.TemporaryDirectory() as out:
+        for _ in range(repeats):
+            t0 = time.time()
+            command = [sys.executable, "-c", _FIRST_COLLISION, str(config_path), out]
+            proc = subprocess.run(command, capture_output=True, text=True, check=True)
+            times.append(float(proc.stdout.split()[-1]) - t0)
+    return {"case": "start-up", "seconds": statistics.median(times), "all": times}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="256 and 600 disks only")
+    ap.add_argument("--json", action="store_true", help="print the records as JSON")
+    args = ap.parse_args(argv)
+    say = (lambda text: None) if args.json else (lambda text: print(text, flush=True))
+    # load every kernel first (a short run of each kind)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        make_run(fixed_gap_256(settle=2, average=2)).run()
+    records = []
+
+    cases = [("256 fixed gap", fixed_gap_256()), ("type B, 600", type_b())]
+    if not args.quick:
+        cases.append(("type B, 10^4", type_b(10_000, 240.0, settle=30, average=30)))
+    for name, cfg in cases:
+        r = phases(cfg, name)
+        records.append(r)
+        say(f"{name:>14}: settle {r['settle_collisions_per_second']:.3g} coll/s, average "
+            f"{r['average_collisions_per_second']:.3g} coll/s, average/settle per collision "
+            f"{r['average_over_settle']:.2f} ({r['samples']} samples, results "
+            f"{r['results_seconds']:.3f} s)")  # fmt: skip
+
+    r = whole_run(fixed_gap_256(), "run 256 fixed gap")
+    records.append(r)
+    say(f"256 disks, 1000 collisions per particle: run time {r['run_seconds']:.3f} s "
+        f"(granflow run total {r['total_seconds']:.3f} s)")  # fmt: skip
+
+    cfg = type_b()
+    r = whole_run(cfg, "run type B")
+    box = box_rate(cfg.cell.particles, r["nu"])
+    r["box_collisions_per_second"] = box
+    r["ratio_to_box"] = r["pair_collisions_per_second_bound"] / box["rough e=0.8"]
+    records.append(r)
+    say(
+        f"granflow run type B: {r['pair_collisions_per_second_bound']:.3g} coll/s over "
+        f"{r['run_seconds']:.2f} s; box at N = {cfg.cell.particles}, nu = {r['nu']:.3f}: "
+        + ", ".join(f"{k} {v:.3g}" for k, v in box.items())
+        + f"; ratio {r['ratio_to_box']:.2f}"
+    )
+
+    r = startup()
+    records.append(r)
+    say(
+        f"start-up to the first collision: {r['seconds']:.3f} s (runs: "
+        + ", ".join(f"{t:.3f}" for t in r["all"])
+        + ")"
+    )
+    if args.json:
+        print(json.dumps(records, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

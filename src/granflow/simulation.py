@@ -14,14 +14,15 @@ collision adds one to each of its two disks, a wall collision one to its disk.
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable
+from time import perf_counter
 
 import numpy as np
 
 from granflow import engine as eg
 from granflow import invariants
 from granflow.calendar import new_queue, queue_rebuild
+from granflow.engine import DONE_TIME, ERR_ESCAPE, ERR_OVERLAP, run_events
 from granflow.errors import StateError
 from granflow.io import load_npz, save_npz
 from granflow.memory import packed
@@ -116,9 +117,16 @@ class Simulation:
         self.strip_vir = np.zeros((max(strips, 1), 4))
         self.angle_hist = np.zeros(max(angle_bins, 1), dtype=np.int64)
         self.wall_seconds = 0.0
+        self._n = n
         self.rebuild()
         if check:
             self._check_no_overlap()
+
+    def __setstate__(self, state):
+        # (a simulation pickled before n and the increments were kept: find them)
+        self.__dict__.update(state)
+        self._n = self.state[eg.S_KIN].shape[0]
+        self._count_increments()
 
     # ------------------------------------------------------------------------------ building
     def _set_wall_grid(self, capacity):
@@ -148,11 +156,13 @@ class Simulation:
         geometry; not needed between runs)."""
         eg.build_events(self.state, self.now, self.prm, self.iprm, self.counts, self.acc,
                         self.strip_vir, self.angle_hist)  # fmt: skip
+        self._count_increments()
 
     # ------------------------------------------------------------------------------ running
     @property
     def n(self) -> int:
-        return self.state[eg.S_KIN].shape[0]
+        """Number of disks."""
+        return self._n
 
     def column(self, name):
         """One column of the disk records by name (``x``, ``u``, ``t_coll``, ``cellx``, ...;
@@ -196,7 +206,7 @@ class Simulation:
     @property
     def collisions_per_particle(self) -> float:
         """Mean number of collisions each disk has had."""
-        return self.increments / self.n
+        return self._increments / self._n
 
     def run(
         self,
@@ -220,26 +230,31 @@ class Simulation:
         if not chunk > 0:
             raise ValueError(f"chunk = {chunk} must be > 0")
         t_stop = math.inf if time_span is None else self.now + float(time_span)
-        n = self.n
+        n = self._n
         # the budget in whole disk-collisions (2 a pair, 1 a wall), fixed once so that
         # rounding in collisions * N can never depend on how the run is chunked
-        target = None if collisions is None else self.increments + _whole(collisions * n)
-        per_chunk = max(1, _whole(chunk * n))
+        budget = None if collisions is None else _whole(collisions * n)
+        target = None if budget is None else self._increments + budget
+        per_chunk = max(1, budget if chunk == collisions else _whole(chunk * n))
         while self.now < t_stop:
-            remaining = per_chunk if target is None else target - self.increments
+            remaining = per_chunk if target is None else target - self._increments
             if remaining <= 0:
                 break
             code = self._advance(t_stop, min(remaining, per_chunk))
             if callback is not None:
                 callback(self)
-            if code == eg.DONE_TIME:
+            if code == DONE_TIME:
                 break
 
     @property
     def increments(self) -> int:
-        """Sum of the disks' collision counters (2 per pair collision, 1 per wall collision)."""
+        """Sum of the disks' collision counters (2 per pair collision, 1 per wall collision),
+        counted from ``counts`` each time the compiled loop (their only writer) returns."""
+        return self._increments
+
+    def _count_increments(self):
         c = self.counts
-        return int(2 * c[eg.C_PAIR] + c[eg.C_WALL_LO] + c[eg.C_WALL_HI])
+        self._increments = 2 * c.item(eg.C_PAIR) + c.item(eg.C_WALL_LO) + c.item(eg.C_WALL_HI)
 
     def process(self, todo):
         """Re-predict the events of the disks listed in ``todo`` (after a change of the walls'
@@ -250,18 +265,20 @@ class Simulation:
         # no disk may add 2^32 collisions between two widenings of the counts: one call adds
         # at most 2^31 in all, and the counts are widened once 2^31 have been added
         max_collisions = min(max_collisions, WRAP // 2)
-        if self.increments - self._ncol_synced >= WRAP // 2:
+        if self._increments - self._ncol_synced >= WRAP // 2:
             self._sync_ncol()
-        t0 = time.perf_counter()
-        code, now = eg.run_events(
+        t0 = perf_counter()
+        code, now = run_events(
             self.state, self.now, t_stop, max_collisions, self.prm, self.iprm, self.counts,
             self.acc, self.strip_vir, self.angle_hist, todo,
         )  # fmt: skip
-        self.wall_seconds += time.perf_counter() - t0
+        self.wall_seconds += perf_counter() - t0
         self.now = now
-        if code == eg.ERR_OVERLAP:
+        c = self.counts
+        self._increments = 2 * c.item(eg.C_PAIR) + c.item(eg.C_WALL_LO) + c.item(eg.C_WALL_HI)
+        if code == ERR_OVERLAP:
             raise StateError(f"overlapping disks found at t = {now:.17g}: the state is corrupt")
-        if code == eg.ERR_ESCAPE:
+        if code == ERR_ESCAPE:
             raise StateError(f"a disk crossed a wall at t = {now:.17g}: the state is corrupt")
         return code
 
@@ -399,6 +416,8 @@ class Simulation:
                        d["ids"], ncol)  # fmt: skip
         self.state = packed((*fields, *new_queue(fields[0].shape[0])))
         self.counts = _widened(d["counts"], eg.C_SIZE, "counts", path)
+        self._n = fields[0].shape[0]
+        self._count_increments()
         self.acc = _widened(d["acc"], eg.A_SIZE, "acc", path)
         self.strip_vir = d["strip_vir"].copy()
         self.angle_hist = d["angle_hist"].copy()

@@ -14,9 +14,9 @@ translational degree of freedom times two; compare
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
-import xarray as xr
 
 from granflow import engine as eg
 from granflow.flows.base import Experiment
@@ -24,6 +24,9 @@ from granflow.flows.box_cell import BoxCell
 from granflow.initial import maxwellian_velocities, random_box_positions, spatial_order
 from granflow.sections import Material
 from granflow.simulation import Simulation
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 __all__ = ["BoxRun", "box_simulation", "box_simulation_from_config", "measure_box"]
 
@@ -138,6 +141,8 @@ def measure_box(sim, collisions: float, sample_every: float = 0.5, callback=None
 
 
 def _box_dataset(sim, pk, temps, tau, virial, pair, e0, samples, collisions):
+    import xarray as xr  # (not before the results: the run starts sooner)
+
     area = sim.area()
     n = sim.n
     pc = virial / (area * tau) if tau > 0 else np.full((2, 2), np.nan)

@@ -42,9 +42,9 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-import xarray as xr
 
 from granflow import engine as eg
 from granflow.flows.base import Experiment
@@ -52,6 +52,9 @@ from granflow.measure.distributions import CollisionAngleHistogram, VelocityDist
 from granflow.measure.paircorr import PairCorrelation
 from granflow.measure.strips import StripProfiles
 from granflow.simulation import Simulation
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 __all__ = ["ConvergenceWarning", "CouetteRun", "couette_simulation"]
 
@@ -331,6 +334,8 @@ class CouetteRun(Experiment):
     # ------------------------------------------------------------------ results
     def results(self) -> xr.Dataset:
         """The ``results.nc`` Dataset: profiles over ``y`` and the scalars of section 3 and 5."""
+        import xarray as xr  # (not before the results: the run starts sooner)
+
         if self.window is None or self.profiles.n_samples == 0:
             raise RuntimeError("no averaging samples yet: run() the averaging phase first")
         sim = self.sim

@@ -34,7 +34,7 @@ from granflow.measure import (
     paircorr,
     strips,
 )
-from granflow.measure.distributions import _ABOVE, _BELOW, _EDGE_SLACK, _product_bin
+from granflow.measure._bins import ABOVE, BELOW, EDGE_SLACK, product_bin
 from granflow.simulation import Simulation
 
 SAMPLES = 4
@@ -442,10 +442,10 @@ def test_a_bin_from_products_is_the_bin_of_the_quotient(nbins, x_max, edge, ulps
     q_exact = (value - lo) / width
     inv_width = 1.0 / width
     q = (value - lo) * inv_width
-    b = _product_bin(q, nb, _EDGE_SLACK * (abs(value) + abs(lo) + hi) * inv_width)
+    b = product_bin(q, nb, EDGE_SLACK * (abs(value) + abs(lo) + hi) * inv_width)
     if b >= 0:
         assert lo <= value <= hi and b == min(int(q_exact), nb - 1)
-    elif b == _BELOW:
+    elif b == BELOW:
         assert value < lo
-    elif b == _ABOVE:
+    elif b == ABOVE:
         assert value > hi

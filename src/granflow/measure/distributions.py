@@ -27,6 +27,7 @@ import numpy as np
 
 from granflow._jit import njit
 from granflow.engine import K_T, K_U, K_V, K_W, K_X, K_Y
+from granflow.measure._bins import EDGE_SLACK, UNDECIDED, product_bin
 from granflow.measure._cells import CellScratch, fill_cells
 from granflow.measure._records import centre, records
 from granflow.measure.strips import (
@@ -120,31 +121,6 @@ def _add_uniform_histogram(values, variance, weight, lo, hi, nbins, counts, coun
 
 # Columns of the strip-local values: <u>, <v>, <w>, <u'^2>, <v'^2>, <w'^2>.
 _MU, _MV, _MW, _VU, _VV, _VW = range(6)
-
-# A bin found from products (reciprocals instead of quotients) lies within a few ulp of the
-# exact quotient's; farther than this, relative to the values' scale, from every bin edge it
-# is the exact one's, and nearer the exact quotient decides (see _product_bin)
-_EDGE_SLACK = 1e-13
-_BELOW, _ABOVE, _UNDECIDED = -1, -2, -3
-
-
-@njit
-def _product_bin(q, nbins, slack):
-    """The bin of the exact quotient q0 = (value - lo) / width, from ``q``, the same quotient
-    formed from products (``|q - q0|`` well below ``slack``): a bin in [0, nbins), ``_BELOW``
-    or ``_ABOVE`` the range, or ``_UNDECIDED`` when q lies within ``slack`` of an edge (or is
-    not finite), where only the exact quotient can tell."""
-    if q < nbins - slack and q > slack:
-        b = int(q)
-        f = q - b
-        if slack < f < 1.0 - slack:
-            return b
-        return _UNDECIDED
-    if q < -slack:
-        return _BELOW
-    if nbins + slack < q < 1e300:  # (far from overflow, where the quotient might not be)
-        return _ABOVE
-    return _UNDECIDED
 
 
 @njit
@@ -248,9 +224,9 @@ def _strip_velocity_sample(kin, now, wrap_x, wrap_y, edges, radius, period, sums
 def _bin_entries(h, m, entry_disk, entry_strip, entry_weight, kin, local, br2, x_max, nbins,
                  counts, counts_sq):  # fmt: skip
     """Bin the first ``m`` (disk, strip, weight) entries in distribution ``h`` with the strips'
-    ``local`` values; returns the weight counted. Each bin is found from products where
-    that is sure to be the quotients' bin (:func:`_product_bin`), else as :func:`_bin` finds
-    it; a strip whose variance is zero skips its disks (as :func:`_bin`)."""
+    ``local`` values; returns the weight counted. Each bin is found from products where that
+    is sure to be the quotients' bin (:mod:`granflow.measure._bins`), else as :func:`_bin`
+    finds it; a strip whose variance is zero skips its disks (as :func:`_bin`)."""
     if h <= _F_TOTAL:
         lo, hi, nb = 0.0, x_max, nbins
     else:
@@ -284,14 +260,14 @@ def _bin_entries(h, m, entry_disk, entry_strip, entry_weight, kin, local, br2, x
         else:
             c2 = du if c == 0 else (dv if c == 1 else kin[i, K_W] - local[k, _MW])
             approx = c2 * local[k, 13 + c]
-        b = _product_bin(
-            (approx - lo) * inv_width, nb, _EDGE_SLACK * (abs(approx) + span) * inv_width
+        b = product_bin(
+            (approx - lo) * inv_width, nb, EDGE_SLACK * (abs(approx) + span) * inv_width
         )
         if b >= 0:
             counts[h, b] += wt
             counts_sq[h, b] += wt * wt
             total += wt
-        elif b != _UNDECIDED:
+        elif b != UNDECIDED:
             total += wt  # outside the range: counted in the total only
         else:  # the exact quotient decides
             if h <= _F_TOTAL:
@@ -901,24 +877,31 @@ def _contact_counts(kin, now, wrap_x, wrap_y, y_lo, y_hi, lx, ly, periodic_y, co
     reach_y = 1 if (ncy >= 3 or not periodic_y) else 0
     cut2 = cutoff * cutoff
     for a in range(m):
-        cx = cell_of[a] % ncx
         cy = cell_of[a] // ncx
+        cx = cell_of[a] - cy * ncx
         for oy in range(-reach_y, reach_y + 1):
-            ky = cy + oy
-            if periodic_y:
-                ky = ky % ncy
-            elif ky < 0 or ky >= ncy:
-                continue
+            ky = cy + oy  # (the wraps written out: an integer division costs more)
+            if ky < 0 or ky >= ncy:
+                if not periodic_y:
+                    continue
+                ky += ncy if ky < 0 else -ncy
             for ox in range(-reach_x, reach_x + 1):
-                c = ky * ncx + (cx + ox) % ncx
+                kx = cx + ox
+                if kx < 0:
+                    kx += ncx
+                elif kx >= ncx:
+                    kx -= ncx
+                c = ky * ncx + kx
                 for s in range(start[c], start[c + 1]):
                     b = order[s]
                     if b <= a:
                         continue
+                    # minimum image (round(dx / lx) is 0 wherever |dx| <= lx / 2)
                     dx = xs[b] - xs[a]
-                    dx -= lx * np.round(dx / lx)
+                    if abs(dx) > 0.5 * lx:
+                        dx -= lx * np.round(dx / lx)
                     dy = ys[b] - ys[a]
-                    if periodic_y:
+                    if periodic_y and abs(dy) > 0.5 * ly:
                         dy -= ly * np.round(dy / ly)
                     r2 = dx * dx + dy * dy
                     if r2 < cut2 and abs(math.sqrt(r2) - contact) <= tol:

@@ -26,6 +26,7 @@ import numpy as np
 
 from granflow._jit import njit
 from granflow.engine import K_T, K_U, K_V, K_X, K_Y
+from granflow.measure._bins import EDGE_SLACK
 from granflow.measure._cells import CellScratch, fill_cells
 from granflow.measure._records import centre, records
 from granflow.measure.strips import _as_float_array, _positive
@@ -84,6 +85,18 @@ def _first_bin_beyond(m, dr, nbins, upper):
 
 
 @njit
+def _separation_bin(d, dr, inv_dr, nbins, slack):
+    """``min(int(d / dr), nbins - 1)`` for a separation 0 <= d < nbins dr, from the product
+    ``d (1 / dr)`` wherever that is sure to give the same bin (:mod:`granflow.measure._bins`)."""
+    q = d * inv_dr
+    b = int(q)
+    f = q - b
+    if slack < f < 1.0 - slack and b < nbins:
+        return b
+    return min(int(d / dr), nbins - 1)  # at a bin edge (or an end): the quotient decides
+
+
+@njit
 def _normal_parallel_sample(kin, now, wrap_x, length, y_mid, test_halfwidth, layer_halfwidth,
                             y_lo, y_hi, r_max, counts_y, counts_x, area_y, avail, xs, ys, order,
                             ysorted, fresh):  # fmt: skip
@@ -105,6 +118,8 @@ def _normal_parallel_sample(kin, now, wrap_x, length, y_mid, test_halfwidth, lay
         order[:] = np.argsort(ys)
     _sort_by_height(ys, n, order, ysorted)
     dr = r_max / nbins
+    inv_dr = 1.0 / dr
+    slack = EDGE_SLACK * 2.0 * r_max * inv_dr  # (separations lie in [0, r_max))
     window = max(r_max, layer_halfwidth)
     avail[:] = 0.0
     band = 0.0
@@ -130,19 +145,34 @@ def _normal_parallel_sample(kin, now, wrap_x, length, y_mid, test_halfwidth, lay
         band += _overlap(y0 - layer_halfwidth, y0 + layer_halfwidth, y_lo, y_hi)
         lo = np.searchsorted(ysorted, y0 - window, side="left")
         hi = np.searchsorted(ysorted, y0 + window, side="right")
+        # the layer |y - y0| < layer_halfwidth (and the test disk itself) lies in [mid_lo,
+        # mid_hi), found with room to spare for round-off; outside it only P(|y - y0|) counts
+        wide = layer_halfwidth + 1e-9 * (layer_halfwidth + abs(y0))
+        mid_lo = max(lo, np.searchsorted(ysorted, y0 - wide, side="left"))
+        mid_hi = min(hi, np.searchsorted(ysorted, y0 + wide, side="right"))
+        for s in range(lo, mid_lo):
+            dy = abs(ysorted[s] - y0)
+            if dy < r_max:
+                counts_y[_separation_bin(dy, dr, inv_dr, nbins, slack)] += 1
+        for s in range(mid_hi, hi):
+            dy = abs(ysorted[s] - y0)
+            if dy < r_max:
+                counts_y[_separation_bin(dy, dr, inv_dr, nbins, slack)] += 1
         x0 = xs[i]
-        for s in range(lo, hi):
+        for s in range(mid_lo, mid_hi):
             j = order[s]
             if j == i:
                 continue
             dy = abs(ysorted[s] - y0)
             if dy < r_max:
-                counts_y[min(int(dy / dr), nbins - 1)] += 1
+                counts_y[_separation_bin(dy, dr, inv_dr, nbins, slack)] += 1
             if dy < layer_halfwidth:
                 dx = xs[j] - x0
-                dx = abs(dx - length * np.round(dx / length))
+                if abs(dx) > 0.5 * length:  # (round(dx / L) is 0 wherever |dx| <= L / 2)
+                    dx -= length * np.round(dx / length)
+                dx = abs(dx)
                 if dx < r_max:
-                    counts_x[min(int(dx / dr), nbins - 1)] += 1
+                    counts_x[_separation_bin(dx, dr, inv_dr, nbins, slack)] += 1
     for k in range(nbins):
         area_y[k] += length * avail[k]
     return band, n_test
@@ -418,20 +448,32 @@ def _radial_sample(kin, now, wrap_x, wrap_y, lx, ly, r_min, r_max, counts, xs, y
     r_min2 = r_min * r_min
     r_max2 = r_max * r_max
     for i in range(n):
-        cx = cell_of[i] % ncx
         cy = cell_of[i] // ncx
+        cx = cell_of[i] - cy * ncx
         for oy in range(-reach_y, reach_y + 1):
-            ky = (cy + oy) % ncy
+            ky = cy + oy  # (the wraps written out: an integer division costs more)
+            if ky < 0:
+                ky += ncy
+            elif ky >= ncy:
+                ky -= ncy
             for ox in range(-reach_x, reach_x + 1):
-                c = ky * ncx + (cx + ox) % ncx
+                kx = cx + ox
+                if kx < 0:
+                    kx += ncx
+                elif kx >= ncx:
+                    kx -= ncx
+                c = ky * ncx + kx
                 for s in range(start[c], start[c + 1]):
                     j = order[s]
                     if j <= i:
                         continue
+                    # minimum image (round(dx / lx) is 0 wherever |dx| <= lx / 2)
                     dx = xs[j] - xs[i]
-                    dx -= lx * np.round(dx / lx)
+                    if abs(dx) > 0.5 * lx:
+                        dx -= lx * np.round(dx / lx)
                     dy = ys[j] - ys[i]
-                    dy -= ly * np.round(dy / ly)
+                    if abs(dy) > 0.5 * ly:
+                        dy -= ly * np.round(dy / ly)
                     r2 = dx * dx + dy * dy
                     if r2 < r_min2 or r2 >= r_max2:
                         continue

@@ -191,14 +191,27 @@ def _scan_block(cx, cy, crossing, direction, nx):
     return c - nx - 1, 3, 3
 
 
-@njit
 def build_events(state, now, prm, iprm, counts, acc, strip_vir, angle_hist):
     """Locate every disk in its cell and predict all its events afresh at time ``now``.
 
     Stored positions are shifted by whole periods so that each disk lies inside the cell at
-    ``now``; the predictions run through the event loop's own code (``todo`` list)."""
-    kin, link, head = state[S_KIN], state[S_LINK], state[S_HEAD]
+    ``now``; the predictions run through the event loop's own code (``todo`` list). Called
+    from Python, so that a process loads the event loop's compiled code once (for
+    :func:`run_events`), not a second copy inlined here."""
+    _file_in_cells(state, now, prm, iprm)
+    # predict every disk, then file them all in the calendar at once
     q = state[S_QUEUE:]
+    q[-2][QI_DEFER] = 1
+    n = state[S_KIN].shape[0]
+    run_events(state, now, now, 0, prm, iprm, counts, acc, strip_vir, angle_hist, np.arange(n))
+    queue_rebuild(q, state[S_KIN], now, 0.0)
+
+
+@njit
+def _file_in_cells(state, now, prm, iprm):
+    """Every disk into the cell it lies in at ``now`` (whole periods taken off its stored
+    position), the cell lists built afresh."""
+    kin, link, head = state[S_KIN], state[S_LINK], state[S_HEAD]
     n = kin.shape[0]
     lx = prm[P_LX]
     ly = prm[P_LY]
@@ -212,11 +225,6 @@ def build_events(state, now, prm, iprm, counts, acc, strip_vir, angle_hist):
         link[i, L_CX] = c % iprm[IP_NX]
         link[i, L_CY] = c // iprm[IP_NX]
         _cell_link(i, c, head, link)
-    # predict every disk, then file them all in the calendar at once
-    q[-2][QI_DEFER] = 1
-    todo = np.arange(n)
-    run_events(state, now, now, 0, prm, iprm, counts, acc, strip_vir, angle_hist, todo)
-    queue_rebuild(q, kin, now, 0.0)
 
 
 @njit

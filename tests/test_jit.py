@@ -89,3 +89,21 @@ def test_a_new_version_prunes_on_its_first_import_only(tmp_path):
     _cache_dir_with({"GRANFLOW_CACHE_DIR": str(tmp_path)})
     assert len(list(tmp_path.glob("kernels-*"))) == 5
     assert time.time() - (tmp_path / _jit.KERNEL_CACHE.name).stat().st_mtime < 600
+
+
+def test_a_run_starts_without_scipy_linalg_and_numba_still_finds_the_blas():
+    code = (
+        "import sys, numpy as np, numba\n"
+        "from granflow.simulation import Simulation\n"
+        "Simulation.box(20, 0.3, seed=1).run(collisions=1)\n"
+        "print('scipy.linalg' in sys.modules)\n"
+        "@numba.njit\n"
+        "def products(a, b):\n"
+        "    return np.dot(a, b), np.convolve(a, b)\n"
+        "dot, conv = products(np.arange(3.0), np.arange(3.0))\n"
+        "import scipy.linalg\n"
+        "print(dot, conv.tolist(), scipy.linalg.norm([3.0, 4.0]))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split("\n")[:2] == ["False", "5.0 [0.0, 0.0, 1.0, 4.0, 4.0] 5.0"]

@@ -29,6 +29,26 @@ if os.environ.get("GRANFLOW_DISABLE_JIT", "0") not in ("", "0"):
 
 import numba
 
+
+def _skip_blas_probe():
+    """numba asks whether scipy's BLAS is there when its first kernel is compiled or loaded,
+    by importing scipy.linalg: a third of a second of every start. The answer only decides
+    how np.correlate and np.convolve run inside kernels, which granflow's kernels do not call
+    (np.dot and np.linalg still import the BLAS when a kernel uses them). So the question is
+    put now, with scipy.linalg hidden (an import of a module whose sys.modules entry is None
+    fails at once); afterwards scipy.linalg imports as usual. Nothing is done if either module
+    is already imported."""
+    import sys
+
+    if JIT_DISABLED or "numba.np.arraymath" in sys.modules or "scipy.linalg" in sys.modules:
+        return
+    sys.modules["scipy.linalg"] = None
+    try:
+        import numba.np.arraymath  # noqa: F401  (its import asks)
+    finally:
+        del sys.modules["scipy.linalg"]
+
+
 __all__ = [
     "CACHING",
     "JIT_DISABLED",
@@ -40,6 +60,7 @@ __all__ = [
 ]
 
 JIT_DISABLED = os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0")
+_skip_blas_probe()
 
 
 def _kernel_cache() -> Path:

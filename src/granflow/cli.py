@@ -8,8 +8,6 @@ import time
 from pathlib import Path
 
 import typer
-from rich.console import Console
-from rich.table import Table
 
 from granflow.errors import GranflowError
 
@@ -18,7 +16,19 @@ app = typer.Typer(
     no_args_is_help=True,
     help="granflow: event-driven simulation of rapid granular flows (Campbell & Brennen 1985).",
 )
-console = Console(stderr=True)
+_CONSOLE = []
+
+
+def console():
+    """rich's console on stderr, made when first needed (a run without a progress bar starts
+    without importing rich)."""
+    if not _CONSOLE:
+        from rich.console import Console
+
+        _CONSOLE.append(Console(stderr=True))
+    return _CONSOLE[0]
+
+
 EXAMPLES = Path(__file__).resolve().parent / "configs" / "campbell_brennen_1985"
 
 
@@ -26,7 +36,7 @@ def _announce_compile():
     from granflow._jit import kernels_cached
 
     if not kernels_cached():
-        console.print("[yellow]compiling kernels, once (about a minute; later starts are fast)")
+        console().print("[yellow]compiling kernels, once (about a minute; later starts are fast)")
 
 
 def _fail(err: Exception):
@@ -34,14 +44,14 @@ def _fail(err: Exception):
     from rich.markup import escape
 
     text = " ".join(str(err).split())
-    console.print(f"[red]error:[/red] {escape(text)}", soft_wrap=True, highlight=False)
+    console().print(f"[red]error:[/red] {escape(text)}", soft_wrap=True, highlight=False)
     raise typer.Exit(2)
 
 
 def _log(message: str):
     from rich.markup import escape
 
-    console.print(escape(message), soft_wrap=True, highlight=False)
+    console().print(escape(message), soft_wrap=True, highlight=False)
 
 
 def _progress_bar(total_label="collisions per particle"):
@@ -63,7 +73,7 @@ def _progress_bar(total_label="collisions per particle"):
         TimeElapsedColumn(),
         TextColumn("ETA"),
         TimeRemainingColumn(),
-        console=console,
+        console=console(),
         transient=False,
     )
 
@@ -72,19 +82,20 @@ def _run(config, outdir, resume, show_progress):
     from granflow.runner import run_config
 
     _announce_compile()
-    if not show_progress or not console.is_terminal:
+    if not show_progress or not console().is_terminal:
         return run_config(config, outdir, resume=resume, log=_log)
     bar = _progress_bar()
     state = {"t": time.perf_counter(), "pairs": None, "task": None}
 
     def update(run):
+        # called at every step of the run: the counters are read only to redraw (10 a second)
         now = time.perf_counter()
-        pairs = run.sim.stats()["pair_collisions"]
         if state["task"] is None:
             state["task"] = bar.add_task(run.phase, total=run.average_end, rate="")
-            state["pairs"] = pairs
+            state["pairs"] = run.sim.stats()["pair_collisions"]
         if now - state["t"] < 0.1 and run.cpp < run.average_end:
             return
+        pairs = run.sim.stats()["pair_collisions"]
         rate = (pairs - state["pairs"]) / max(now - state["t"], 1e-9)
         state.update(t=now, pairs=pairs)
         bar.update(state["task"], completed=run.cpp, description=run.phase,
@@ -127,6 +138,9 @@ SUMMARY = (
 
 def _summary(results, output):
     """The main scalars (all of them are in results.nc)."""
+    from rich.console import Console
+    from rich.table import Table
+
     table = Table(title=f"results in {output} (all variables: results.nc)", show_header=True)
     table.add_column("quantity")
     table.add_column("value", justify="right")
@@ -153,13 +167,13 @@ def demo(
     path = EXAMPLES / "couette_typeB.toml"
     try:
         cfg = load_config(path)
-        console.print(f"running {path.name}: {cfg.cell.particles} disks, type-{cfg.cell.wall} "
+        console().print(f"running {path.name}: {cfg.cell.particles} disks, type-{cfg.cell.wall} "
                       f"walls, sigma_N = {cfg.cell.normal_stress}")  # fmt: skip
         results = _run(cfg, output, False, progress)
     except (GranflowError, ValueError, OSError) as err:
         _fail(err)
     _summary(results, output)
-    console.print(f"profiles, stresses and snapshot written to {output}/")
+    console().print(f"profiles, stresses and snapshot written to {output}/")
 
 
 @app.command()
@@ -199,7 +213,7 @@ def bench(
     _announce_compile()
 
     def report(r):
-        console.print(f"{r['case']:>15}  N = {r['n']:>9,}  nu = {r['nu']:.1f}  "
+        console().print(f"{r['case']:>15}  N = {r['n']:>9,}  nu = {r['nu']:.1f}  "
                       f"{r['collisions_per_second']:.3g} collisions/s")  # fmt: skip
 
     records = bm.run_benchmarks(quick=quick, progress=report)

@@ -233,7 +233,8 @@ def _bin_entries(h, m, entry_disk, entry_strip, entry_weight, kin, local, br2, x
         lo, hi, nb = -x_max, x_max, 2 * nbins
     width = (hi - lo) / nb
     inv_width = 1.0 / width
-    span = abs(lo) + hi
+    # the margin for any value within 2 x_max of 0; a value beyond lies far outside the range
+    slack = EDGE_SLACK * (2.0 * x_max + abs(lo) + hi) * inv_width
     c = h - _F_U  # the component, for h >= _F_U
     total = 0.0
     for e in range(m):
@@ -260,9 +261,7 @@ def _bin_entries(h, m, entry_disk, entry_strip, entry_weight, kin, local, br2, x
         else:
             c2 = du if c == 0 else (dv if c == 1 else kin[i, K_W] - local[k, _MW])
             approx = c2 * local[k, 13 + c]
-        b = product_bin(
-            (approx - lo) * inv_width, nb, EDGE_SLACK * (abs(approx) + span) * inv_width
-        )
+        b = product_bin((approx - lo) * inv_width, nb, slack)
         if b >= 0:
             counts[h, b] += wt
             counts_sq[h, b] += wt * wt

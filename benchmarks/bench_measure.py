@@ -6,16 +6,19 @@
 
 All in one process, on one core, with the kernels loaded before any timing:
 
-* phases: a Couette run (its settling and averaging phases at the default sampling) with wall
-  time per collision (disk-disk and wall) in each phase, timed at every step of the
-  experiment's loop; the averaging phase's cost relative to settling. Cases: 256 disks in a
-  40 x 40 cell at a fixed gap, the type-B example (600 disks, stress control) and the same
-  flow with 10^4 disks (L = 240 R);
-* whole run: ``granflow run`` of ``examples/couette_typeB.toml`` (``granflow.runner.run_config``,
-  no progress bar) with its collision rate (``run_seconds`` of results.nc: both phases), beside
-  the periodic box's rate at the same N and solid fraction (:func:`granflow.bench.run_benchmarks`,
-  the rough e = 0.8 case);
-* 256 disks, L = H = 40 R, fixed gap, 1000 collisions per particle: the run time;
+* phases: a Couette run's settling and averaging phases at the default sampling, the time per
+  collision (disk-disk and wall) in each, attributed at every step of the experiment's loop,
+  by the wall clock and by this process's CPU time (on a machine shared with other work the
+  CPU time is the steadier), the share of the wall time spent in the compiled event loop, and
+  the averaging phase's cost per collision over the settling phase's. Then the CPU time of one
+  sample of each measurement on the final state, and of one call of the event loop with nothing
+  to do. Cases: 256 disks in a 40 x 40 cell at a fixed gap, the type-B example (600 disks,
+  stress control) and the same flow with 10^4 disks (L = 240 R);
+* whole run: ``granflow run`` of the 256-disk cell (1000 collisions per particle) and of
+  ``examples/couette_typeB.toml`` (``granflow.runner.run_config``, no progress bar): the run
+  time (both phases, ``run_seconds`` of results.nc), and for type B its collision rate beside
+  the periodic box's at the same N and solid fraction (:func:`granflow.bench.run_benchmarks`,
+  whose rough e = 0.8 case is the comparison);
 * start-up: a fresh ``granflow run`` process from its launch to the first collision (imports,
   config, the starting state, kernel loading), the median of three.
 """
@@ -32,6 +35,8 @@ import tempfile
 import time
 import warnings
 from pathlib import Path
+
+import numpy as np
 
 from granflow import engine as eg
 from granflow.config import load_config
@@ -66,67 +71,105 @@ def _collisions(sim):
     return int(c[eg.C_PAIR] + c[eg.C_WALL_LO] + c[eg.C_WALL_HI])
 
 
+def _clocks():
+    return time.perf_counter(), time.process_time()
+
+
 def phases(config, name):
-    """Wall time per collision in the settling and in the averaging phase of one run."""
+    """Time per collision in the settling and in the averaging phase of one run (wall clock
+    and this process's CPU time), attributed at every step of the experiment's loop."""
     run = make_run(config)
-    marks = {"settle": [0.0, 0, 0.0, 0], "average": [0.0, 0, 0.0, 0]}
-    last = [time.perf_counter(), _collisions(run.sim)]
+    # wall, cpu, collisions, wall time inside the compiled event loop
+    spent = {"settle": [0.0, 0.0, 0, 0.0], "average": [0.0, 0.0, 0, 0.0]}
+    last = [*_clocks(), _collisions(run.sim), run.sim.wall_seconds]
 
     def step(r):
-        now, coll = time.perf_counter(), _collisions(r.sim)
-        m = marks[r.phase]
-        m[0] += now - last[0]
-        m[1] += coll - last[1]
-        last[0], last[1] = now, coll
+        now = [*_clocks(), _collisions(r.sim), r.sim.wall_seconds]
+        m = spent[r.phase]
+        for k in range(4):
+            m[k] += now[k] - last[k]
+        last[:] = now
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        last[0] = time.perf_counter()
+        last[:2] = _clocks()
         run.run(callback=step)
     t0 = time.perf_counter()
-    run.results()
+    res = run.results()
     results_seconds = time.perf_counter() - t0
-    s, a = marks["settle"], marks["average"]
-    per_s = s[0] / s[1]
-    per_a = a[0] / a[1]
+    (sw, sc, sn, se), (aw, ac, an, ae) = spent["settle"], spent["average"]
     return {
         "case": name,
         "n": run.sim.n,
-        "settle_seconds": s[0],
-        "average_seconds": a[0],
-        "settle_collisions_per_second": 1.0 / per_s,
-        "average_collisions_per_second": 1.0 / per_a,
-        "average_over_settle": per_a / per_s,
-        "engine_seconds": run.sim.wall_seconds,
+        "settle_seconds": sw,
+        "average_seconds": aw,
+        "settle_collisions_per_second": sn / sw,
+        "average_collisions_per_second": an / aw,
+        "average_over_settle": (aw / an) / (sw / sn),
+        "settle_collisions_per_cpu_second": sn / sc,
+        "average_collisions_per_cpu_second": an / ac,
+        "average_over_settle_cpu": (ac / an) / (sc / sn),
+        "settle_engine_share": se / sw,
+        "average_engine_share": ae / aw,
         "results_seconds": results_seconds,
         "samples": run.profiles.n_samples,
-        "solid_fraction": run.sim.n * math.pi / (run.length * float(run.results().H)),
+        "solid_fraction": run.sim.n * math.pi / (run.length * float(res.H)),
+        "sample_microseconds": sample_costs(run),
     }
 
 
+def sample_costs(run, repeats=200):
+    """CPU microseconds of one sample of each measurement on the run's final state (median
+    of ``repeats``), and of one call of the engine's loop that processes no event."""
+    sim = run.sim
+    kin, now, h, length = sim.state[eg.S_KIN], sim.now, run.height, run.length
+    margin = run.config.measure.bulk_margin
+    calls = {
+        "profiles": lambda: run.profiles.accumulate_records(kin, now, length, h),
+        "velocity": lambda: run.velocity.accumulate_records(kin, now, run.profiles, h),
+        "pairs": lambda: run.pairs.accumulate_records(kin, now, length, h),
+        "contacts": lambda: run.contacts.accumulate_contact_records(
+            kin, now, length, margin * h, (1.0 - margin) * h, 0.1
+        ),
+        "engine call": lambda: sim.process(np.empty(0, dtype=np.int64)),
+    }
+    out = {}
+    for name, call in calls.items():
+        call()
+        times = []
+        for _ in range(repeats):
+            t0 = time.process_time()
+            call()
+            times.append(time.process_time() - t0)
+        out[name] = 1e6 * statistics.median(times)
+    return out
+
+
 def whole_run(config, name):
-    """``granflow run`` of ``config``: collisions per second of its run time."""
+    """``granflow run`` of ``config`` (no progress bar): its run time (both phases, as
+    results.nc records it), the whole call (results, files, snapshot) and the collision rate
+    over the run time, counted from the final state it writes."""
     from granflow.runner import run_config
+    from granflow.simulation import Simulation
 
     with tempfile.TemporaryDirectory() as out, warnings.catch_warnings():
         warnings.simplefilter("ignore")
         t0 = time.perf_counter()
         res = run_config(config, out, log=lambda m: None)
         total = time.perf_counter() - t0
+        sim = Simulation.load(Path(out) / "state.npz")
     run_seconds = float(res.attrs["run_seconds"])
-    coll = int(res.pair_collisions) + int(res.wall_collisions)  # averaging phase only
+    pairs = int(sim.counts[eg.C_PAIR])
+    walls = int(sim.counts[eg.C_WALL_LO] + sim.counts[eg.C_WALL_HI])
     n = config.cell.particles
-    cpp = float(res.collisions_per_particle)
-    # every collision of both phases: pair collisions count twice in cpp, wall ones once
-    pair_all = cpp * n / 2.0  # an upper bound when there are wall collisions
     return {
         "case": name,
         "n": n,
         "run_seconds": run_seconds,
         "total_seconds": total,
-        "collisions_per_particle": cpp,
-        "pair_collisions_per_second_bound": pair_all / run_seconds,
-        "averaging_collisions": coll,
+        "collisions_per_particle": float(res.collisions_per_particle),
+        "pair_collisions_per_second": pairs / run_seconds,
+        "collisions_per_second": (pairs + walls) / run_seconds,
         "nu": n * math.pi / (config.cell.length * float(res.H)),
     }
 
@@ -185,27 +228,34 @@ def main(argv=None) -> int:
     for name, cfg in cases:
         r = phases(cfg, name)
         records.append(r)
-        say(f"{name:>14}: settle {r['settle_collisions_per_second']:.3g} coll/s, average "
-            f"{r['average_collisions_per_second']:.3g} coll/s, average/settle per collision "
-            f"{r['average_over_settle']:.2f} ({r['samples']} samples, results "
-            f"{r['results_seconds']:.3f} s)")  # fmt: skip
+        say(f"{name:>14}: settle {r['settle_collisions_per_second']:.3g} coll/s "
+            f"(cpu {r['settle_collisions_per_cpu_second']:.3g}), average "
+            f"{r['average_collisions_per_second']:.3g} coll/s "
+            f"(cpu {r['average_collisions_per_cpu_second']:.3g}); average/settle per collision "
+            f"{r['average_over_settle']:.2f} (cpu {r['average_over_settle_cpu']:.2f}); in the "
+            f"event loop {100 * r['settle_engine_share']:.0f} % / "
+            f"{100 * r['average_engine_share']:.0f} % of the wall time; "
+            f"{r['samples']} samples, results {r['results_seconds']:.3f} s")  # fmt: skip
+        say("                one sample (cpu us): " + ", ".join(
+            f"{k} {v:.1f}" for k, v in r["sample_microseconds"].items()))  # fmt: skip
 
     r = whole_run(fixed_gap_256(), "run 256 fixed gap")
     records.append(r)
     say(f"256 disks, 1000 collisions per particle: run time {r['run_seconds']:.3f} s "
-        f"(granflow run total {r['total_seconds']:.3f} s)")  # fmt: skip
+        f"(the whole granflow run call {r['total_seconds']:.3f} s)")  # fmt: skip
 
     cfg = type_b()
     r = whole_run(cfg, "run type B")
     box = box_rate(cfg.cell.particles, r["nu"])
     r["box_collisions_per_second"] = box
-    r["ratio_to_box"] = r["pair_collisions_per_second_bound"] / box["rough e=0.8"]
+    r["ratio_to_box"] = r["pair_collisions_per_second"] / box["rough e=0.8"]
     records.append(r)
     say(
-        f"granflow run type B: {r['pair_collisions_per_second_bound']:.3g} coll/s over "
-        f"{r['run_seconds']:.2f} s; box at N = {cfg.cell.particles}, nu = {r['nu']:.3f}: "
+        f"granflow run type B: {r['pair_collisions_per_second']:.3g} disk-disk collisions/s "
+        f"({r['collisions_per_second']:.3g} with the walls') over {r['run_seconds']:.2f} s; "
+        f"box at N = {cfg.cell.particles}, nu = {r['nu']:.3f}: "
         + ", ".join(f"{k} {v:.3g}" for k, v in box.items())
-        + f"; ratio {r['ratio_to_box']:.2f}"
+        + f"; ratio to the rough box {r['ratio_to_box']:.2f}"
     )
 
     r = startup()

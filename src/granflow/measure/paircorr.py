@@ -238,7 +238,7 @@ class PairCorrelation:
         self._n_test = 0
         self._band_area = 0.0
         self._n_samples = 0
-        self._scratch = None  # centres, the order by height and a bin table, between samples
+        self._scratch = None  # centres, their order by height, the lengths available: kept
         return self
 
     @property

@@ -431,6 +431,12 @@ class StripProfiles:
         self._sample_sums = np.empty((self.nstrips, _NSUMS))
         return self
 
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        if "_sample_sums" not in state:  # (pickled before the scratch was kept)
+            self._edges = np.empty(self.nstrips + 1)
+            self._sample_sums = np.empty((self.nstrips, _NSUMS))
+
     def _height(self, height):
         return self.height if height is None else _positive("height", height)
 

@@ -97,3 +97,21 @@ def test_kernel_digest_covers_the_subpackages():
     top = Path(_jit.__file__).resolve().parent
     names = {p.relative_to(top).as_posix() for p in _jit.kernel_sources()}
     assert {"engine.py", "measure/_cells.py", "flows/base.py", "flows/couette.py"} <= names
+
+
+def test_a_run_starts_without_scipy_linalg_and_numba_still_finds_the_blas():
+    code = (
+        "import sys, numpy as np, numba\n"
+        "from granflow.simulation import Simulation\n"
+        "Simulation.box(20, 0.3, seed=1).run(collisions=1)\n"
+        "print('scipy.linalg' in sys.modules)\n"
+        "@numba.njit\n"
+        "def products(a, b):\n"
+        "    return np.dot(a, b), np.convolve(a, b)\n"
+        "dot, conv = products(np.arange(3.0), np.arange(3.0))\n"
+        "import scipy.linalg\n"
+        "print(dot, conv.tolist(), scipy.linalg.norm([3.0, 4.0]))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split("\n")[:2] == ["False", "5.0 [0.0, 0.0, 1.0, 4.0, 4.0] 5.0"]

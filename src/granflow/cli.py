@@ -8,8 +8,6 @@ import time
 from pathlib import Path
 
 import typer
-from rich.console import Console
-from rich.table import Table
 from typer.core import TyperGroup
 
 from granflow.errors import GranflowError, Interrupted
@@ -50,7 +48,19 @@ app = typer.Typer(
     no_args_is_help=True,
     help="granflow: event-driven simulation of rapid granular flows (Campbell & Brennen 1985).",
 )
-console = Console(stderr=True)
+_CONSOLE = []
+
+
+def console():
+    """rich's console on stderr, made when first needed (a run without a progress bar starts
+    without importing rich)."""
+    if not _CONSOLE:
+        from rich.console import Console
+
+        _CONSOLE.append(Console(stderr=True))
+    return _CONSOLE[0]
+
+
 EXAMPLES = Path(__file__).resolve().parent / "configs" / "campbell_brennen_1985"
 
 
@@ -58,14 +68,14 @@ def _announce_compile():
     from granflow._jit import kernels_cached
 
     if not kernels_cached():
-        console.print("[yellow]compiling kernels, once (about a minute; later starts are fast)")
+        console().print("[yellow]compiling kernels, once (about a minute; later starts are fast)")
 
 
 def _one_line(text: str):
     from rich.markup import escape
 
     text = " ".join(str(text).split())
-    console.print(f"[red]error:[/red] {escape(text)}", soft_wrap=True, highlight=False)
+    console().print(f"[red]error:[/red] {escape(text)}", soft_wrap=True, highlight=False)
 
 
 def _fail(err: Exception):
@@ -79,7 +89,7 @@ def _fail(err: Exception):
 def _log(message: str):
     from rich.markup import escape
 
-    console.print(escape(message), soft_wrap=True, highlight=False)
+    console().print(escape(message), soft_wrap=True, highlight=False)
 
 
 def _progress_bar(total_label="collisions per particle"):
@@ -101,7 +111,7 @@ def _progress_bar(total_label="collisions per particle"):
         TimeElapsedColumn(),
         TextColumn("ETA"),
         TimeRemainingColumn(),
-        console=console,
+        console=console(),
         transient=False,
     )
 
@@ -110,19 +120,20 @@ def _run(config, outdir, resume, show_progress):
     from granflow.runner import run_config
 
     _announce_compile()
-    if not show_progress or not console.is_terminal:
+    if not show_progress or not console().is_terminal:
         return run_config(config, outdir, resume=resume, log=_log)
     bar = _progress_bar()
     state = {"t": time.perf_counter(), "pairs": None, "task": None}
 
     def update(run):
+        # called at every step of the run: the counters are read only to redraw (10 a second)
         now = time.perf_counter()
-        pairs = run.sim.stats()["pair_collisions"]
         if state["task"] is None:
             state["task"] = bar.add_task(run.phase, total=run.average_end, rate="")
-            state["pairs"] = pairs
+            state["pairs"] = run.sim.stats()["pair_collisions"]
         if now - state["t"] < 0.1 and run.cpp < run.average_end:
             return
+        pairs = run.sim.stats()["pair_collisions"]
         rate = (pairs - state["pairs"]) / max(now - state["t"], 1e-9)
         state.update(t=now, pairs=pairs)
         bar.update(state["task"], completed=run.cpp, description=run.phase,
@@ -171,7 +182,7 @@ def _interrupted(err, config, output, overrides):
     again = " ".join(shlex.quote(a) for a in [*args, "--resume"])
     text = " ".join(str(err).split())
     what = "continue with" if err.checkpoint is not None else "continue from the last one with"
-    console.print(f"[yellow]{escape(text)}[/yellow]; {what}: {escape(again)}", soft_wrap=True,
+    console().print(f"[yellow]{escape(text)}[/yellow]; {what}: {escape(again)}", soft_wrap=True,
                   highlight=False)  # fmt: skip
     raise typer.Exit(err.exit_code)
 
@@ -187,6 +198,9 @@ SUMMARY = (
 
 def _summary(results, output):
     """The main scalars (all of them are in results.nc)."""
+    from rich.console import Console
+    from rich.table import Table
+
     table = Table(title=f"results in {output} (all variables: results.nc)", show_header=True)
     table.add_column("quantity")
     table.add_column("value", justify="right")
@@ -213,7 +227,7 @@ def demo(
     path = EXAMPLES / "couette_typeB.toml"
     try:
         cfg = load_config(path)
-        console.print(f"running {path.name}: {cfg.cell.particles} disks, type-{cfg.cell.wall} "
+        console().print(f"running {path.name}: {cfg.cell.particles} disks, type-{cfg.cell.wall} "
                       f"walls, sigma_N = {cfg.cell.normal_stress}")  # fmt: skip
         results = _run(cfg, output, False, progress)
     except Interrupted as err:
@@ -221,7 +235,7 @@ def demo(
     except (GranflowError, ValueError, OSError, MemoryError) as err:
         _fail(err)
     _summary(results, output)
-    console.print(f"profiles, stresses and snapshot written to {output}/")
+    console().print(f"profiles, stresses and snapshot written to {output}/")
 
 
 @app.command()
@@ -277,12 +291,12 @@ def sweep(
             raise GranflowError("--dashboard is for the embedded cluster; a running scheduler "
                                 "serves its own (dask scheduler --dashboard-address)")  # fmt: skip
         sw = load_sweep(sweep_file)
-        console.print(f"sweep {sweep_file}: {len(sw.points)} points ({sw.mode} over "
+        console().print(f"sweep {sweep_file}: {len(sw.points)} points ({sw.mode} over "
                       f"{', '.join(sw.settings)}) into {output}/",
                       highlight=False, soft_wrap=True)  # fmt: skip
         ds = run_sweep(sw, output, workers=workers, scheduler=scheduler, dashboard=dashboard,
-                       progress=progress and console.is_terminal, log=_log,
-                       console=console)  # fmt: skip
+                       progress=progress and console().is_terminal, log=_log,
+                       console=console())  # fmt: skip
     except (GranflowError, ValueError, OSError) as err:
         _fail(err)
     failed = int(ds.attrs["failed"])
@@ -316,7 +330,7 @@ def bench(
     _announce_compile()
 
     def report(r):
-        console.print(f"{r['case']:>15}  N = {r['n']:>9,}  nu = {r['nu']:.1f}  "
+        console().print(f"{r['case']:>15}  N = {r['n']:>9,}  nu = {r['nu']:.1f}  "
                       f"{r['collisions_per_second']:.3g} collisions/s")  # fmt: skip
 
     records = bm.run_benchmarks(quick=quick, progress=report)
@@ -387,7 +401,7 @@ def animate(
         find_trajectory(run_dir)
         if output is None:
             output = (run_dir if run_dir.is_dir() else run_dir.parent) / "film.mp4"
-        if progress and console.is_terminal:
+        if progress and console().is_terminal:
             bar = _progress_bar("frames")
             with bar:
                 task = bar.add_task("film", total=float(max_frames), rate="")

@@ -89,7 +89,10 @@ def assert_same(a, b, path="exp", seen=None):
         sa, sb = a.state_arrays(), b.state_arrays()
         assert_same(sa, sb, f"{path}.state_arrays()", seen)
     elif hasattr(a, "__dict__") and type(a).__module__.startswith(("granflow", "test")):
-        assert_same(vars(a), vars(b), path, seen)
+        # scratch space comes back empty (checkpoint.TRANSIENT): everything else is the same
+        assert all(getattr(b, k) is None for k in checkpoint.TRANSIENT if hasattr(a, k)), path
+        keep = [k for k in vars(a) if k not in checkpoint.TRANSIENT]
+        assert_same({k: vars(a)[k] for k in keep}, {k: vars(b)[k] for k in keep}, path, seen)
     else:
         assert a == b, path
 

@@ -74,6 +74,8 @@ HEADER = "header.json"
 TREE = "tree.json"
 MAX_HEADER_BYTES = 1 << 26  # a header is a few kB: anything near this is not one
 
+#: attributes of the allowed classes that are scratch space, stored as None
+TRANSIENT = frozenset({"_scratch"})
 #: The classes whose objects a checkpoint may hold (besides the experiments of
 #: :data:`granflow.flows.FLOWS`, which are allowed as they are listed there), by qualified
 #: name: loading imports nothing and builds nothing that is not named here.
@@ -249,7 +251,12 @@ class _Encoder:
 
     def instance(self, value: Any, path: str) -> Any:
         from granflow.sections import _Section
-        from granflow.simulation import CLOCK_ATTRIBUTES, SAVED_ATTRIBUTES, Simulation
+        from granflow.simulation import (
+            CLOCK_ATTRIBUTES,
+            DERIVED_ATTRIBUTES,
+            SAVED_ATTRIBUTES,
+            Simulation,
+        )
 
         if id(value) in self.object_ids:
             return {"$ref": self.object_ids[id(value)]}
@@ -263,7 +270,7 @@ class _Encoder:
             node = {"$section": _qualname(kind), "id": number,
                     "data": self.encode(value.model_dump(mode="python"), path)}  # fmt: skip
         elif kind is Simulation:
-            unknown = set(vars(value)) - SAVED_ATTRIBUTES - CLOCK_ATTRIBUTES
+            unknown = set(vars(value)) - SAVED_ATTRIBUTES - CLOCK_ATTRIBUTES - DERIVED_ATTRIBUTES
             if unknown:
                 self.fail(f"{path}.{sorted(unknown)[0]}", value,
                           "an attribute that Simulation.state_arrays does not save")  # fmt: skip
@@ -280,8 +287,11 @@ class _Encoder:
                 self.fail(path, value, f"a {_qualname(kind)} without an attribute dict")
             self.object_ids[id(value)] = number
             self.keep.append(value)
+            # scratch space (buffers a measurement keeps between samples) holds no result:
+            # it is stored empty and grown again at the next sample
+            state = {k: (None if k in TRANSIENT else v) for k, v in state.items()}
             return {"$object": _qualname(kind), "id": number,
-                    "state": self.encode(dict(state), path)}  # fmt: skip
+                    "state": self.encode(state, path)}  # fmt: skip
         else:
             self.fail(path, value)
         self.object_ids[id(value)] = number

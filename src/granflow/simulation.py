@@ -51,6 +51,8 @@ SAVED_ATTRIBUTES = frozenset({
 })  # fmt: skip
 #: attributes a loaded state starts afresh: the wall-clock time spent in the engine
 CLOCK_ATTRIBUTES = frozenset({"wall_seconds"})
+#: attributes a loaded state recomputes from the saved ones (the disk count, the increments)
+DERIVED_ATTRIBUTES = frozenset({"_n", "_increments"})
 MATERIAL_FIELDS = tuple(Material.model_fields)
 
 

@@ -189,7 +189,8 @@ def test_engine_keeps_every_disk_filed_in_the_couette_cell():
     config = load_config({
         "cell": {"kind": "couette", "particles": 150, "length": 30.0, "wall": "B",
                  "normal_stress": 0.005, "start_solid_fraction": 0.5},
-        "run": {"seed": 3, "settle": 20, "average": 10, "strips": 10},
+        "run": {"seed": 3, "settle": 20, "average": 10, "strips": 10, "settle_strain": 0,
+                "average_strain": 0},
         "output": {"snapshot": False},
     })  # fmt: skip
     checked = []

@@ -19,6 +19,7 @@ from granflow.cli import app
 from granflow.config import CELL_MODELS, SECTIONS, load_config
 from granflow.flows.base import load_checkpoint
 from granflow.runner import run_config
+from granflow.sections import DEFAULT_TC_RELATIVE
 from granflow.simulation import Simulation
 
 # A small Couette cell (150 disks, H near 28 R): a run of 60 + 60 collisions per particle
@@ -26,7 +27,8 @@ from granflow.simulation import Simulation
 CONFIG = {
     "cell": {"kind": "couette", "particles": 150, "length": 30.0, "wall": "B",
              "normal_stress": 0.005, "start_solid_fraction": 0.5},
-    "run": {"seed": 2, "settle": 60, "average": 60, "strips": 10},
+    "run": {"seed": 2, "settle": 60, "average": 60, "strips": 10, "settle_strain": 0,
+            "average_strain": 0},
     "output": {"checkpoint_every": 25},
 }  # fmt: skip
 TIME_LIMIT = 300  # seconds for one small run, compiling included (a stalled run fails)
@@ -106,8 +108,13 @@ def test_results_nc_has_the_profiles_and_scalars_with_units(finished, config_fil
         assert isinstance(attrs.get("long_name"), str) and attrs["long_name"], name
     for name in SCALARS:
         assert ds[name].ndim == 0, name
-    # the run's own bookkeeping is consistent with the config
-    assert float(ds["collisions_per_particle"]) == pytest.approx(120.0, abs=0.01)
+    # the run's own bookkeeping is consistent with the config: 60 collisions per particle of
+    # settling, then averaging to the first sample (at equal intervals of time) past 60 more
+    assert float(ds["settle_collisions_per_particle"]) == pytest.approx(60.0, abs=0.01)
+    beyond = float(ds["averaged_collisions_per_particle"]) - 60.0
+    per_sample = float(ds["sample_interval"]) * float(ds["collision_rate"])
+    assert -0.01 <= beyond <= 2.0 * per_sample
+    assert float(ds["collisions_per_particle"]) == pytest.approx(120.0 + beyond, abs=0.01)
     assert float(ds["sigma_yy"]) > 0.0 and float(ds["H"]) > 2.0
     assert float(ds["friction"]) == pytest.approx(
         float(ds["sigma_xy"]) / float(ds["sigma_yy"]), rel=1e-12
@@ -121,7 +128,9 @@ def test_results_nc_has_the_profiles_and_scalars_with_units(finished, config_fil
             assert math.isinf(stored) and stored > 0, key
         else:
             assert stored == expected, key
-    assert ds.attrs["config.run.tc"] == 1e-6  # a default, not in the file
+    # neither TC setting is in the file: the relative default is in force, converted to time
+    assert "config.run.tc" not in ds.attrs and "config.run.tc_relative" not in ds.attrs
+    assert float(ds["tc"]) == pytest.approx(DEFAULT_TC_RELATIVE * float(ds["enskog_time"]))
 
 
 def test_config_toml_loads_back_to_an_equal_config(finished, config_file):
@@ -168,8 +177,9 @@ def test_set_overrides_a_setting(tmp_path, config_file, time_limit):
     assert load_config(out / "config.toml").run.average == 50.0
     ds = xr.load_dataset(out / "results.nc")
     assert ds.attrs["config.run.average"] == 50.0
-    # the averaging phase lasted 50 collisions per particle (to the next whole disk-collision)
-    assert float(ds["averaged_collisions_per_particle"]) == pytest.approx(50.0, abs=0.02)
+    # the averaging phase lasted 50 collisions per particle, to the next sample
+    beyond = float(ds["averaged_collisions_per_particle"]) - 50.0
+    assert -0.01 <= beyond <= 2.0 * float(ds["sample_interval"]) * float(ds["collision_rate"])
 
 
 def test_resume_continues_an_interrupted_run(tmp_path, finished, config_file, time_limit):
@@ -208,7 +218,7 @@ def test_resume_with_another_config_fails(finished, config_file):
     result = invoke(
         "run", config_file, "-o", out, "--no-progress", "--resume", "--set", "run.seed=9"
     )
-    assert_one_line_error(result, "config differs")
+    assert_one_line_error(result, "run.seed", "only run.average and run.average_strain")
 
 
 @pytest.mark.parametrize(
@@ -329,7 +339,16 @@ def test_every_results_variable_has_units_and_a_long_name(tmp_path):
     from granflow.runner import run_config
 
     example = Path(__file__).resolve().parents[1] / "examples" / "couette_typeB.toml"
-    cfg = load_config(example, ["run.settle=20", "run.average=20", "output.snapshot=false"])
+    cfg = load_config(
+        example,
+        [
+            "run.settle=20",
+            "run.average=20",
+            "run.settle_strain=0",
+            "run.average_strain=0",
+            "output.snapshot=false",
+        ],
+    )
     run_config(cfg, tmp_path / "out", log=lambda message: None)
     with xr.open_dataset(tmp_path / "out" / "results.nc", engine="h5netcdf") as ds:
         missing = [

@@ -23,6 +23,7 @@ from granflow.config import (
     square_lattice,
 )
 from granflow.errors import ConfigError, GranflowError
+from granflow.sections import DEFAULT_AVERAGE_STRAIN, DEFAULT_SETTLE_STRAIN, DEFAULT_TC_RELATIVE
 
 BOX = {"kind": "box", "particles": 400, "solid_fraction": 0.5}
 COUETTE = {"kind": "couette", "particles": 400, "wall": "A", "normal_stress": 0.05}
@@ -56,7 +57,12 @@ def test_defaults_are_the_papers_fully_rough_rule():
     assert m.wall_friction == math.inf
     assert cfg.cell.length == 60.0
     assert cfg.cell.start_solid_fraction == 0.5
-    assert cfg.run.seed == 1 and cfg.run.tc == 1e-6 and cfg.run.progress is True
+    assert cfg.run.seed == 1 and cfg.run.progress is True
+    # the TC guard: relative to Enskog's collision time unless a fixed tc is given
+    assert cfg.run.tc is None and cfg.run.tc_relative is None
+    assert cfg.run.tc_relative_or_default == DEFAULT_TC_RELATIVE
+    assert cfg.run.settle_strain == DEFAULT_SETTLE_STRAIN
+    assert cfg.run.average_strain == DEFAULT_AVERAGE_STRAIN
     assert cfg.output.gsd_every == 0.0 and cfg.measure.velocity_bins == 40
 
 
@@ -90,6 +96,12 @@ OUT_OF_RANGE = [
     ("box", "run.settle", [-1.0, math.inf]),
     ("box", "run.average", [0.0, -1.0]),
     ("box", "run.sample_every", [0.0]),
+    ("box", "run.sample_strain", [0.0, -1.0]),
+    ("box", "run.sample_time", [0.0, -1.0, math.inf]),
+    ("box", "run.settle_strain", [-1.0, math.inf]),
+    ("box", "run.average_strain", [-1.0, math.nan]),
+    ("box", "run.tc_relative", [-0.1]),
+    ("box", "run.control_memory_strain", [0.0, -1.0]),
     ("box", "run.strips", [0, 10_001, 2.5]),
     ("box", "run.tc", [-0.1]),
     ("box", "run.control_every", [0.0]),
@@ -283,6 +295,19 @@ def test_overrides_parse_toml_values():
     assert parse_override("cell.wall=A") == ("cell", "wall", "A")
     assert parse_override('cell.wall="A"') == ("cell", "wall", "A")
     assert parse_override("material.friction=-inf") == ("material", "friction", -math.inf)
+
+
+def test_tc_and_tc_relative_exclude_each_other():
+    # a fixed duration or one relative to Enskog's collision time, not both; the message
+    # names the setting, on one line
+    with pytest.raises(ConfigError) as info:
+        load_config(couette(), ["run.tc=1e-6", "run.tc_relative=1e-3"])
+    assert info.value.key == "run.tc" and "run.tc_relative" in str(info.value)
+    assert "\n" not in str(info.value)
+    fixed = load_config(couette(), ["run.tc=1e-6"]).run
+    assert fixed.tc == 1e-6 and fixed.tc_relative_or_default is None
+    relative = load_config(couette(), ["run.tc_relative=1e-3"]).run
+    assert relative.tc is None and relative.tc_relative_or_default == 1e-3
 
 
 def test_override_switches_mode_and_kind():

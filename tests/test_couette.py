@@ -47,7 +47,8 @@ GAP_TOL = 1e-9  # hard disks: a gap below -1e-9 R is an overlap, not round-off
 SMALL = {
     "cell": {"kind": "couette", "particles": 150, "length": 30.0, "wall": "B",
              "normal_stress": 0.005, "start_solid_fraction": 0.5},
-    "run": {"seed": 3, "settle": 40, "average": 40, "strips": 10},
+    "run": {"seed": 3, "settle": 40, "average": 40, "strips": 10, "settle_strain": 0,
+            "average_strain": 0},
     "output": {"checkpoint_every": 15, "snapshot": False},
 }  # fmt: skip
 
@@ -94,7 +95,7 @@ class Recorder:
         if self.stalled > self.stall_limit:
             raise AssertionError(
                 f"CouetteRun.run stopped advancing at {run.cpp!r} collisions per particle "
-                f"(next sample {run.next_sample!r}, next control {run.next_control!r})"
+                f"(phase {run.phase}, time {sim.now!r})"
             )
         if self.gaps:
             gap, wall_gap = sim.min_gap()
@@ -233,11 +234,16 @@ def test_type_b_solid_fraction_and_temperature_are_uniform(type_b):
 def test_type_b_example_converges(type_b):
     _, ds, _, convergence = type_b
     converged = float(ds["converged_at"])
-    # the paper's runs converge in about 500 collisions per particle; the example is judged
-    # steady within its 500 collisions per particle of settling (seeds 1-4: 317-358)
+    # the paper's runs converge in about 500 collisions per particle. From the example's start
+    # (nu = 0.5, H0 = 62.8 R) the gap closes to about 58.4 R; the drift test of
+    # granflow.flows.convergence judges the settling steady at 550-790 collisions per particle
+    # (strain 68-94) over seeds 1-4, within the example's 1000
     assert math.isfinite(converged)
-    assert 0.0 < converged <= 500.0
+    assert 0.0 < converged <= 1000.0
     assert convergence == []
+    # and the averaging window that follows shows no drift either
+    assert int(ds["steady_while_averaging"]) == 1
+    assert int(ds["converged"]) == 1
 
 
 def test_strips_count_every_disk_area_exactly(type_b):
@@ -417,7 +423,8 @@ def _dense_fixed_gap(wall, nu):
     config = load_config({
         "cell": {"kind": "couette", "particles": n, "length": length, "wall": wall,
                  "gap": gap},
-        "run": {"seed": 5, "settle": 150, "average": 100, "strips": 10},
+        "run": {"seed": 5, "settle": 150, "average": 100, "strips": 10, "settle_strain": 0,
+                "average_strain": 0, "sample_strain": 1e-4, "control_memory_strain": 1e-3},
     })  # fmt: skip
     return config, gap
 
@@ -433,9 +440,11 @@ def fixed_gap(request):
 
 def test_no_overlap_at_any_time(fixed_gap):
     run, ds, rec, _, nu = fixed_gap
-    # checked after every step: every control interval (1 collision per particle) while
-    # settling and every sample (0.2) while averaging, over 250 collisions per particle
-    assert rec.steps > 600
+    # checked after every step: every control step (about 1 collision per particle) and every
+    # sample (about 0.2; the strain bounds of both lowered for this; the collision rate drifts
+    # as the dense flow settles), over 250 collisions per particle
+    assert rec.steps >= run.samples + len(run.history)
+    assert run.samples > 250 and len(run.history) > 100
     assert rec.min_gap > -GAP_TOL, (rec.min_gap, rec.worst_gap_at)
     assert rec.min_wall_gap > -GAP_TOL, (rec.min_wall_gap, rec.worst_gap_at)
     # the run was as dense as asked (the bulk holds at least the mean solid fraction less a
@@ -460,7 +469,7 @@ def test_fixed_gap_keeps_H_constant(fixed_gap):
 
 
 def test_short_settle_warns_that_the_run_has_not_converged():
-    config = example(run={"settle": 5, "average": 5})
+    config = example(run={"settle": 5, "average": 5, "settle_strain": 0, "average_strain": 0})
     with pytest.warns(ConvergenceWarning, match="raise run.settle"):
         run = CouetteRun(config).run(callback=Recorder())
     assert math.isnan(float(run.results()["converged_at"]))
@@ -471,7 +480,9 @@ def test_convergence_is_not_claimed_far_from_the_target_stress():
     # it has converged, the averages that follow must be near the steady state: here the
     # normal stress over the next 100 collisions per particle within a factor 1.5 of sigma_N
     # (its statistical error over 100 collisions per particle is about 6 %).
-    config = example(cell={"start_solid_fraction": 0.7}, run={"settle": 500, "average": 100})
+    config = example(
+        cell={"start_solid_fraction": 0.7}, run={"settle": 500, "average": 100, "average_strain": 0}
+    )
     _, ds, _, convergence = run_recorded(config)
     ratio = float(ds["sigma_yy"]) / TARGET
     if convergence:  # warned: the user was told that the averages may not be steady

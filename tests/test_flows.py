@@ -4,7 +4,10 @@
 rule with finite friction, TC guard on) and a type-A Couette cell under stress control, run
 from fixed seeds by the code as it stood before the flows were split into ``granflow/flows/``.
 Moving code between modules must not change a single bit of either trajectory; a deliberate
-change of the physics or of the schedule regenerates the file (and says so).
+change of the physics or of the schedule regenerates the file (and says so). The Couette entries
+were regenerated when the schedule moved from collision counts to time (control steps at
+intervals of time, samples on a fixed time grid, the TC duration relative to Enskog's
+collision time); the box entries are unchanged.
 """
 
 from __future__ import annotations
@@ -39,7 +42,8 @@ def test_couette_trajectory_bit_for_bit():
     cfg = load_config({
         "cell": {"kind": "couette", "particles": 120, "length": 24.0, "wall": "A",
                  "normal_stress": 0.002},
-        "run": {"settle": 30, "average": 30, "seed": 5, "progress": False},
+        "run": {"settle": 30, "average": 30, "seed": 5, "progress": False,
+                "settle_strain": 0, "average_strain": 0},
     })  # fmt: skip
     run = CouetteRun(cfg)
     with warnings.catch_warnings():

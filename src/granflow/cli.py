@@ -44,7 +44,7 @@ def _log(message: str):
     console.print(escape(message), soft_wrap=True, highlight=False)
 
 
-def _progress_bar(total_label="collisions per particle"):
+def _progress_bar():
     from rich.progress import (
         BarColumn,
         Progress,
@@ -58,7 +58,7 @@ def _progress_bar(total_label="collisions per particle"):
         TextColumn("[bold]{task.description}"),
         BarColumn(),
         TaskProgressColumn(),
-        TextColumn("{task.completed:.0f}/{task.total:.0f} " + total_label),
+        TextColumn("{task.fields[where]}"),
         TextColumn("{task.fields[rate]}"),
         TimeElapsedColumn(),
         TextColumn("ETA"),
@@ -81,14 +81,15 @@ def _run(config, outdir, resume, show_progress):
         now = time.perf_counter()
         pairs = run.sim.stats()["pair_collisions"]
         if state["task"] is None:
-            state["task"] = bar.add_task(run.phase, total=run.average_end, rate="")
+            state["task"] = bar.add_task(run.phase, total=100.0, rate="", where="")
             state["pairs"] = pairs
-        if now - state["t"] < 0.1 and run.cpp < run.average_end:
+        if now - state["t"] < 0.1 and not run.complete:
             return
         rate = (pairs - state["pairs"]) / max(now - state["t"], 1e-9)
         state.update(t=now, pairs=pairs)
-        bar.update(state["task"], completed=run.cpp, description=run.phase,
-                   rate=f"{rate:.2e} coll/s")  # fmt: skip
+        where = f"{run.cpp:.0f} collisions per particle, strain {run.strain:.3g}"
+        bar.update(state["task"], completed=100.0 * run.progress(), description=run.phase,
+                   rate=f"{rate:.2e} coll/s", where=where)  # fmt: skip
 
     with bar:
         return run_config(config, outdir, resume=resume, progress=update, log=_log)
@@ -119,27 +120,61 @@ def run(
 SUMMARY = (
     "H", "nu_bulk", "sigma_yy", "sigma_xy", "friction", "f_yy", "f_xy", "shear_rate", "S",
     "S_prime", "T_bulk", "uu_scaled", "vv_scaled", "ww_scaled", "spin_scaled_bulk",
-    "kinetic_fraction_xy", "sigma_xy_bulk", "sigma_yy_bulk", "converged_at",
-    "collisions_per_particle", "tc_elastic_collisions", "compressibility", "T", "pressure",
-    "collision_rate",
+    "kinetic_fraction_xy", "sigma_xy_bulk", "sigma_yy_bulk", "momentum_mismatch_xy",
+    "tc_fraction", "collision_rate", "converged_at", "converged_at_strain",
+    "collisions_per_particle", "averaged_collisions_per_particle", "averaging_strain",
+    "averaging_time", "compressibility", "T", "pressure",
 )  # fmt: skip
 
 
+def _value_text(results, name):
+    """``value +- error`` (two significant digits of the error, the value to match)."""
+    value = float(results[name])
+    err_name = f"{name}_err"
+    if err_name not in results.data_vars:
+        return f"{value:.6g}"
+    err = float(results[err_name])
+    if not (err > 0 and err == err and value == value):
+        return f"{value:.6g} +- {err:.2g}"
+    digits = max(0, 1 - int(_floor_log10(err)))
+    if abs(value) >= 1e5 or (value != 0 and abs(value) < 1e-3):
+        return f"{value:.{max(2, digits + int(_floor_log10(abs(value))))}e} +- {err:.2g}"
+    return f"{value:.{digits}f} +- {err:.{digits}f}"
+
+
+def _floor_log10(x):
+    import math
+
+    return math.floor(math.log10(abs(x)))
+
+
 def _summary(results, output):
-    """The main scalars (all of them are in results.nc)."""
+    """The main scalars with their standard errors (all of them are in results.nc), the
+    flags and the warnings of the run."""
     table = Table(title=f"results in {output} (all variables: results.nc)", show_header=True)
     table.add_column("quantity")
-    table.add_column("value", justify="right")
+    table.add_column("value +- error", justify="right")
     table.add_column("units")
     table.add_column("meaning")
     for name in SUMMARY:
         if name in results.data_vars and results[name].ndim == 0:
             var = results[name]
-            table.add_row(name, f"{float(var):.6g}", var.attrs.get("units", ""),
+            table.add_row(name, _value_text(results, name), var.attrs.get("units", ""),
                           var.attrs.get("long_name", ""))  # fmt: skip
+    caption = []
+    if "averaging_strain" in results.data_vars:
+        caption.append(f"averaged over a strain of {float(results['averaging_strain']):.3g} "
+                       f"({float(results['averaged_collisions_per_particle']):.0f} collisions "
+                       "per particle)")  # fmt: skip
     if "run_seconds" in results.attrs:
-        table.caption = f"run time {results.attrs['run_seconds']:.1f} s"
+        caption.append(f"run time {results.attrs['run_seconds']:.1f} s")
+    table.caption = "; ".join(caption)
     Console().print(table)
+    for line in filter(None, str(results.attrs.get("warnings", "")).split("; ")):
+        from rich.markup import escape
+
+        console.print(f"[yellow]warning:[/yellow] {escape(line)}", soft_wrap=True,
+                      highlight=False)  # fmt: skip
 
 
 @app.command()

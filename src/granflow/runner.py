@@ -4,7 +4,9 @@
 
 * ``config.toml``: the resolved config (every default filled in);
 * ``checkpoint.pkl``: the whole experiment every ``output.checkpoint_every`` collisions per
-  particle and at the end; ``resume=True`` continues from it exactly;
+  particle and at the end; ``resume=True`` continues from it exactly, and with a longer
+  ``run.average`` or ``run.average_strain`` extends a finished run's averaging (the result
+  equals a run that asked for the longer average from the start);
 * ``results.nc``: the results (xarray / netCDF, engine units, ``units`` and ``long_name`` on
   every variable, the resolved config as global attributes);
 * ``state.npz``: the final state (:meth:`granflow.simulation.Simulation.load` reads it);
@@ -21,6 +23,7 @@ from pathlib import Path
 from granflow.config import load_config
 from granflow.errors import GranflowError
 from granflow.flows import make_run
+from granflow.flows.base import EXTENDABLE
 from granflow.io import write_netcdf, write_text
 from granflow.simulation import next_multiple
 
@@ -43,13 +46,10 @@ def run_config(config, outdir, *, resume=False, progress=None, log=print):
         if not ckpt.exists():
             raise GranflowError(f"--resume: there is no checkpoint in {outdir}")
         exp = load_checkpoint(ckpt)
-        if exp.config.model_dump(exclude={"run": {"progress"}}) != config.model_dump(
-            exclude={"run": {"progress"}}
-        ):
-            raise GranflowError(
-                f"--resume: the config differs from the one {ckpt} was run with "
-                f"(see {outdir / 'config.toml'}); resume with the same config"
-            )
+        grown = _resume_changes(exp.config, config, ckpt, outdir)
+        if grown:
+            exp.extend(config)
+            log(f"extending the averaging: {', '.join(grown)}")
         log(f"resuming from {ckpt} at {exp.cpp:.1f} collisions per particle")
     else:
         exp = make_run(config)
@@ -91,3 +91,31 @@ def run_config(config, outdir, *, resume=False, progress=None, log=print):
         save_snapshot(exp.sim, outdir / "snapshot.png",
                       title=f"{config.cell.kind}, {exp.sim.n} disks")  # fmt: skip
     return results
+
+
+def _resume_changes(old, new, ckpt, outdir):
+    """The settings a resume may change: exactly ``run.average`` and ``run.average_strain``,
+    and only upwards (``run.progress`` is not part of the run). Returns the grown ones as
+    ``"run.average 500 -> 800"``; any other change is refused, naming the setting."""
+    a, b = old.flat(), new.flat()
+    grown = []
+    for key in sorted(set(a) | set(b)):
+        if key == "run.progress" or a.get(key) == b.get(key):
+            continue
+        section, _, name = key.partition(".")
+        if section == "run" and name in EXTENDABLE and key in a and key in b:
+            if b[key] < a[key]:
+                raise GranflowError(
+                    f"--resume: {key} = {b[key]:g} is shorter than the {a[key]:g} {ckpt} was "
+                    "run with; an averaging can only be extended"
+                )
+            grown.append(f"{key} {a[key]:g} -> {b[key]:g}")
+            continue
+        was = a.get(key, "unset")
+        now = b.get(key, "unset")
+        raise GranflowError(
+            f"--resume: {key} = {now} differs from the {was} {ckpt} was run with (see "
+            f"{outdir / 'config.toml'}); only run.average and run.average_strain may change, "
+            "to extend the averaging"
+        )
+    return grown

@@ -17,7 +17,7 @@ import typing
 from collections.abc import Mapping
 from typing import Any, ClassVar, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 from pydantic.fields import FieldInfo
 from pydantic_core import PydanticCustomError
 
@@ -33,6 +33,11 @@ RSA_MAX_FRACTION = 0.45
 MAX_PARTICLES = 50_000_000
 #: A square lattice of disks cannot be denser than pi/4.
 SQUARE_PACKING = math.pi / 4.0
+#: Default shear strains of the two phases and TC duration (see docs/tc_study.md and the
+#: README's "run lengths"; measured on dense type-B flows, e_p = 0.6, nu up to 0.74).
+DEFAULT_SETTLE_STRAIN = 50.0
+DEFAULT_AVERAGE_STRAIN = 100.0
+DEFAULT_TC_RELATIVE = 1e-4
 
 _INF = math.inf
 
@@ -140,7 +145,14 @@ class Material(_Section):
 
 
 class Run(_Section):
-    """Seed, durations, sampling, the inelastic-collapse guard and the stress control."""
+    """Seed, durations, sampling, the inelastic-collapse guard and the stress control.
+
+    Durations are given in collisions per particle and, for the sheared flows, in shear strain
+    (the integral of U/H dt); a phase ends when both of its lengths are reached. Everything is
+    *scheduled in time*: the sampling, control and TC intervals given in collisions per
+    particle are converted to intervals of time from the collision rate the run measures (see
+    :mod:`granflow.flows.schedule`).
+    """
 
     _section: ClassVar[tuple[str, ...]] = ("run",)
 
@@ -150,28 +162,81 @@ class Run(_Section):
     settle: float = Field(
         500.0, ge=0.0, description="Collisions per particle run before measuring."
     )
+    settle_strain: float = Field(
+        DEFAULT_SETTLE_STRAIN,
+        ge=0.0,
+        description=(
+            "Shear strain (integral of U/H dt) run before measuring, beside run.settle: "
+            "settling ends when both are reached (a dense flow collides thousands of times "
+            "per strain). Ignored by the box, which is not sheared."
+        ),
+    )
     average: float = Field(
         500.0, gt=0.0, description="Collisions per particle over which results are averaged."
     )
+    average_strain: float = Field(
+        DEFAULT_AVERAGE_STRAIN,
+        ge=0.0,
+        description=(
+            "Shear strain over which results are averaged, beside run.average: averaging "
+            "ends when both are reached (at the next sample). Ignored by the box."
+        ),
+    )
     sample_every: float = Field(
-        0.2, gt=0.0, description="Collisions per particle between samples of the state."
+        0.2,
+        gt=0.0,
+        description=(
+            "Collisions per particle between samples of the state, converted once (at the end "
+            "of settling, from the collision rate measured then) to a fixed interval of time."
+        ),
+    )
+    sample_strain: float = Field(
+        0.01,
+        gt=0.0,
+        description=(
+            "Least shear strain between samples: the sampling interval is the longer of this "
+            "one's and run.sample_every's (a dense flow changes with strain, not collisions)."
+        ),
+    )
+    sample_time: float | None = Field(
+        None,
+        gt=0.0,
+        description=(
+            "Interval of time between samples, in R/U; when set it replaces run.sample_every "
+            "and run.sample_strain."
+        ),
     )
     strips: int = Field(
         20, ge=1, le=10_000, description="Number of strips across the gap for the profiles."
     )
-    tc: float = Field(
-        1e-6,
+    tc: float | None = Field(
+        None,
         ge=0.0,
         description=(
-            "TC-model duration (Luding & McNamara 1998), in R/U: a collision within tc of a "
-            "disk's previous collision is elastic, the guard against inelastic collapse; "
-            "0 disables it. The count is reported (tc_elastic_collisions)."
+            "TC-model duration (Luding & McNamara 1998) in R/U, fixed: a collision within tc "
+            "of a disk's previous collision is made elastic and smooth, the guard against "
+            "inelastic collapse; 0 disables it. Give this or run.tc_relative, not both."
+        ),
+    )
+    tc_relative: float | None = Field(
+        None,
+        ge=0.0,
+        description=(
+            "TC-model duration relative to Enskog's mean time between a disk's collisions at "
+            "the measured (bulk) solid fraction and temperature (default "
+            f"{DEFAULT_TC_RELATIVE:g} when run.tc is not set, from docs/tc_study.md): "
+            "converted at every control step while settling, then fixed for the averaging. "
+            "Its share of collisions is reported (tc_fraction)."
         ),
     )
     control_every: float = Field(
         1.0,
         gt=0.0,
-        description="Collisions per particle between normal-stress control steps.",
+        description=(
+            "Collisions per particle between control steps (normal-stress control, TC "
+            "duration), converted to time from the recent collision rate while settling and "
+            "fixed at the end of settling."
+        ),
     )
     control_gain: float = Field(
         1.0,
@@ -190,7 +255,33 @@ class Run(_Section):
             "collisions per particle (an exponentially weighted ratio of impulse to time)."
         ),
     )
+    control_memory_strain: float = Field(
+        0.1,
+        gt=0.0,
+        description=(
+            "Least memory of the control's stress average, in shear strain: the memory is the "
+            "longer of this and run.control_memory, and the control interval grows with it "
+            "(a dense flow's wall stress comes in bursts over strains, not collisions)."
+        ),
+    )
     progress: bool = Field(True, description="Show a progress bar.")
+
+    @model_validator(mode="after")
+    def _one_tc(self) -> Run:
+        if self.tc is not None and self.tc_relative is not None:
+            raise _custom(
+                "run.tc",
+                f"run.tc = {_fmt(self.tc)} and run.tc_relative = {_fmt(self.tc_relative)}: "
+                "give one of them (a fixed duration or one relative to the collision time)",
+            )
+        return self
+
+    @property
+    def tc_relative_or_default(self) -> float | None:
+        """The relative TC duration in force (None when ``tc`` fixes it)."""
+        if self.tc is not None:
+            return None
+        return DEFAULT_TC_RELATIVE if self.tc_relative is None else self.tc_relative
 
 
 class Output(_Section):

@@ -1,11 +1,39 @@
-"""What every experiment shares: a settling phase, an averaging phase, checkpoints.
+"""What every experiment shares: a settling phase, an averaging phase, the schedule, checkpoints.
 
-Both phases are counted in collisions per particle. The loop advances the simulation to the
-next scheduled stop (end of a phase, a sample, a control step, ...), lets the experiment act,
-and repeats; schedules are multiples of their interval in collisions per particle
-(:func:`granflow.simulation.next_multiple`), so where a run was interrupted and resumed never
-changes what it does. Subclasses (:class:`granflow.flows.couette.CouetteRun`,
-:class:`granflow.flows.box.BoxRun`) provide ``_stops``, ``_after_step`` and ``_start_averaging``.
+Phases. Each phase has two lengths, in collisions per particle (``run.settle``,
+``run.average``) and, for a sheared flow, in shear strain, the integral of U/H dt
+(``run.settle_strain``, ``run.average_strain``); a phase ends when both are reached. The
+averaging phase ends at a sample (the first one at which both are reached), so that the
+window of the time averages (wall impulses, virial) is exactly the span the samples cover.
+
+Schedule. While settling, a *control step* comes every ``run.control_every`` collisions per
+particle, in time: its interval is re-estimated at every step from the recent collision rate
+(the first step comes after ``run.control_every`` collisions per particle, when there is no
+rate yet). A control step records the history the convergence test judges, updates the TC
+duration when it is relative (``run.tc_relative``) and lets the flow act (the stress
+control).
+
+TC duration. ``run.tc_relative`` is relative to Enskog's mean time between a disk's
+collisions, ``1 / omega_E``, ``omega_E = 2 sqrt(pi) n sigma chi(nu) sqrt(T_1)``
+(:func:`enskog_rate`), at the (bulk) solid fraction and translational temperature the run
+measures, averaged with the control's memory while settling and over the judging window at
+the end of settling, then fixed. Not the measured collision rate: in a dense inelastic flow
+that rate is dominated by the rapid recollisions of nearly collapsing clusters, it grows as tc
+shrinks, and a tc tied to it would feed that growth (seen: the rate of a sheared nu = 0.76
+flow rose eightfold within a few collisions per particle). Enskog's time depends on the
+flow's temperature and density only.
+
+At the end of settling the collision rate over the judging window fixes, once, the
+intervals of time of the averaging phase: samples every ``run.sample_time``, or the longer of
+``run.sample_every`` collisions per particle and ``run.sample_strain``; control steps every
+``run.control_every``; the TC duration. From then on nothing is scheduled by collision count
+(:mod:`granflow.flows.schedule`). Every interval is stored with the experiment, so a resumed
+run continues exactly, and a run whose averaging is extended (:meth:`Experiment.extend`)
+continues as if it had asked for the longer average from the start.
+
+Subclasses (:class:`granflow.flows.couette.CouetteRun`, :class:`granflow.flows.box.BoxRun`)
+call :meth:`Experiment._init_schedule` and provide the hooks ``_history_row``, ``_control``,
+``_open_window``, ``_sample``, and ``_time_stops`` for stops of their own.
 """
 
 from __future__ import annotations
@@ -13,18 +41,102 @@ from __future__ import annotations
 import math
 import pickle
 
+import numpy as np
+
+from granflow import engine as eg
+from granflow.flows.convergence import History
+from granflow.flows.schedule import RateMeter, TimeGrid, strain_increment, time_reached
 from granflow.io import atomic_write
 from granflow.simulation import next_multiple
 
-__all__ = ["Experiment", "load_checkpoint"]
+__all__ = ["Experiment", "enskog_rate", "load_checkpoint"]
+
+#: Extending a run may change exactly these settings, and only upwards.
+EXTENDABLE = ("average", "average_strain")
+#: A strain within this fraction of its target counts as reached.
+STRAIN_TOL = 1e-9
+#: Chunk of the compiled loop between returns, in collisions per particle (it returns at every
+#: stop anyway; where it returns never changes the trajectory).
+CHUNK = 1e6
+BASE_COLUMNS = ("time", "cpp", "strain", "increments", "nu_kin", "t1_kin")
+
+
+def enskog_rate(nu, temperature):
+    """Enskog's collision rate per disk in 2-D, ``2 sqrt(pi) n sigma chi(nu) sqrt(T_1/m)``
+    with ``n = nu / (pi R^2)``, ``sigma = 2R`` and Henderson's contact value ``chi`` (capped at
+    nu = 0.8); ``temperature`` is T_1 = (<u'^2> + <v'^2>) / 2 (m = R = 1)."""
+    from granflow.theory import henderson_g0
+
+    chi = float(henderson_g0(min(nu, 0.8)))
+    n = nu / math.pi
+    return 2.0 * math.sqrt(math.pi) * n * 2.0 * chi * math.sqrt(max(temperature, 0.0))
 
 
 class Experiment:
-    """Base of the experiments; ``self.sim``, ``self.config``, ``self.settle_end``,
-    ``self.average_end`` and ``self.phase`` are set by the subclass."""
+    """Base of the experiments (see the module notes). ``self.sim`` and ``self.config`` are
+    set by the subclass, which then calls :meth:`_init_schedule`."""
 
+    #: True for a flow sheared at the upper wall's speed across the gap (strain lengths apply)
+    sheared = False
     phase: str
 
+    # ------------------------------------------------------------------ set-up
+    def _init_schedule(self):
+        run = self.config.run
+        sim = self.sim
+        self.phase = "settle"
+        self.complete = False
+        self.strain = 0.0
+        self.starts = {"settle": self._mark(), "average": None}
+        self.settle_end = float(run.settle)  # collisions per particle (the first length)
+        self.average_end = float(run.settle + run.average)  # at least this many
+        self.rate = RateMeter(sim.n, run.control_memory)
+        self.history = History(BASE_COLUMNS + tuple(self._history_columns()))
+        self.last_control = (sim.now, sim.increments)
+        self.next_control_cpp = self.cpp + run.control_every  # the first step, by collisions
+        self.next_control_time = math.inf
+        self.control_grid = None
+        self.sample_grid = None
+        self.sample_dt = math.nan
+        self.control_dt = math.nan
+        self.rate_at_average = math.nan
+        self.samples = 0
+        self.tc_relative = run.tc_relative_or_default
+        self.kinetic = [0.0, 0.0, 0.0]  # weighted sums of nu and T_1, and of the weights
+        self.enskog_time = 1.0 / enskog_rate(*self._kinetic_state())
+        self._set_tc(self.tc_relative * self.enskog_time if self.tc_relative is not None
+                     else float(run.tc))  # fmt: skip
+
+    def _mark(self):
+        """Where the run is: time, collisions per particle, strain."""
+        return {"time": self.sim.now, "cpp": self.cpp, "strain": self.strain}
+
+    def _kinetic_state(self) -> tuple[float, float]:
+        """The solid fraction and T_1 = (<u'^2> + <v'^2>)/2 now that set Enskog's collision
+        time (the whole system; a flow may look at its bulk)."""
+        sim = self.sim
+        t1 = 0.5 * (float(np.var(sim.u)) + float(np.var(sim.v)))
+        return sim.n * math.pi / sim.area(), t1
+
+    def initial_rate(self) -> float:
+        """A first estimate of the collision rate per disk (Enskog, :func:`enskog_rate`)."""
+        return enskog_rate(*self._kinetic_state())
+
+    def _update_tc(self) -> None:
+        """A relative TC duration follows Enskog's collision time of the averaged state."""
+        k = self.kinetic
+        if k[2] > 0:
+            rate = enskog_rate(k[0] / k[2], k[1] / k[2])
+            if rate > 0:
+                self.enskog_time = 1.0 / rate
+        if self.tc_relative is not None:
+            self._set_tc(self.tc_relative * self.enskog_time)
+
+    def _set_tc(self, tc: float) -> None:
+        self.tc = float(tc)
+        self.sim.prm[eg.P_TC] = self.tc
+
+    # ------------------------------------------------------------------ state
     @property
     def cpp(self) -> float:
         """Collisions per particle so far."""
@@ -37,40 +149,243 @@ class Experiment:
     def next_mark(self, every: float) -> float:
         return next_multiple(self.cpp, every, self.sim.n)
 
-    # the hooks
-    def _stops(self) -> list[float]:
-        """Scheduled stops ahead, besides the ends of the phases."""
+    @property
+    def strain_rate(self) -> float:
+        """The nominal shear rate U/H now (0 for a flow that is not sheared)."""
+        return 0.0
+
+    def lengths(self, phase: str) -> tuple[float, float]:
+        """The two lengths of ``phase``: collisions per particle and strain."""
+        run = self.config.run
+        if phase == "settle":
+            return float(run.settle), float(run.settle_strain) if self.sheared else 0.0
+        return float(run.average), float(run.average_strain) if self.sheared else 0.0
+
+    def done_in(self, phase: str) -> tuple[float, float, float]:
+        """Collisions per particle, strain and time since ``phase`` began."""
+        start = self.starts[phase]
+        if start is None:
+            return 0.0, 0.0, 0.0
+        return self.cpp - start["cpp"], self.strain - start["strain"], self.sim.now - start["time"]
+
+    def met(self, phase: str) -> bool:
+        """Both lengths of ``phase`` reached."""
+        cpp_len, strain_len = self.lengths(phase)
+        cpp, strain, _ = self.done_in(phase)
+        return cpp >= cpp_len - 0.5 / self.sim.n and strain >= strain_len * (1.0 - STRAIN_TOL)
+
+    def progress(self) -> float:
+        """Fraction of the run done, 0 to 1 (half for each phase, each the lagging length)."""
+
+        def part(phase):
+            if self.starts[phase] is None:
+                return 0.0
+            cpp_len, strain_len = self.lengths(phase)
+            cpp, strain, _ = self.done_in(phase)
+            fractions = [min(cpp / cpp_len, 1.0) if cpp_len > 0 else 1.0]
+            if strain_len > 0:
+                fractions.append(min(strain / strain_len, 1.0))
+            return min(fractions)
+
+        return 1.0 if self.complete else 0.5 * (part("settle") + part("average"))
+
+    def memory_time(self, rate: float) -> float:
+        """The control's memory in time at collision rate ``rate``: ``run.control_memory``
+        collisions per particle, or ``run.control_memory_strain`` for a sheared flow, the
+        longer."""
+        run = self.config.run
+        memory = run.control_memory / rate
+        if self.sheared:
+            memory = max(memory, run.control_memory_strain / self.strain_rate)
+        return memory
+
+    def control_interval(self, rate: float) -> float:
+        """Time between control steps: ``run.control_every`` collisions per particle, or the
+        same fraction of the memory as ``control_every / control_memory``, the longer."""
+        run = self.config.run
+        return max(run.control_every / rate,
+                   self.memory_time(rate) * run.control_every / run.control_memory)  # fmt: skip
+
+    # ------------------------------------------------------------------ the hooks
+    def _history_columns(self):
+        """Names of the flow's own columns in the settling history."""
+        return ()
+
+    def _history_row(self) -> dict:
+        """The flow's own values at a control step, with ``nu_kin`` and ``t1_kin``
+        (:meth:`_kinetic_state`)."""
+        nu, t1 = self._kinetic_state()
+        return {"nu_kin": nu, "t1_kin": t1}
+
+    def _control(self, duration: float) -> None:
+        """The flow's action at a control step (``duration``: time since the last one)."""
+
+    def _after_control(self) -> None:
+        """Called after the history row of a settling control step is added."""
+
+    def _open_window(self) -> None:
+        """Start the flow's averages (called at the start of averaging)."""
+
+    def _sample(self) -> None:
+        """One sample of the averaging phase."""
+
+    def _time_stops(self) -> list[float]:
+        """The flow's own stops ahead (times)."""
         return []
 
-    def _advance(self, step: float) -> None:
-        self.sim.run(collisions=step, chunk=step)
+    def _judging_rate(self) -> float:
+        """The collision rate per disk that fixes the averaging intervals: over the later half
+        (in time) of the settling phase."""
+        h = self.history
+        sim = self.sim
+        if len(h) >= 2:
+            t, inc = h["time"], h["increments"]
+            half = 0.5 * (t[0] + t[-1])
+            k = int(np.searchsorted(t, half))
+            k = min(k, len(h) - 2)
+            if t[-1] > t[k]:
+                return (inc[-1] - inc[k]) / (sim.n * (t[-1] - t[k]))
+        rate = self.rate.rate
+        return rate if math.isfinite(rate) and rate > 0 else self.initial_rate()
 
-    def _after_step(self) -> None:
-        """Act on whatever stop was reached."""
+    # ------------------------------------------------------------------ running
+    def _advance(self, collisions, t_stop) -> None:
+        sim = self.sim
+        h0, t0 = self._gap(), sim.now
+        span = None if t_stop == math.inf else max(t_stop - sim.now, 0.0)
+        if collisions is None and span is None:
+            raise RuntimeError("nothing scheduled ahead")  # cannot happen: a bug
+        sim.run(collisions=collisions, time_span=span, chunk=CHUNK)
+        if self.sheared:
+            self.strain += strain_increment(self.wall_speed, sim.now - t0, h0, self._gap())
 
-    def _start_averaging(self) -> None:
+    def _gap(self) -> float:
+        return 1.0
+
+    def _next_stop(self):
+        """The collision budget (or None) and the time of the next stop."""
+        sim = self.sim
+        times = list(self._time_stops())
+        budget = None
+        if self.phase == "settle":
+            marks = [self.starts["settle"]["cpp"] + self.lengths("settle")[0]]
+            if self.next_control_time == math.inf:
+                marks.append(self.next_control_cpp)
+            else:
+                times.append(self.next_control_time)
+            marks = [m for m in marks if not self.reached(m)]
+            budget = max(min(marks) - self.cpp, 0.5 / sim.n) if marks else None
+            strain_left = self.lengths("settle")[1] - self.done_in("settle")[1]
+            if self.sheared and strain_left > 0:
+                times.append(sim.now + strain_left / self.strain_rate)
+        else:
+            times += [self.control_grid.next, self.sample_grid.next]
+        return budget, min(times) if times else math.inf
+
+    def _control_step(self):
+        """A control step: the collision rate, the TC duration, the history, the flow's action."""
+        sim = self.sim
+        run = self.config.run
+        t_last, inc_last = self.last_control
+        duration = sim.now - t_last
+        collisions = sim.increments - inc_last
+        self.last_control = (sim.now, sim.increments)
+        if self.phase == "settle":
+            self.rate.add(collisions, duration, collisions / sim.n)
+            rate = self.rate.rate
+            row = self._history_row()
+            if math.isfinite(rate) and rate > 0:
+                # Enskog's collision time from nu and T_1 averaged with the control's memory
+                keep = math.exp(-duration / self.memory_time(rate))
+                k = self.kinetic
+                self.kinetic = [
+                    keep * k[0] + duration * row["nu_kin"],
+                    keep * k[1] + duration * row["t1_kin"],
+                    keep * k[2] + duration,
+                ]
+                self._update_tc()
+                self.next_control_time = sim.now + self.control_interval(rate)
+            else:  # no collision yet: the next step by collisions again
+                self.next_control_cpp = self.next_mark(run.control_every)
+            self.history.append(time=sim.now, cpp=self.cpp, strain=self.strain,
+                                increments=sim.increments, **row)  # fmt: skip
+        self._control(duration)
+        if self.phase == "settle":
+            self._after_control()
+
+    def _after_step(self):
+        sim = self.sim
+        if self.phase == "settle":
+            if self.next_control_time < math.inf:
+                due = time_reached(sim.now, self.next_control_time)
+            else:
+                due = self.reached(self.next_control_cpp)
+            if due:
+                self._control_step()
+            return
+        if self.control_grid.due(sim.now):
+            self._control_step()
+            self.control_grid.advance()
+        if self.sample_grid.due(sim.now):
+            self.sample_grid.advance()
+            self.samples += 1
+            self._sample()
+            if self.met("average"):
+                self.complete = True
+
+    def _start_averaging(self):
+        """Fix the averaging intervals (see the module notes) and open the window."""
+        run = self.config.run
+        sim = self.sim
+        rate = self._judging_rate()
+        self.rate_at_average = rate
+        if run.sample_time is not None:
+            self.sample_dt = float(run.sample_time)
+        else:
+            self.sample_dt = run.sample_every / rate
+            if self.sheared:
+                self.sample_dt = max(self.sample_dt, run.sample_strain / self.strain_rate)
+        self.control_dt = self.control_interval(rate)
+        h = self.history
+        if len(h) >= 2:
+            # nu and T_1 over the same judging window as the rate
+            t = h["time"]
+            sel = t >= 0.5 * (t[0] + t[-1])
+            self.kinetic = [float(np.mean(h["nu_kin"][sel])), float(np.mean(h["t1_kin"][sel])), 1.0]
+        self._update_tc()
         self.phase = "average"
+        self.starts["average"] = self._mark()
+        self.sample_grid = TimeGrid(sim.now, self.sample_dt)
+        self.control_grid = TimeGrid(sim.now, self.control_dt)
+        self.last_control = (sim.now, sim.increments)
+        self._open_window()
 
     def run(self, callback=None, checkpoint=None, checkpoint_every=None):
         """Run both phases to the end. ``callback(self)`` is called after every step (progress
         bars); ``checkpoint(self)`` every ``checkpoint_every`` collisions per particle."""
         next_checkpoint = math.inf if checkpoint is None else self.next_mark(checkpoint_every)
-        while not self.reached(self.average_end):
-            if self.phase == "settle" and self.reached(self.settle_end):
+        while not self.complete:
+            if self.phase == "settle" and self.met("settle"):
                 self._start_averaging()
-            stops = [self.average_end, *self._stops()]
-            if self.phase == "settle":
-                stops.append(self.settle_end)
-            self._advance(max(min(stops) - self.cpp, 0.5 / self.sim.n))
+                continue
+            budget, t_stop = self._next_stop()
+            self._advance(budget, t_stop)
             self._after_step()
             if callback is not None:
                 callback(self)
             if self.reached(next_checkpoint):
                 checkpoint(self)
                 next_checkpoint = self.next_mark(checkpoint_every)
-        if self.phase == "settle":
-            self._start_averaging()
         return self
+
+    def extend(self, config) -> None:
+        """Continue the averaging to the longer lengths of ``config``, which may differ from
+        this run's config only in ``run.average`` and ``run.average_strain``, and only upwards
+        (:func:`granflow.runner.run_config` checks that and names any other change)."""
+        self.config = config
+        self.average_end = float(config.run.settle + config.run.average)
+        if self.complete and not self.met("average"):
+            self.complete = False
 
     def save_checkpoint(self, path):
         """Everything needed to continue exactly (written atomically)."""

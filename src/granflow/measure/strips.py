@@ -443,6 +443,37 @@ class StripProfiles:
             period=height if self.periodic else None,
         )
 
+    # ---------------------------------------------------------------- stored sums
+    def to_arrays(self):
+        """The accumulated sums as plain arrays: ``{"sums", "densities", "height_sum",
+        "n_samples"}`` (copies). They add up: the difference of two taken from one
+        accumulation holds the samples between them, and :meth:`load_arrays` turns any such
+        sum back into profiles (block averages and their errors, portable checkpoints)."""
+        return {
+            "sums": self._sums.copy(),
+            "densities": self._densities.copy(),
+            "height_sum": np.array(float(self._height_sum)),
+            "n_samples": np.array(float(self._n_samples)),
+        }
+
+    def load_arrays(self, arrays):
+        """Replace the accumulated sums by ``arrays`` (as :meth:`to_arrays` gives them, or a
+        sum or difference of such); returns self. ``n_samples`` may be fractional (a sum
+        scaled by a constant gives the same profiles)."""
+        sums = np.array(arrays["sums"], dtype=np.float64)
+        densities = np.array(arrays["densities"], dtype=np.float64)
+        if sums.shape != self._sums.shape or densities.shape != self._densities.shape:
+            raise ValueError(
+                f"arrays for {self.nstrips} strips expected, got sums {sums.shape} and "
+                f"densities {densities.shape}"
+            )
+        self._sums = sums
+        self._densities = densities
+        self._height_sum = float(arrays["height_sum"])
+        n = float(arrays["n_samples"])
+        self._n_samples = int(n) if n.is_integer() else n
+        return self
+
     # ---------------------------------------------------------------- results
     def _require_samples(self):
         if self._n_samples == 0:

@@ -110,7 +110,7 @@ def test_results_nc_has_the_profiles_and_scalars_with_units(finished, config_fil
         assert ds[name].ndim == 0, name
     # the run's own bookkeeping is consistent with the config: 60 collisions per particle of
     # settling, then averaging to the first sample (at equal intervals of time) past 60 more
-    assert float(ds["settle_collisions_per_particle"]) == pytest.approx(60.0, abs=0.01)
+    assert float(ds["settling_collisions_per_particle"]) == pytest.approx(60.0, abs=0.01)
     beyond = float(ds["averaged_collisions_per_particle"]) - 60.0
     per_sample = float(ds["sample_interval"]) * float(ds["collision_rate"])
     assert -0.01 <= beyond <= 2.0 * per_sample

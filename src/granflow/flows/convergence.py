@@ -18,13 +18,19 @@ The test, on the values ``x_k`` at times ``t_k`` of a judging window:
    information than their number suggests, and a slowly fluctuating quantity must not be
    mistaken for a drifting one;
 3. the quantity passes when its drift is small, ``|d| <= tol`` (:data:`TOLERANCES`, relative
-   to the window's mean or absolute), and either not significant, ``|d| <= 3 s_d`` (99.7 %,
-   two-sided), or below half the tolerance (a small system's quantities fluctuate on times
+   to the window's mean or absolute), and either not significant, ``|d| <= 4 s_d``, or below
+   half the tolerance (a small system's quantities fluctuate on times
    as long as the window, which no window can tell from a drift; such a fluctuation is
    tolerated while it is small), and the window resolves the tolerance, ``2 s_d <= tol``: a
    window too noisy to see a drift of the tolerance's size does not pass by its noise. The
    wall stresses, whose intervals hold a few wall impacts each, are held only to the first
    two conditions.
+
+Four standard errors, not three: blocking 400 values that are about 9 to an independent one
+(AR(1), phi = 0.8) gives ``s_d`` 22 % below the true spread of ``d`` (the estimate is itself
+noisy and short series make it low), so that the rate of false alarms on such steady series,
+with a tolerance twice their noise, is 2.8 % at 3 ``s_d`` and 0.5 % at 4 ``s_d`` (400 series,
+tests/test_averages.py).
 
 The judging window while settling is the later half of the settling so far, and at least
 :data:`JUDGE_MIN_CPP` collisions per particle, :data:`JUDGE_MIN_STRAIN` strain and
@@ -56,8 +62,8 @@ __all__ = [
     "drift_test",
 ]
 
-#: Drift significant beyond this many standard errors.
-SIGNIFICANT = 3.0
+#: Drift significant beyond this many standard errors (module notes).
+SIGNIFICANT = 4.0
 #: Largest drift across the window that counts as steady: (tolerance, relative to the mean?,
 #: the window must resolve it?).
 TOLERANCES: dict[str, tuple[float, bool, bool]] = {

@@ -58,7 +58,6 @@ from granflow.flows.convergence import (
     JUDGE_MIN_CPP,
     JUDGE_MIN_STEPS,
     JUDGE_MIN_STRAIN,
-    SIGNIFICANT,
     STRESS_TOL,
     drift_test,
 )
@@ -337,7 +336,7 @@ class CouetteRun(Experiment):
             err = block_error(ratio, dt[ok]).error
             off = abs(mean - 1.0)
             verdict.append(("sigma_yy/sigma_N", mean - 1.0, err, mean, STRESS_TOL,
-                            bool(off <= max(STRESS_TOL, SIGNIFICANT * err))))  # fmt: skip
+                            bool(off <= max(STRESS_TOL, 3.0 * err))))  # fmt: skip
         return verdict
 
     def not_converged_reason(self) -> str:

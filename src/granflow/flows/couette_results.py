@@ -290,9 +290,9 @@ def couette_results(run) -> xr.Dataset:
     meta = {
         "collisions_per_particle": (run.cpp, "1", "collisions per disk, both phases"),
         "strain": (run.strain, "1", "shear strain (integral of U/H dt), both phases"),
-        "settle_collisions_per_particle": (settle[0], "1", "collisions per disk settling"),
-        "settle_strain": (settle[1], "1", "shear strain of the settling phase"),
-        "settle_time": (settle[2], "R / U", "duration of the settling phase"),
+        "settling_collisions_per_particle": (settle[0], "1", "collisions per disk settling"),
+        "settling_strain": (settle[1], "1", "shear strain of the settling phase"),
+        "settling_time": (settle[2], "R / U", "duration of the settling phase"),
         "averaged_collisions_per_particle": (avg_cpp, "1",
                                              "collisions per disk in the averaging phase"),
         "averaging_strain": (avg_strain, "1", "shear strain of the averaging phase"),
@@ -385,7 +385,7 @@ def couette_results(run) -> xr.Dataset:
     for name, values, units, long_name in (
         ("settle_time", t, "R / U", "time at control step"),
         ("settle_cpp", h["cpp"], "1", "collisions per disk at control step"),
-        ("settle_strain_history", h["strain"], "1", "strain at control step"),
+        ("settle_strain", h["strain"], "1", "strain at control step"),
         ("settle_energy", h["energy"], "m U^2", "kinetic energy per disk"),
         ("settle_H", h["H"], "R", "wall spacing at control step"),
         ("settle_nu_bulk", h["nu_bulk"], "1", "bulk solid fraction at control step"),

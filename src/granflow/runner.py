@@ -5,7 +5,9 @@
 * ``config.toml``: the resolved config (every default filled in);
 * ``checkpoint.gfc``: the whole experiment (:mod:`granflow.checkpoint`) at every multiple of
   ``output.checkpoint_every`` collisions per particle, at a signal and at the end;
-  ``resume=True`` continues from it exactly;
+  ``resume=True`` continues from it exactly, and with a longer ``run.average`` or
+  ``run.average_strain`` extends a finished run's averaging (the result equals a run that
+  asked for the longer average from the start);
 * ``results.nc``: the results (xarray / netCDF, engine units, ``units`` and ``long_name`` on
   every variable, the resolved config as global attributes);
 * ``state.npz``: the final state (:meth:`granflow.simulation.Simulation.load` reads it);
@@ -32,6 +34,7 @@ from pathlib import Path
 from granflow.config import load_config
 from granflow.errors import GranflowError, Interrupted
 from granflow.flows import make_run, preflight
+from granflow.flows.base import EXTENDABLE
 from granflow.io import write_netcdf, write_text
 from granflow.simulation import next_multiple
 
@@ -106,13 +109,10 @@ def _start(config, outdir, resume, log):
         exp = load_checkpoint(ckpt)
     for w in caught:
         log(f"warning: {w.message}")
-    if exp.config.model_dump(exclude={"run": {"progress"}}) != config.model_dump(
-        exclude={"run": {"progress"}}
-    ):
-        raise GranflowError(
-            f"--resume: the config differs from the one {ckpt} was run with "
-            f"(see {outdir / 'config.toml'}); resume with the same config"
-        )
+    grown = _resume_changes(exp.config, config, ckpt, outdir)
+    if grown:
+        exp.extend(config)
+        log(f"extending the averaging: {', '.join(grown)}")
     log(f"resuming from {ckpt} at {exp.cpp:.1f} collisions per particle")
     return exp
 
@@ -185,3 +185,31 @@ def _run(exp, config, outdir, resume, progress, log, signals):
         save_snapshot(exp.sim, outdir / "snapshot.png",
                       title=f"{config.cell.kind}, {exp.sim.n} disks")  # fmt: skip
     return results
+
+
+def _resume_changes(old, new, ckpt, outdir):
+    """The settings a resume may change: exactly ``run.average`` and ``run.average_strain``,
+    and only upwards (``run.progress`` is not part of the run). Returns the grown ones as
+    ``"run.average 500 -> 800"``; any other change is refused, naming the setting."""
+    a, b = old.flat(), new.flat()
+    grown = []
+    for key in sorted(set(a) | set(b)):
+        if key == "run.progress" or a.get(key) == b.get(key):
+            continue
+        section, _, name = key.partition(".")
+        if section == "run" and name in EXTENDABLE and key in a and key in b:
+            if b[key] < a[key]:
+                raise GranflowError(
+                    f"--resume: {key} = {b[key]:g} is shorter than the {a[key]:g} {ckpt} was "
+                    "run with; an averaging can only be extended"
+                )
+            grown.append(f"{key} {a[key]:g} -> {b[key]:g}")
+            continue
+        was = a.get(key, "unset")
+        now = b.get(key, "unset")
+        raise GranflowError(
+            f"--resume: {key} = {now} differs from the {was} {ckpt} was run with (see "
+            f"{outdir / 'config.toml'}); only run.average and run.average_strain may change, "
+            "to extend the averaging"
+        )
+    return grown

@@ -1,13 +1,14 @@
 """Run configuration: validated settings from a TOML file or a dict with the same keys.
 
-Engine units: disk radius R = 1, disk mass m = 1, upper-wall speed U = 1. Stresses are
+Engine units: disk radius R = 1, disk mass m = 1, upper-wall speed U = 1 (in the chute, g = 1:
+the velocity unit is sqrt(g R) and the time unit sqrt(R / g) instead). Stresses are
 sigma = sigma* / (rho_p U^2) with rho_p = m / (pi R^2), the disk's own areal density; with this
 choice sigma_N is dimensionless in 2-D and f_yy = sigma_N (H/R)^2 (the paper's eq. 3 and 7; its
 text's sigma_N* R/(m U) is not dimensionless in 2-D).
 
 A config has five sections::
 
-    [cell]      geometry and disk count; ``kind`` selects the model ("box", "couette")
+    [cell]      geometry and disk count; ``kind`` selects the model ("box", "couette", "chute")
     [material]  collision rule (Walton's e, mu, b; the paper's fully rough rule by default)
     [run]       seed, durations, sampling, inelastic-collapse guard, stress control
     [output]    trajectory, snapshot and checkpoint cadence
@@ -18,7 +19,7 @@ one line naming the dotted setting and its allowed range.
 
 Cell kinds are a discriminated union on ``kind``: each kind is its own model (only its keys are
 accepted, each with its own bounds and checks), kept beside its flow in ``granflow/flows/``
-(``box_cell.py``, ``couette_cell.py``). To add a kind, subclass
+(``box_cell.py``, ``couette_cell.py``, ``chute_cell.py``). To add a kind, subclass
 :class:`granflow.sections._CellBase` there with ``kind: Literal["chute"]``, its fields and its
 checks, and list it in :data:`CELL_MODELS` below: the ``Cell`` union, the error messages, the
 override checks and :func:`docs_table` all follow. The shared sections and the error machinery
@@ -38,6 +39,7 @@ from pydantic.fields import FieldInfo
 
 from granflow.errors import ConfigError
 from granflow.flows.box_cell import BoxCell
+from granflow.flows.chute_cell import ChuteCell
 from granflow.flows.couette_cell import CouetteCell, Lattice, square_lattice
 from granflow.sections import (
     CELL_MODELS,
@@ -67,6 +69,7 @@ __all__ = [
     "SECTIONS",
     "SQUARE_PACKING",
     "BoxCell",
+    "ChuteCell",
     "Config",
     "CouetteCell",
     "Lattice",
@@ -80,7 +83,7 @@ __all__ = [
     "square_lattice",
 ]
 
-CELL_MODELS.update({"box": BoxCell, "couette": CouetteCell})
+CELL_MODELS.update({"box": BoxCell, "couette": CouetteCell, "chute": ChuteCell})
 
 #: The ``[cell]`` section: one of :data:`CELL_MODELS`, chosen by ``kind``.
 Cell = Annotated[Union[tuple(CELL_MODELS.values())], Field(discriminator="kind")]  # noqa: UP007

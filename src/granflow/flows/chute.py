@@ -1,0 +1,694 @@
+r"""Gravity-driven flow down an inclined chute: the paper's second flow (sections 1 and 2).
+
+The chute is periodic in x with length L; only the bottom is closed, by a floor at y = 0 (flat,
+type A or type B, or bumpy: a row of fixed disks centred on the floor line), and the top is a
+free surface. In the chute's frame (x down the slope, y normal to the floor) gravity is
+``g (sin(angle), -cos(angle))``. The disks start on a randomly perturbed square lattice just
+above the floor, nearly at rest, and gravity does the rest.
+
+Units
+-----
+g = R = m = 1: velocities in sqrt(g R) (replacing the Couette cell's wall speed U), times in
+sqrt(R / g) (``run.tc`` too), energies per disk in m g R, and stresses in rho_p g R with
+rho_p = m / (pi R^2) the disk's own areal density (the Couette cell's sigma / (rho_p U^2) with
+U -> sqrt(g R)). In this unit the weight of the disks above a height y presses on it with
+``sigma_yy = cos(angle) * int_y^inf nu dy'`` (the solid area above y per unit length, in R).
+
+What is measured (results.nc)
+-----------------------------
+* Strips. The profiles use ``run.strips`` strips of equal height between the floor line y = 0
+  and a fixed top ``y_top`` (``strip_height``), measured as in the Couette cell (exact area
+  fractions, :class:`~granflow.measure.strips.StripProfiles`). The surface moves, so the strips
+  do not follow it: ``y_top`` is fixed when averaging starts, ``cell.strip_height`` or by
+  default 1.25 times the highest disk top seen over the last window of the settling phase plus
+  2R, a range that covers the flow with nu -> 0 above the surface. The fraction of disks whose
+  centre lies above ``y_top`` is reported (``mass_above_strips``).
+* Flow rate ``flow_rate``: the mass flux per unit width, in disks per unit time,
+  ``Q = int nu u dy / (pi R^2) = sum_i u_i / L`` (exact: the x-average of the number density
+  times u is the disks' total velocity over L), time-averaged.
+* Surface height ``surface_height``: the height below which 99 % of the disks' area lies
+  (:func:`~granflow.measure.surface.mass_height`), time-averaged.
+* Depth-averaged velocity ``mean_velocity``: the mass-weighted one,
+  ``int nu u dy / int nu dy = sum_i u_i / N = Q L / N``.
+* Stresses. ``sxy`` and ``syy`` are the total momentum fluxes through the planes of each strip
+  (strip-averaged), with the Couette cell's signs (``sigma_xy = -P_yx``, ``sigma_yy = P_yy``,
+  positive when the floor is dragged down the slope and pressed): a kinetic part, the disks
+  whose centres lie in the strip, ``sum m u v / (L h)`` with lab-frame velocities (so the
+  convective flux rho <u><v> is included), and a collisional part from the event loop, each
+  collision's virial shared along its line of centres, the floor's contacts included (the line
+  from the disk's centre to the contact point or the fixed disk's centre). This Irving-Kirkwood
+  pair with point masses at the centres obeys the momentum balance exactly in the steady mean:
+  with ``solid_above(y) = pi / L * #{centres above y}`` (strip-averaged),
+
+      sxy(y) = sin(angle) solid_above(y),   syy(y) = cos(angle) solid_above(y),
+
+  so ``sxy / syy = tan(angle)`` at every height. (With the Cauchy sign, tension positive, the
+  ratio is ``-sigma_xy / sigma_yy = tan(angle)``.) ``balance_xy = sxy - sin(angle)
+  solid_above`` and ``balance_yy`` are the residuals, with their errors. The area-weighted
+  kinetic stresses ``pk_*`` of the paper's profiles and the collisional ``pc_*`` are reported
+  as in the Couette cell; they differ from ``sxy``, ``syy`` by a smoothing over a disk's height.
+* The floor's stresses ``sigma_xy_floor``, ``sigma_yy_floor`` from its impulses; in a steady
+  state they carry the whole weight: ``sin(angle) pi N / L`` and ``cos(angle) pi N / L``.
+* Errors ``<name>_err``: standard errors by blocking (:mod:`granflow.measure.blocking`) of the
+  series sampled every ``run.sample_every``, each sample weighted by the time since the one
+  before (time averages, not averages over collisions); nu, u and T profiles by a jackknife over
+  blocks of the per-strip sums.
+
+Steady state and regimes
+------------------------
+Every ``run.control_every`` collisions per particle the run records the kinetic energy per disk
+K, the flow rate Q and the surface height h. The flow is judged steady when none of them drifts
+over the last window (a fifth of the settling phase, at least 20 collisions per particle): the
+drift across the window of a straight-line fit against time is below three of its standard
+errors (the residuals' autocorrelation time taken into account: a small flow's kinetic energy
+swings slowly) or below 2 % (K, Q) and 1 % (h) of the mean. At the end of settling the regime is
+decided (``regime`` in results.nc):
+
+* ``"arrested"``: the flow came to rest. Over the window K is not rising and either its mean
+  is below ``ARREST_ENERGY`` (1e-2 m g R per disk, an r.m.s. speed of 0.14 sqrt(g R): a
+  creeping bed, kept from rest only by the TC guard's elastic collisions), or it fell below a
+  thousandth of its largest value, or the TC guard made more than 90 % of the collisions
+  elastic (a bed collapsing onto the floor: the collisions pile up in time, and a schedule in
+  collisions per particle no longer advances the flow), or time stopped advancing. Judged as
+  soon as it holds (after the first window), which ends the run.
+* ``"accelerating"``: not steady, with K rising over the window: no plateau.
+* ``"steady"``: steady by the drift test, or not steady but neither rising nor at rest (a
+  ``ConvergenceWarning`` then says so).
+
+Only a steady flow is averaged; otherwise the run stops after settling, with a one-line
+``RegimeWarning``, and results.nc holds the regime and the settling history.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+import xarray as xr
+
+from granflow import engine as eg
+from granflow.flows.base import Experiment
+from granflow.flows.chute_cell import FLOOR_START_GAP
+from granflow.flows.couette import ConvergenceWarning
+from granflow.measure.blocking import TimeSeries, integrated_autocorrelation_time, jackknife
+from granflow.measure.strips import StripProfiles
+from granflow.measure.surface import mass_height
+from granflow.sections import Material
+from granflow.simulation import Simulation
+
+__all__ = ["ChuteRun", "RegimeWarning", "chute_simulation"]
+
+STRESS_UNIT = math.pi  # sigma / (rho_p g R) per (m g / R), m = R = g = 1: rho_p = 1 / pi
+START_PERTURBATION = 0.1  # r.m.s. of the random start velocities and spins, in sqrt(g R)
+SURFACE_FRACTION = 0.99  # the surface height holds this fraction of the disks' area below it
+STRIP_TOP_FACTOR = 1.25  # default strip top: this times the highest disk top seen, ...
+STRIP_TOP_MARGIN = 2.0  # ... plus this (in R)
+ARREST_ENERGY = 1e-2  # kinetic energy per disk (m g R) below which the flow is at rest, ...
+ARREST_DECAY = 1e-3  # ... or below this fraction of its largest value, ...
+ARREST_TC_SHARE = 0.9  # ... or the TC guard on more than this share of the collisions
+MIN_WINDOW = 20.0  # collisions per particle: the least window of the drift test
+DRIFT_TOLERANCE = {"energy": 0.02, "flow_rate": 0.02, "surface": 0.01}
+REGRID_FILL = 0.75  # the cells are regridded when the surface passes this share of them
+
+# columns of the per-strip sums sampled for the profiles' errors
+_SUMS = ("w", "wu", "wv", "wo", "wuu", "wvv", "woo")
+
+
+class RegimeWarning(UserWarning):
+    """The chute flow was not steady (it accelerated or came to rest): it was not averaged."""
+
+
+def _floor_material(cell, material: Material) -> Material:
+    """The material with the floor's restitution for the flat wall (``cell.floor_restitution``;
+    the fixed disks of a bumpy floor get it through the engine's ``floor_restitution``)."""
+    if cell.floor_restitution is None:
+        return material
+    return Material(**{**material.model_dump(), "wall_restitution": cell.floor_restitution})
+
+
+def chute_simulation(config) -> Simulation:
+    """The chute's start: a randomly perturbed square lattice of solid fraction
+    ``cell.start_solid_fraction`` just above the floor's top, velocities and spins randomly
+    perturbed about rest, gravity ``(sin(angle), -cos(angle))``, an open top."""
+    from granflow.initial import perturbed_square_lattice
+
+    cell = config.cell
+    rng = np.random.default_rng(config.run.seed)
+    n = cell.particles
+    length = cell.length
+    h0 = cell.start_height
+    x, y = perturbed_square_lattice(n, length, h0, 1.0, rng)
+    y = y + cell.floor_top + FLOOR_START_GAP
+    u = START_PERTURBATION * rng.standard_normal(n)
+    v = START_PERTURBATION * rng.standard_normal(n)
+    w = START_PERTURBATION * rng.standard_normal(n)
+    material = _floor_material(cell, config.material)
+    floor = None
+    if cell.floor == "bumpy":
+        floor = np.arange(cell.floor_count) * cell.floor_pitch
+    top = cell.floor_top + FLOOR_START_GAP + h0
+    capacity = max(2.0 * top, top + 20.0)
+    return Simulation(
+        x, y, u, v, w, lx=length, ly=capacity, periodic_y=False, material=material,
+        wall_type={"A": 1, "B": 2, "bumpy": 1}[cell.floor], y_lo=0.0, y_hi=capacity,
+        tc=config.run.tc, height_capacity=capacity, gravity=cell.gravity, floor_disks=floor,
+        floor_restitution=material.wall_restitution if floor is not None else None,
+        open_top=True,
+    )  # fmt: skip
+
+
+@dataclass
+class _History:
+    """What the run records every ``run.control_every`` collisions per particle."""
+
+    cpp: list = field(default_factory=list)
+    time: list = field(default_factory=list)
+    energy: list = field(default_factory=list)  # kinetic energy per disk, m g R
+    flow_rate: list = field(default_factory=list)  # disks per unit time
+    surface: list = field(default_factory=list)  # 99 % area height, R
+    top: list = field(default_factory=list)  # highest disk top, R
+    tc_share: list = field(default_factory=list)  # share of the interval's collisions
+    collision_rate: list = field(default_factory=list)  # per disk per unit time
+
+    def arrays(self, sel=slice(None)):
+        return {k: np.asarray(v, dtype=np.float64)[sel] for k, v in vars(self).items()}
+
+
+def _drift(t, values, rel):
+    """(steady, slope): the drift across the window of a straight-line fit of ``values``
+    against ``t`` is below three of its standard errors (inflated by the residuals'
+    autocorrelation time) or below ``rel`` of the mean."""
+    t = np.asarray(t, dtype=np.float64)
+    values = np.asarray(values, dtype=np.float64)
+    if values.size < 4 or np.ptp(t) <= 0.0 or not np.all(np.isfinite(values)):
+        return False, math.nan
+    slope, intercept = np.polyfit(t, values, 1)
+    resid = values - (slope * t + intercept)
+    # the residuals of a fluctuating flow are correlated over many entries: the slope's error
+    # grows with the square root of their integrated autocorrelation time
+    tau = integrated_autocorrelation_time(resid).tau
+    inflation = tau if math.isfinite(tau) and tau > 1.0 else 1.0
+    se = math.sqrt(inflation * resid.var(ddof=2) / (values.size * t.var()))
+    drift = abs(slope) * np.ptp(t)
+    return bool(drift <= max(3.0 * se * np.ptp(t), rel * abs(values.mean()))), float(slope)
+
+
+class ChuteRun(Experiment):
+    """A chute experiment: settle, decide the regime, then average a steady flow.
+
+    ``run()`` advances through both phases (and continues exactly after a checkpoint is
+    loaded); ``results()`` returns the ``results.nc`` Dataset; ``regime`` is ``"steady"``,
+    ``"accelerating"`` or ``"arrested"`` once decided (None before). ``sim`` may be a state
+    run beforehand: the phases then count from its collisions per particle.
+    """
+
+    def __init__(self, config, sim: Simulation | None = None):
+        self.config = config
+        self.sim = sim if sim is not None else chute_simulation(config)
+        cell = config.cell
+        run = config.run
+        self.length = cell.length
+        self.angle = cell.angle
+        self.gx, self.gy = cell.gravity
+        # the phases count from the state given (a state settled elsewhere continues)
+        start = self.sim.collisions_per_particle
+        self.settle_end = start + float(run.settle)
+        self.average_end = start + float(run.settle + run.average)
+        self.phase = "settle"
+        self.regime = None
+        self.regime_reason = ""
+        self.converged_at = math.nan
+        self.history = _History()
+        self.next_check = self.next_mark(run.control_every)
+        self.next_sample = math.inf
+        self.window = None
+        self.profiles = None
+        self.strip_top = math.nan
+        self.series = {}
+        self._last_check = self._totals()
+        self._last_sample = None
+        self.stats_at_end = None
+
+    # ------------------------------------------------------------------ state
+    def _totals(self):
+        """(time, disk-collisions, collisions, TC-guarded collisions) now; a pair collision is
+        two disk-collisions (collisions per particle count those) but one collision."""
+        c = self.sim.counts
+        collisions = int(c[eg.C_PAIR] + c[eg.C_WALL_LO] + c[eg.C_WALL_HI] + c[eg.C_FIXED])
+        return self.sim.now, self.sim.increments, collisions, int(c[eg.C_TC])
+
+    @property
+    def capacity(self) -> float:
+        """Height the cell grid covers (disks above it stay filed in the top row)."""
+        return float(self.sim.prm[eg.P_LY])
+
+    def _regrid(self, capacity):
+        """Cells up to ``capacity``: the flow rose out of most of the grid (a fast, dilute
+        flow); every event is predicted afresh on the new grid."""
+        sim = self.sim
+        sim._set_wall_grid(capacity)
+        ncell = int(sim.iprm[eg.IP_NX] * sim.iprm[eg.IP_NY])
+        state = list(sim.state)
+        state[eg.S_HEAD] = np.full(ncell, -1, dtype=np.int32)
+        sim.state = tuple(state)
+        sim.rebuild()
+
+    def _check(self):
+        """Record the history entry of one control step; regrid if the flow rose high."""
+        sim = self.sim
+        now = self._totals()
+        then = self._last_check
+        self._last_check = now
+        dt = now[0] - then[0]
+        y = sim.positions()[:, 1]
+        h = self.history
+        h.cpp.append(self.cpp)
+        h.time.append(now[0])
+        h.energy.append(sum(sim.kinetic_energy()))
+        h.flow_rate.append(float(np.sum(sim.u)) / self.length)
+        surface = mass_height(y, SURFACE_FRACTION, sim.radius)
+        h.surface.append(surface)
+        h.top.append(float(y.max()) + sim.radius)
+        h.tc_share.append((now[3] - then[3]) / max(now[2] - then[2], 1))
+        h.collision_rate.append((now[1] - then[1]) / (sim.n * dt) if dt > 0 else math.inf)
+        if surface > REGRID_FILL * self.capacity:
+            self._regrid(2.0 * surface + 20.0)
+
+    def _window(self):
+        """Indices of the history entries in the last window."""
+        cpp = np.asarray(self.history.cpp)
+        span = max(0.2 * self.settle_end, MIN_WINDOW)
+        if cpp.size == 0 or cpp[-1] - cpp[0] < span:
+            return None
+        return np.nonzero(cpp >= cpp[-1] - span)[0]
+
+    def _steady(self, sel):
+        h = self.history.arrays(sel)
+        return all(_drift(h["time"], h[name], rel)[0] for name, rel in DRIFT_TOLERANCE.items())
+
+    def _arrested(self, sel):
+        """Why the flow is at rest over the window ``sel`` ("" if it is not)."""
+        h = self.history.arrays(sel)
+        energy = h["energy"]
+        if np.ptp(h["time"]) <= 0.0:
+            return "time stopped advancing: collisions pile up at one instant"
+        steady, slope = _drift(h["time"], energy, DRIFT_TOLERANCE["energy"])
+        if slope > 0.0 and not steady:
+            return ""  # still speeding up (from the start, or accelerating)
+        if energy.mean() < ARREST_ENERGY:
+            return f"kinetic energy {energy.mean():.2g} m g R per disk, below {ARREST_ENERGY:g}"
+        peak = max(self.history.energy)
+        if energy[-1] < ARREST_DECAY * peak:
+            return f"kinetic energy fell to {energy[-1] / peak:.1e} of its peak and still falls"
+        share = float(np.mean(h["tc_share"]))
+        if share > ARREST_TC_SHARE:
+            return f"the TC guard made {share:.0%} of the collisions elastic: a collapsing bed"
+        return ""
+
+    def _decide_regime(self):
+        """The regime at the end of settling (see the module docstring)."""
+        sel = self._window()
+        if sel is None:
+            self.regime = "steady"
+            self.regime_reason = "too short a settling phase to judge"
+            warnings.warn(
+                f"the settling phase ({self.cpp:.0f} collisions per particle) is too short to "
+                f"judge a steady state (at least {MIN_WINDOW:g}); averaging anyway: raise "
+                "run.settle",
+                ConvergenceWarning,
+                stacklevel=3,
+            )
+            return
+        why = self._arrested(sel)
+        if why:
+            self._stop("arrested", why)
+            return
+        if self._steady(sel):
+            self.regime = "steady"
+            return
+        h = self.history.arrays(sel)
+        _, slope = _drift(h["time"], h["energy"], 0.0)
+        if slope > 0.0:
+            growth = slope * np.ptp(h["time"]) / h["energy"].mean()
+            self._stop(
+                "accelerating",
+                f"kinetic energy still rising ({growth:+.0%} over the last "
+                f"{h['cpp'][-1] - h['cpp'][0]:.0f} collisions per particle), no plateau",
+            )
+            return
+        self.regime = "steady"
+        self.regime_reason = "not judged steady, but neither accelerating nor at rest"
+        warnings.warn(
+            f"the chute flow had not converged after {self.cpp:.0f} collisions per particle "
+            "(K, Q or h still drifting down, not at rest); the averages may not be steady: "
+            "raise run.settle",
+            ConvergenceWarning,
+            stacklevel=3,
+        )
+
+    def _stop(self, regime, why):
+        """End the run in a regime that is not averaged."""
+        self.regime = regime
+        self.regime_reason = why
+        self.average_end = self.cpp
+        warnings.warn(
+            f"chute at {self.angle:g} degrees is {regime} after {self.cpp:.0f} collisions per "
+            f"particle ({why}): not averaged",
+            RegimeWarning,
+            stacklevel=3,
+        )
+
+    # ------------------------------------------------------------------ running
+    def _stops(self):
+        stops = [self.next_check]
+        if self.phase == "average":
+            stops.append(self.next_sample)
+        return stops
+
+    def _advance(self, step):
+        before = self.sim.increments
+        self.sim.run(collisions=step, chunk=step)
+        if self.sim.increments == before and self.regime is None:
+            self._stop("arrested", "no collision is left to happen")
+
+    def _after_step(self):
+        if self.regime not in (None, "steady"):
+            return
+        if self.reached(self.next_check):
+            self._check()
+            self.next_check = self.next_mark(self.config.run.control_every)
+            if self.phase == "settle":
+                sel = self._window()
+                if math.isnan(self.converged_at) and sel is not None and self._steady(sel):
+                    self.converged_at = self.cpp
+                why = self._arrested(sel) if sel is not None else ""
+                if why:
+                    self._stop("arrested", why)
+                    return
+        if self.phase == "settle" and self.regime is None and self.reached(self.settle_end):
+            self._decide_regime()
+        if self.phase == "average" and self.reached(self.next_sample):
+            self._sample()
+            self.next_sample = self.next_mark(self.config.run.sample_every)
+
+    def run(self, callback=None, checkpoint=None, checkpoint_every=None):
+        super().run(callback, checkpoint, checkpoint_every)
+        self.stats_at_end = self.sim.stats()
+        return self
+
+    def _start_averaging(self):
+        if self.regime is None:
+            self._decide_regime()
+        if self.regime != "steady":
+            self.phase = "stopped"
+            return
+        self.phase = "average"
+        sim = self.sim
+        run = self.config.run
+        top = self.config.cell.strip_height
+        if top is None:
+            sel = self._window()
+            tops = self.history.top if sel is None else np.asarray(self.history.top)[sel]
+            seen = max(max(tops, default=0.0), float(sim.positions()[:, 1].max()) + 1.0)
+            top = STRIP_TOP_FACTOR * seen + STRIP_TOP_MARGIN
+        self.strip_top = float(top)
+        nstrip = run.strips
+        # the collisional stress per strip, [0, strip_top] (the open top's P_YHI bounds them)
+        sim.prm[eg.P_YHI] = self.strip_top
+        sim.prm[eg.P_VWALL] = 0.0
+        sim.prm[eg.P_TWALL] = sim.now
+        sim.iprm[eg.IP_NSTRIP] = nstrip
+        sim.strip_vir = np.zeros((nstrip, 4))
+        beta = self.config.material.inertia
+        self.profiles = StripProfiles(self.strip_top, nstrip, beta=beta)
+        self.series = {
+            name: TimeSeries()
+            for name in ("flow_rate", "mean_velocity", "surface_height", "energy",
+                         "floor_x", "floor_y", "above_strips")
+        }  # fmt: skip
+        for name in ("sxy", "syy", "solid_above"):
+            self.series[name] = TimeSeries(columns=nstrip)
+        for name in _SUMS:
+            self.series[name] = TimeSeries(columns=nstrip)
+        self.window = {
+            "time": sim.now,
+            "cpp": self.cpp,
+            "acc": sim.acc.copy(),
+            "counts": sim.counts.copy(),
+        }
+        self._last_sample = (sim.now, sim.strip_vir.copy(), sim.acc.copy())
+        self.next_sample = self.next_mark(run.sample_every)
+
+    def _sample(self):
+        sim = self.sim
+        pos = sim.positions()
+        x, y = pos[:, 0], pos[:, 1]
+        u, v, w = sim.u, sim.v, sim.w
+        top = self.strip_top
+        length = self.length
+        nstrip = self.profiles.nstrips
+        h = top / nstrip
+        then_t, then_vir, then_acc = self._last_sample
+        dt = sim.now - then_t
+        dvir = sim.strip_vir[:nstrip] - then_vir
+        dacc = sim.acc - then_acc
+        self._last_sample = (sim.now, sim.strip_vir[:nstrip].copy(), sim.acc.copy())
+        self.profiles.accumulate(x, y, u, v, w, length, top)
+        snap = self.profiles.instantaneous(y, u, v, w, length, top)
+        wgt = snap.n_disks
+        for name, value in (
+            ("w", wgt), ("wu", wgt * snap.u), ("wv", wgt * snap.v), ("wo", wgt * snap.omega),
+            ("wuu", wgt * (snap.uu + snap.u**2)), ("wvv", wgt * (snap.vv + snap.v**2)),
+            ("woo", wgt * (snap.omega_var + snap.omega**2)),
+        ):  # fmt: skip
+            self.series[name].append(np.nan_to_num(value))
+        # the momentum flux through the strips' planes, disks as points at their centres
+        k = np.floor(y / h).astype(np.int64)
+        inside = (k >= 0) & (k < nstrip)
+        kin_uv = np.bincount(k[inside], weights=(u * v)[inside], minlength=nstrip)
+        kin_vv = np.bincount(k[inside], weights=(v * v)[inside], minlength=nstrip)
+        area = length * h
+        sxy = -STRESS_UNIT * (kin_uv * dt + dvir[:, 2]) / area
+        syy = STRESS_UNIT * (kin_vv * dt + dvir[:, 3]) / area
+        edges = np.arange(nstrip) * h
+        above = np.clip(y[:, None] - edges[None, :], 0.0, h).sum(axis=0)
+        solid_above = STRESS_UNIT / length * above / h
+        s = self.series
+        s["sxy"].append(sxy, dt)
+        s["syy"].append(syy, dt)
+        s["solid_above"].append(solid_above * dt, dt)
+        s["flow_rate"].append(float(np.sum(u)) / length * dt, dt)
+        s["mean_velocity"].append(float(np.mean(u)) * dt, dt)
+        s["surface_height"].append(mass_height(y, SURFACE_FRACTION, sim.radius) * dt, dt)
+        s["energy"].append(sum(sim.kinetic_energy()) * dt, dt)
+        s["above_strips"].append(float(np.mean(y > top)) * dt, dt)
+        # the floor receives -J: dragged down the slope (+x) and pressed (-y)
+        s["floor_x"].append(STRESS_UNIT * dacc[eg.A_LO_X] / length, dt)
+        s["floor_y"].append(-STRESS_UNIT * dacc[eg.A_LO_Y] / length, dt)
+
+    # ------------------------------------------------------------------ results
+    def results(self) -> xr.Dataset:
+        """The ``results.nc`` Dataset (see the module docstring)."""
+        if self.regime is None:
+            raise RuntimeError("the regime is not decided yet: run() the settling phase first")
+        if self.regime != "steady":
+            return self._unsteady_results()
+        if self.profiles is None or self.profiles.n_samples == 0:
+            raise RuntimeError("no averaging samples yet: run() the averaging phase first")
+        ds = self._profiles_dataset()
+        self._add_stresses(ds)
+        self._add_scalars(ds)
+        self._add_history(ds)
+        ds.attrs = self._attrs()
+        return ds
+
+    def _profiles_dataset(self):
+        prof = self.profiles.to_dataset()
+        ds = prof.swap_dims({"strip": "y"})
+        for name in ("u", "v"):
+            ds[name].attrs["units"] = "sqrt(g R)"
+        ds["omega"].attrs["units"] = "sqrt(g / R)"
+        for name in ("uu", "vv", "ww", "T", "uv"):
+            ds[name].attrs["units"] = "g R"
+        for comp in ("xx", "xy", "yy"):
+            ds[f"pk_{comp}"] = ds[f"pk_{comp}"] * STRESS_UNIT
+            ds[f"pk_{comp}"].attrs.update(
+                units="rho_p g R", long_name=f"kinetic P_{comp} (area-weighted, peculiar)"
+            )
+        ds["y"].attrs.update(long_name="strip centre above the floor line", units="R")
+        ds["y_over_H"].attrs["long_name"] = "strip centre as a fraction of strip_height"
+        # errors of nu, u and T: jackknife over blocks of the per-strip sums of each sample
+        s = self.series
+        length, h = self.length, self.strip_top / self.profiles.nstrips
+        beta = self.config.material.inertia
+        nu_err = s["w"].error().error * math.pi / (length * h)
+        u_err = jackknife(lambda w, wu: wu / w, s["w"], s["wu"]).error
+
+        def temperature(w, wu, wv, wo, wuu, wvv, woo):
+            return (
+                (wuu / w - (wu / w) ** 2)
+                + (wvv / w - (wv / w) ** 2)
+                + beta * (woo / w - (wo / w) ** 2)
+            )
+
+        t_err = jackknife(temperature, *(s[name] for name in _SUMS)).error
+        for name, err in (("nu", nu_err), ("u", u_err), ("T", t_err)):
+            ds[f"{name}_err"] = (
+                "y",
+                np.asarray(err),
+                _attrs(f"standard error of {name}", ds[name].attrs["units"]),
+            )
+        return ds
+
+    def _add_stresses(self, ds):
+        s = self.series
+        sim = self.sim
+        nstrip = self.profiles.nstrips
+        tau = sim.now - self.window["time"]
+        area = self.length * self.strip_top / nstrip
+        sv = sim.strip_vir[:nstrip] * STRESS_UNIT / (area * tau)
+        for k, comp in enumerate(("xx", "xy", "yx", "yy")):
+            ds[f"pc_{comp}"] = ("y", sv[:, k], _attrs(f"collisional P_{comp}", "rho_p g R"))
+        sin_a, cos_a = self.gx, -self.gy
+        pairs = (
+            ("sxy", s["sxy"], "total shear stress -P_yx (kinetic by centres + collisional)"),
+            ("syy", s["syy"], "total normal stress P_yy (kinetic by centres + collisional)"),
+            ("solid_above", s["solid_above"], "solid area above y per unit length, pi/L "
+             "#{centres above y}, strip-averaged (R)"),
+            ("balance_xy", _combine(s["sxy"], s["solid_above"], sin_a),
+             "sxy - sin(angle) solid_above: 0 in a steady flow"),
+            ("balance_yy", _combine(s["syy"], s["solid_above"], cos_a),
+             "syy - cos(angle) solid_above: 0 in a steady flow"),
+        )  # fmt: skip
+        for name, series, long_name in pairs:
+            units = "R" if name == "solid_above" else "rho_p g R"
+            ds[name] = ("y", series.mean(), _attrs(long_name, units))
+            ds[f"{name}_err"] = (
+                "y",
+                series.error().error,
+                _attrs(f"standard error of {name}", units),
+            )
+        ds["weight_xy"] = ("y", sin_a * ds["solid_above"].values,
+                           _attrs("sin(angle) solid_above: the sxy of the momentum balance",
+                                  "rho_p g R"))  # fmt: skip
+        ds["weight_yy"] = ("y", cos_a * ds["solid_above"].values,
+                           _attrs("cos(angle) solid_above: the syy of the momentum balance",
+                                  "rho_p g R"))  # fmt: skip
+
+    def _add_scalars(self, ds):
+        s = self.series
+        sim = self.sim
+        w = self.window
+        tau = sim.now - w["time"]
+        counts = sim.counts - w["counts"]
+        n = sim.n
+        solid_depth = STRESS_UNIT * n / self.length
+        fx, fy = s["floor_x"], s["floor_y"]
+        friction = jackknife(lambda a, b: a / b, fx, fy)
+        floor_collisions = int(counts[eg.C_WALL_LO] + counts[eg.C_FIXED])
+        collisions = int(counts[eg.C_PAIR] + floor_collisions)
+        scalars = {
+            "flow_rate": (s["flow_rate"], "1 / sqrt(R / g)",
+                          "flow rate Q = int nu u dy / (pi R^2) = sum u / L, disks per unit time"),
+            "mean_velocity": (s["mean_velocity"], "sqrt(g R)",
+                              "depth-averaged (mass-weighted) velocity sum u / N = Q L / N"),
+            "surface_height": (s["surface_height"], "R",
+                               "free-surface height: 99 % of the disks' area lies below it"),
+            "energy": (s["energy"], "m g R", "kinetic energy per disk (with rotation)"),
+            "sigma_xy_floor": (fx, "rho_p g R", "shear stress on the floor (from its impulses)"),
+            "sigma_yy_floor": (fy, "rho_p g R", "normal stress on the floor"),
+            "mass_above_strips": (s["above_strips"], "1",
+                                  "fraction of disks with centre above strip_height"),
+        }  # fmt: skip
+        for name, (series, units, long_name) in scalars.items():
+            ds[name] = ((), series.mean(), _attrs(long_name, units))
+            ds[f"{name}_err"] = ((), series.error().error,
+                                 _attrs(f"standard error of {name}", units))  # fmt: skip
+        plain = {
+            "angle": (self.angle, "degree", "inclination of the chute"),
+            "regime": (self.regime, "", 'flow regime: "steady", "accelerating" or "arrested"'),
+            "friction_floor": (friction.value, "1",
+                               "sigma_xy_floor / sigma_yy_floor (tan(angle) when steady)"),
+            "friction_floor_err": (friction.error, "1", "standard error of friction_floor"),
+            "solid_depth": (solid_depth, "R",
+                            "solid area per unit length pi N / L; the floor carries "
+                            "(sin, cos)(angle) times it"),
+            "strip_height": (self.strip_top, "R", "top of the strips above the floor line"),
+            "floor_pitch": (self.config.cell.floor_pitch, "R",
+                            "centre spacing of the fixed floor disks (nan: flat floor)"),
+            "converged_at": (self.converged_at, "1",
+                             "collisions per disk when K, Q and h were judged steady (nan: never)"),
+            "collisions_per_particle": (self.cpp, "1", "collisions per disk, both phases"),
+            "averaged_collisions_per_particle": (self.cpp - w["cpp"], "1",
+                                                 "collisions per disk in the averaging phase"),
+            "averaging_time": (tau, "sqrt(R / g)", "duration of the averaging phase"),
+            "samples": (self.profiles.n_samples, "1", "profile samples"),
+            "pair_collisions": (int(counts[eg.C_PAIR]), "1", "disk-disk collisions averaging"),
+            "floor_collisions": (floor_collisions, "1",
+                                 "collisions with the floor (flat or fixed disks) averaging"),
+            "collision_rate": (2.0 * counts[eg.C_PAIR] / (n * tau) + floor_collisions / (n * tau),
+                               "1 / sqrt(R / g)", "collisions per disk per unit time averaging"),
+            "tc_elastic_collisions": (int(sim.counts[eg.C_TC]), "1",
+                                      "collisions made elastic by the TC model (whole run)"),
+            "tc_share": (int(counts[eg.C_TC]) / max(collisions, 1), "1",
+                         "share of the averaging phase's collisions the TC model made elastic"),
+        }  # fmt: skip
+        for name, (value, units, long_name) in plain.items():
+            ds[name] = ((), value, _attrs(long_name, units))
+
+    def _add_history(self, ds):
+        h = self.history.arrays()
+        for name, units, long_name in (
+            ("cpp", "1", "collisions per disk at the control step"),
+            ("time", "sqrt(R / g)", "time at the control step"),
+            ("energy", "m g R", "kinetic energy per disk"),
+            ("flow_rate", "1 / sqrt(R / g)", "flow rate sum u / L"),
+            ("surface", "R", "surface height (99 % of the disks' area below)"),
+            ("tc_share", "1", "share of the interval's collisions made elastic by the TC model"),
+        ):
+            ds[f"history_{name}"] = ("control_step", h[name], _attrs(long_name, units))
+
+    def _attrs(self):
+        return {
+            "title": "granflow chute-flow results (Campbell & Brennen 1985, sections 1-2)",
+            "units": "g = R = m = 1: velocities sqrt(g R), times sqrt(R / g), stresses rho_p g "
+                     "R with rho_p = m / (pi R^2)",
+            "regime": self.regime,
+            "regime_reason": self.regime_reason,
+            **{f"config.{k}": v for k, v in self.config.flat().items()},
+        }  # fmt: skip
+
+    def _unsteady_results(self):
+        ds = xr.Dataset()
+        h = self.history
+        last = {
+            "energy": (h.energy[-1] if h.energy else math.nan, "m g R",
+                       "kinetic energy per disk at the end"),
+            "flow_rate": (h.flow_rate[-1] if h.flow_rate else math.nan, "1 / sqrt(R / g)",
+                          "flow rate sum u / L at the end (not an average)"),
+            "surface_height": (h.surface[-1] if h.surface else math.nan, "R",
+                               "surface height at the end (not an average)"),
+        }  # fmt: skip
+        for name, (value, units, long_name) in last.items():
+            ds[f"final_{name}"] = ((), value, _attrs(long_name, units))
+        ds["angle"] = ((), self.angle, _attrs("inclination of the chute", "degree"))
+        ds["regime"] = ((), self.regime, _attrs(
+            'flow regime: "steady", "accelerating" or "arrested"', ""))  # fmt: skip
+        ds["collisions_per_particle"] = ((), self.cpp, _attrs("collisions per disk", "1"))
+        ds["time"] = ((), self.sim.now, _attrs("time reached", "sqrt(R / g)"))
+        ds["tc_elastic_collisions"] = ((), int(self.sim.counts[eg.C_TC]), _attrs(
+            "collisions made elastic by the TC model", "1"))  # fmt: skip
+        self._add_history(ds)
+        ds.attrs = self._attrs()
+        return ds
+
+
+def _combine(a: TimeSeries, b: TimeSeries, factor: float) -> TimeSeries:
+    """The series ``a - factor b`` (same samples and weights)."""
+    return TimeSeries.from_arrays({"amount": a.amount - factor * b.amount, "weight": a.weight})
+
+
+def _attrs(long_name, units):
+    return {"long_name": long_name, "units": units}

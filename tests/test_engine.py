@@ -292,7 +292,9 @@ def test_counter_arrays_of_another_length_in_a_state_file(tmp_path):
 @pytest.mark.parametrize(
     ("edit", "named"),
     [
-        (lambda d: d.update(prm=d["prm"][:-1]), "prm"),
+        # shorter than any version wrote (a file from before gravity is widened with zeros)
+        (lambda d: d.update(prm=d["prm"][: eg.P_SIZE_V2 - 1]), "prm"),
+        (lambda d: d.update(prm=np.zeros(eg.P_SIZE + 1)), "prm"),
         (lambda d: d.update(head=d["head"][:-1]), "head"),
         (lambda d: d.update(kin=d["kin"][:, :-1]), "kin"),
         (lambda d: d["link"].__setitem__((5, eg.L_PARTNER), 10**6), "partner"),

@@ -4,7 +4,10 @@
 rule with finite friction, TC guard on) and a type-A Couette cell under stress control, run
 from fixed seeds by the code as it stood before the flows were split into ``granflow/flows/``.
 Moving code between modules must not change a single bit of either trajectory; a deliberate
-change of the physics or of the schedule regenerates the file (and says so).
+change of the physics or of the schedule regenerates the file (and says so). The Couette record
+was regenerated when the TC guard was extended to wall collisions (six of its wall collisions,
+those of disks starting at a wall and heading into it, are now guarded); the box has no walls
+and kept its record.
 """
 
 from __future__ import annotations

@@ -5,7 +5,10 @@ velocity, spin, time and the two event slots, one cache line, columns ``K_*``; `
 list, cell, partner and collision counters, half a line, columns ``L_*``), the cell heads and
 the calendar's arrays. Each disk ``i`` is stored *lazily* at its own time ``t`` (the
 time of its last collision): its position at any later time ``T`` before its next event is
-``x + u (T - t)``. Only the disks of an event are touched; a snapshot reads
+``x + u (T - t)``, or under uniform gravity ``(g_x, g_y)`` (``prm[P_GX]``, ``prm[P_GY]``)
+``x + (u + g_x (T - t) / 2) (T - t)`` with velocity ``u + g_x (T - t)`` (the same in y). With
+``g = 0`` the gravity terms are not evaluated at all: the trajectories are bit for bit those of
+the engine without gravity. Only the disks of an event are touched; a snapshot reads
 positions at a common time without changing the state, so measuring never perturbs the
 trajectory and a saved state continues bit for bit.
 
@@ -16,6 +19,35 @@ Events (DESIGN.md section 3; DynamO's split of interactions, locals and globals)
   ``y_hi`` moving at ``U`` in x), predicted for disks in cells that touch a wall;
 * cell crossings, which keep the neighbour lists exact; a crossing through a periodic edge wraps
   the stored position by the period.
+
+Gravity and the floor of a chute (the new event sources; a flow builds its cell from them):
+
+* under gravity a pair's relative motion stays linear (both disks fall alike): pair prediction
+  is unchanged once both are brought to the common time with gravity;
+* wall (floor) collisions and cell crossings along an axis with gravity are the exact first
+  roots of a quadratic, taken from the disk's state at the time of prediction
+  (:func:`~granflow.prediction.wall_contact_time_accel`,
+  :func:`~granflow.prediction.cell_exit_time`): a disk moving up that turns back crosses the
+  lower edge of its cell, a disk just across an edge and moving on is never sent back at once.
+  No apex event is needed: on a parabola the first root over the cell's edges is the next exit
+  whatever the order of edges and turn, and a crossing does not change the path, so each
+  prediction stays exact until the disk's next collision. A disk's cell changes only by
+  crossing events;
+* fixed disks (infinite mass, at rest: a bumpy floor, ``prm[P_EF]`` their normal restitution,
+  the wall's tangential rule: type A rough, type B no-slip) are filed per cell in a list of
+  their own, ``fixed = (centres, start, index)``: the fixed disks of cell ``c`` are
+  ``index[start[c]:start[c + 1]]``. A disk scans those of its 3 x 3 block (the rows near the
+  floor only) with the quartic root of :func:`~granflow.prediction.fixed_contact_time`, bounded
+  by the earliest event found so far (a disk is scanned afresh at every collision of its own),
+  and records fixed disk ``k`` as partner ``FIXED_BASE - k``. A fixed disk's impulse is floor
+  impulse (``A_LO_X``, ``A_LO_Y``), its collisions counted in ``C_FIXED``;
+* an open top (``iprm[IP_OPEN_TOP] = 1``, a free surface): no upper wall, and the top row of
+  cells extends to infinity in y, so a disk that flies above the rows the cells cover stays
+  filed (in the top row) and comes back under gravity (``P_YHI`` then only bounds the strips of
+  the stress profile);
+* the TC guard (``P_TC``) covers every collision alike: a disk whose previous collision was
+  less than ``tc`` ago collides elastically (smoothly) with a disk, a wall or a fixed disk, and
+  the guard's use is counted in ``C_TC``.
 
 Each disk keeps its next collision (time, partner, partner's collision count at prediction) and
 its next cell crossing in separate slots; its calendar key is the smaller. A collision whose
@@ -48,7 +80,12 @@ from granflow.calendar import (
     queue_top,
 )
 from granflow.collisions import collide_pair, collide_wall_noslip, collide_wall_rough
-from granflow.prediction import pair_contact_time, wall_contact_time
+from granflow.prediction import (
+    cell_exit_time,
+    fixed_contact_time,
+    pair_contact_time,
+    wall_contact_time_accel,
+)
 
 # --- integer settings (iprm) -------------------------------------------------------------
 IP_NX = 0  # cells in x
@@ -57,7 +94,9 @@ IP_PERIODIC_Y = 2  # 1: periodic in y (box); 0: walls at y_lo, y_hi
 IP_WALL = 3  # 0: none, 1: type A (rough), 2: type B (no-slip centre)
 IP_NSTRIP = 4  # strips for the collisional stress profile (0: off)
 IP_NANGLE = 5  # bins of the collision-angle histogram (0: off)
-IP_SIZE = 6
+IP_OPEN_TOP = 6  # 1: no upper wall, the top cell row open-ended (free surface)
+IP_SIZE = 7
+IP_SIZE_V2 = 6  # the settings of state files written before gravity (widened with zeros)
 
 # --- float settings (prm) ----------------------------------------------------------------
 P_LX = 0  # period in x
@@ -81,7 +120,11 @@ P_BULK_HI = 17
 P_VWALL = 18  # y velocity of the upper wall (normal-stress control)
 P_TWALL = 19  # reference time of P_YHI
 P_YREACH = 20  # lowest position the upper wall takes before the loop returns
-P_SIZE = 21
+P_GX = 21  # uniform gravity, x
+P_GY = 22  # uniform gravity, y
+P_EF = 23  # normal restitution of the fixed (floor) disks
+P_SIZE = 24
+P_SIZE_V2 = 21  # the settings of state files written before gravity (widened with zeros)
 
 # --- counters (cnt_stats) ------------------------------------------------------------------
 C_PAIR = 0  # disk-disk collisions
@@ -91,10 +134,11 @@ C_TC = 3  # collisions made elastic by the TC model
 C_CROSS = 4  # cell crossings
 C_STALE = 5  # stale events re-predicted
 C_ANGLE = 6  # collisions counted in the angle histogram
-C_SIZE = 7
+C_FIXED = 7  # collisions with fixed (floor) disks
+C_SIZE = 8
 
 # --- float accumulators (acc) ------------------------------------------------------------
-A_LO_X = 0  # impulse received by the lower wall, x (per unit disk mass)
+A_LO_X = 0  # impulse received by the floor (lower wall and fixed disks), x (per unit mass)
 A_LO_Y = 1
 A_HI_X = 2  # impulse received by the upper wall
 A_HI_Y = 3
@@ -103,7 +147,7 @@ A_VIR_XY = 5
 A_VIR_YX = 6
 A_VIR_YY = 7
 A_DISS = 8  # kinetic energy lost in disk-disk collisions (per unit mass)
-A_WALL_WORK = 9  # kinetic energy change in wall collisions
+A_WALL_WORK = 9  # kinetic energy change in wall and fixed-disk collisions
 A_CONTACT_ERR = 10  # largest | |r_ij| - 2R | (or wall gap) found at a collision
 A_SIZE = 11
 
@@ -116,6 +160,7 @@ ERR_ESCAPE = 3  # a disk left the walled cell
 WALL_LO = -1
 WALL_HI = -2
 NO_PARTNER = -3
+FIXED_BASE = -4  # fixed disk k is the partner FIXED_BASE - k
 
 # memory look-ahead (see run_events): how many events ahead each stage fetches, and from how
 # many disks on (below, the data sits in cache and the look-ahead only costs; measured:
@@ -165,6 +210,43 @@ def cell_of(xp, yp, prm, iprm):
 
 
 @njit
+def drift(x, u, half_g, dt):
+    """A coordinate ``dt`` after its stored time under uniform gravity ``2 half_g``:
+    ``x + u dt + half_g dt^2`` (exactly ``x + u dt`` for ``half_g = 0``). The one form of the
+    lazy position everywhere, the event loop, snapshots and checks alike."""
+    return x + (u + half_g * dt) * dt
+
+
+def no_fixed_disks(ncell):
+    """The fixed-disk lists of a cell without fixed disks (see the module's notes)."""
+    return (np.zeros((0, 2)), np.zeros(ncell + 1, dtype=np.int64), np.zeros(0, dtype=np.int64))
+
+
+def fixed_disk_lists(centres, prm, iprm):
+    """The fixed-disk lists ``(centres, start, index)`` of fixed disks at ``centres`` (M, 2)
+    on the cell grid of ``prm`` / ``iprm``: cell ``c`` holds ``index[start[c]:start[c+1]]``."""
+    centres = np.ascontiguousarray(centres, dtype=np.float64).reshape(-1, 2)
+    ncell = int(iprm[IP_NX] * iprm[IP_NY])
+    cells = np.array([cell_of(cx, cy, prm, iprm) for cx, cy in centres], dtype=np.int64)
+    index = np.argsort(cells, kind="stable").astype(np.int64)
+    start = np.zeros(ncell + 1, dtype=np.int64)
+    np.add.at(start, cells + 1, 1)
+    return centres, np.cumsum(start), index
+
+
+@njit
+def _later(now, s):
+    """The time ``s`` after ``now``, a root of a crossing; a positive root is strictly later
+    than ``now`` even when ``now + s`` rounds back to ``now``. Only a root of 0 (at an edge and
+    heading out) crosses at ``now``, and one and the same state cannot head out of both cells
+    of an edge, so a disk grazing an edge at the top of its flight cannot be passed back and
+    forth between the two at one instant: each pass moves time on."""
+    if s == 0.0:
+        return now
+    return max(now + s, np.nextafter(now, math.inf))
+
+
+@njit
 def _cell_link(i, c, head, link):
     h = head[c]
     link[i, L_NXT] = h
@@ -192,7 +274,7 @@ def _scan_block(cx, cy, crossing, direction, nx):
 
 
 @njit
-def build_events(state, now, prm, iprm, counts, acc, strip_vir, angle_hist):
+def build_events(state, now, prm, iprm, counts, acc, strip_vir, angle_hist, fixed):
     """Locate every disk in its cell and predict all its events afresh at time ``now``.
 
     Stored positions are shifted by whole periods so that each disk lies inside the cell at
@@ -202,26 +284,29 @@ def build_events(state, now, prm, iprm, counts, acc, strip_vir, angle_hist):
     n = kin.shape[0]
     lx = prm[P_LX]
     ly = prm[P_LY]
+    hgx = 0.5 * prm[P_GX]
+    hgy = 0.5 * prm[P_GY]
     head[:] = -1
     for i in range(n):
         dti = now - kin[i, K_T]
-        kin[i, K_X] -= lx * math.floor((kin[i, K_X] + kin[i, K_U] * dti) / lx)
+        kin[i, K_X] -= lx * math.floor(drift(kin[i, K_X], kin[i, K_U], hgx, dti) / lx)
         if iprm[IP_PERIODIC_Y] == 1:
-            kin[i, K_Y] -= ly * math.floor((kin[i, K_Y] + kin[i, K_V] * dti) / ly)
-        c = cell_of(kin[i, K_X] + kin[i, K_U] * dti, kin[i, K_Y] + kin[i, K_V] * dti, prm, iprm)
+            kin[i, K_Y] -= ly * math.floor(drift(kin[i, K_Y], kin[i, K_V], hgy, dti) / ly)
+        c = cell_of(drift(kin[i, K_X], kin[i, K_U], hgx, dti),
+                    drift(kin[i, K_Y], kin[i, K_V], hgy, dti), prm, iprm)  # fmt: skip
         link[i, L_CX] = c % iprm[IP_NX]
         link[i, L_CY] = c // iprm[IP_NX]
         _cell_link(i, c, head, link)
     # predict every disk, then file them all in the calendar at once
     q[-2][QI_DEFER] = 1
     todo = np.arange(n)
-    run_events(state, now, now, 0, prm, iprm, counts, acc, strip_vir, angle_hist, todo)
+    run_events(state, now, now, 0, prm, iprm, counts, acc, strip_vir, angle_hist, todo, fixed)
     queue_rebuild(q, kin, now, 0.0)
 
 
 @njit
 def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip_vir, angle_hist,
-               todo):  # fmt: skip
+               todo, fixed):  # fmt: skip
     """Process events in time order until ``t_stop`` or ``max_collisions`` collisions.
 
     First re-predicts every disk listed in ``todo`` from scratch (used to build the calendar
@@ -229,7 +314,8 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
     ``DONE_EVENTS`` or an error code) and the time reached. Per-collision statistics are added
     to ``counts`` (``C_*``), ``acc`` (wall impulses, collisional virial, dissipation; ``A_*``),
     ``strip_vir`` (collisional virial per strip) and ``angle_hist`` (collision angles in the
-    bulk). The budget counts collisions per disk involved: 2 for a pair, 1 for a wall.
+    bulk). The budget counts collisions per disk involved: 2 for a pair, 1 for a wall or a
+    fixed disk. ``fixed`` holds the fixed disks' lists (:func:`fixed_disk_lists`).
 
     The re-prediction block, the cell-list update and the common cases of the calendar
     (``calendar.queue_top`` / ``queue_push``) are written into the loop on purpose: numba
@@ -274,6 +360,23 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
     y_reach = prm[P_YREACH]
     bulk_lo = prm[P_BULK_LO]
     bulk_hi = prm[P_BULK_HI]
+    gx = prm[P_GX]
+    gy = prm[P_GY]
+    hgx = 0.5 * gx
+    hgy = 0.5 * gy
+    # without gravity none of its terms is evaluated (the same trajectories bit for bit)
+    gravity = gx != 0.0 or gy != 0.0
+    e_f = prm[P_EF]
+    open_top = iprm[IP_OPEN_TOP] == 1
+    fixed_xy, fixed_start, fixed_index = fixed
+    n_fixed = fixed_xy.shape[0]
+    # the rows holding fixed disks: only disks next to them scan for them
+    frow_lo = ny
+    frow_hi = -1
+    for k in range(n_fixed):
+        fr = cell_of(fixed_xy[k, 0], fixed_xy[k, 1], prm, iprm) // nx
+        frow_lo = min(frow_lo, fr)
+        frow_hi = max(frow_hi, fr)
     overlap_tol = 1e-9 * 2.0 * r
     done = 0
     n_todo = todo.shape[0]
@@ -440,12 +543,24 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     tj_last = kin[j, K_T]
                     ui, vi, wi = kin[i, K_U], kin[i, K_V], kin[i, K_W]
                     uj, vj, wj = kin[j, K_U], kin[j, K_V], kin[j, K_W]
-                    xi = kin[i, K_X] + ui * (now - ti_last)
-                    yi = kin[i, K_Y] + vi * (now - ti_last)
+                    if gravity:
+                        dti = now - ti_last
+                        dtj = now - tj_last
+                        xi = drift(kin[i, K_X], ui, hgx, dti)
+                        yi = drift(kin[i, K_Y], vi, hgy, dti)
+                        kin[j, K_X] = drift(kin[j, K_X], uj, hgx, dtj)
+                        kin[j, K_Y] = drift(kin[j, K_Y], vj, hgy, dtj)
+                        ui += gx * dti
+                        vi += gy * dti
+                        uj += gx * dtj
+                        vj += gy * dtj
+                    else:
+                        xi = kin[i, K_X] + ui * (now - ti_last)
+                        yi = kin[i, K_Y] + vi * (now - ti_last)
+                        kin[j, K_X] += uj * (now - tj_last)
+                        kin[j, K_Y] += vj * (now - tj_last)
                     kin[i, K_X] = xi
                     kin[i, K_Y] = yi
-                    kin[j, K_X] += uj * (now - tj_last)
-                    kin[j, K_Y] += vj * (now - tj_last)
                     kin[i, K_T] = now
                     kin[j, K_T] = now
                     rx = kin[j, K_X] - xi
@@ -515,12 +630,78 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                             angle_hist[kb] += 1
                             counts[C_ANGLE] += 1
                     p1 = j
+                elif j <= FIXED_BASE:
+                    # --- collision with a fixed disk (infinite mass, at rest) ---------------
+                    k = FIXED_BASE - j
+                    ui, vi, wi = kin[i, K_U], kin[i, K_V], kin[i, K_W]
+                    ti_last = kin[i, K_T]
+                    dti = now - ti_last
+                    xi = drift(kin[i, K_X], ui, hgx, dti)
+                    yi = drift(kin[i, K_Y], vi, hgy, dti)
+                    ui += gx * dti
+                    vi += gy * dti
+                    kin[i, K_X] = xi
+                    kin[i, K_Y] = yi
+                    kin[i, K_T] = now
+                    # from the disk's centre to the fixed disk's nearest image: n points to
+                    # the contact point, as for a wall
+                    rx = fixed_xy[k, 0] - xi
+                    ry = fixed_xy[k, 1] - yi
+                    if rx > 0.5 * lx:
+                        rx -= lx
+                    elif rx < -0.5 * lx:
+                        rx += lx
+                    if periodic_y:
+                        if ry > 0.5 * ly:
+                            ry -= ly
+                        elif ry < -0.5 * ly:
+                            ry += ly
+                    dist = math.sqrt(rx * rx + ry * ry)
+                    if dist < 2.0 * r - overlap_tol:
+                        return ERR_OVERLAP, now
+                    contact_err = abs(dist - 2.0 * r)
+                    if contact_err > acc[A_CONTACT_ERR]:
+                        acc[A_CONTACT_ERR] = contact_err
+                    nxu = rx / dist
+                    nyu = ry / dist
+                    e0 = ui * ui + vi * vi + beta * r * r * wi * wi
+                    if tc_model > 0.0 and now - ti_last < tc_model:
+                        # the TC guard, as for pairs: elastic and smooth
+                        counts[C_TC] += 1
+                        un, vn, wn, p_n, p_t = collide_wall_rough(
+                            ui, vi, wi, nxu, nyu, 0.0, 0.0, r, 1.0, -1.0, mu_w, beta
+                        )
+                    elif wall_type == 2:
+                        un, vn, wn, p_n, p_t = collide_wall_noslip(
+                            ui, vi, wi, nxu, nyu, 0.0, 0.0, e_f
+                        )
+                    else:
+                        un, vn, wn, p_n, p_t = collide_wall_rough(
+                            ui, vi, wi, nxu, nyu, 0.0, 0.0, r, e_f, b_w, mu_w, beta
+                        )
+                    # impulse on the disk P_n n + P_t t, t = (-n_y, n_x); the floor takes -J
+                    acc[A_LO_X] -= p_n * nxu - p_t * nyu
+                    acc[A_LO_Y] -= p_n * nyu + p_t * nxu
+                    counts[C_FIXED] += 1
+                    kin[i, K_U] = un
+                    kin[i, K_V] = vn
+                    kin[i, K_W] = wn
+                    acc[A_WALL_WORK] += 0.5 * (un * un + vn * vn + beta * r * r * wn * wn - e0)
+                    link[i, L_NCOL] += 1
+                    done += 1
                 else:
                     # --- wall collision -----------------------------------------------------
                     ui, vi, wi = kin[i, K_U], kin[i, K_V], kin[i, K_W]
-                    dti = now - kin[i, K_T]
-                    kin[i, K_X] += ui * dti
-                    yi = kin[i, K_Y] + vi * dti
+                    ti_last = kin[i, K_T]
+                    dti = now - ti_last
+                    if gravity:
+                        kin[i, K_X] = drift(kin[i, K_X], ui, hgx, dti)
+                        yi = drift(kin[i, K_Y], vi, hgy, dti)
+                        ui += gx * dti
+                        vi += gy * dti
+                    else:
+                        kin[i, K_X] += ui * dti
+                        yi = kin[i, K_Y] + vi * dti
                     kin[i, K_Y] = yi
                     kin[i, K_T] = now
                     if j == WALL_LO:
@@ -537,7 +718,13 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                         acc[A_CONTACT_ERR] = abs(gap_w)
                     e0 = ui * ui + vi * vi + beta * r * r * wi * wi
                     vw = 0.0 if j == WALL_LO else v_wall
-                    if wall_type == 1:
+                    if tc_model > 0.0 and now - ti_last < tc_model:
+                        # the TC guard, as for pairs: elastic and smooth in the wall's frame
+                        counts[C_TC] += 1
+                        un, vn, wn, p_n, p_t = collide_wall_rough(
+                            ui, vi, wi, 0.0, nyw, uw, vw, r, 1.0, -1.0, mu_w, beta
+                        )
+                    elif wall_type == 1:
                         un, vn, wn, p_n, p_t = collide_wall_rough(
                             ui, vi, wi, 0.0, nyw, uw, vw, r, e_w, b_w, mu_w, beta
                         )
@@ -571,8 +758,17 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
             tp = kin[p, K_T]
             up = kin[p, K_U]
             vp = kin[p, K_V]
-            xp = kin[p, K_X] + up * (now - tp)
-            yp = kin[p, K_Y] + vp * (now - tp)
+            if gravity:
+                # p's position and velocity now
+                xp = drift(kin[p, K_X], up, hgx, now - tp)
+                yp = drift(kin[p, K_Y], vp, hgy, now - tp)
+                upn = up + gx * (now - tp)
+                vpn = vp + gy * (now - tp)
+            else:
+                xp = kin[p, K_X] + up * (now - tp)
+                yp = kin[p, K_Y] + vp * (now - tp)
+                upn = up
+                vpn = vp
             cx = link[p, L_CX]
             cy = link[p, L_CY]
             best = math.inf
@@ -606,6 +802,22 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                         ccx -= nx
                         sx = lx
                     k = head[ccy * nx + ccx]
+                    if gravity:
+                        # both disks brought to now with gravity; their relative motion is
+                        # then a straight line (they fall alike)
+                        while k >= 0:
+                            dtk = now - kin[k, K_T]
+                            tk = now + pair_contact_time(
+                                drift(kin[k, K_X], kin[k, K_U], hgx, dtk) + sx - xp,
+                                drift(kin[k, K_Y], kin[k, K_V], hgy, dtk) + sy - yp,
+                                kin[k, K_U] + gx * dtk - upn,
+                                kin[k, K_V] + gy * dtk - vpn,
+                                sigma2,
+                            )
+                            if tk < best:
+                                best = tk
+                                who = k
+                            k = link[k, L_NXT]
                     while k >= 0:
                         # p itself (or its periodic image) moves with p: never predicted
                         dtk = now - kin[k, K_T]
@@ -621,22 +833,93 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                             who = k
                         k = link[k, L_NXT]
             if not periodic_y:
+                # (wall_contact_time_accel is wall_contact_time itself when gy = 0)
                 if cy * ch <= ylo + r:
-                    tk = now + wall_contact_time(yp - r - ylo, -vp)
+                    tk = now + wall_contact_time_accel(yp - r - ylo, -vpn, -gy)
                     if tk < best:
                         best = tk
                         who = WALL_LO
-                if (cy + 1) * ch >= y_reach - r:
+                if (cy + 1) * ch >= y_reach - r and not open_top:
                     yhi = yhi0 + v_wall * (now - t_wall)
-                    tk = now + wall_contact_time(yhi - r - yp, vp - v_wall)
+                    tk = now + wall_contact_time_accel(yhi - r - yp, vpn - v_wall, gy)
                     if tk < best:
                         best = tk
                         who = WALL_HI
+            if n_fixed > 0 and cy + 1 >= frow_lo and cy - 1 <= frow_hi:
+                # fixed disks of the same block; no contact later than the earliest event
+                # found is needed (p is scanned afresh at its next collision)
+                horizon = min(best, kin[p, K_TCOLL]) if merge else best
+                for jy in range(jlo, jhi + 1):
+                    ccy = cy + jy
+                    sy = 0.0
+                    if ccy < 0:
+                        if not periodic_y:
+                            continue
+                        ccy += ny
+                        sy = -ly
+                    elif ccy >= ny:
+                        if not periodic_y:
+                            continue
+                        ccy -= ny
+                        sy = ly
+                    for jx in range(ilo, ihi + 1):
+                        ccx = cx + jx
+                        sx = 0.0
+                        if ccx < 0:
+                            ccx += nx
+                            sx = -lx
+                        elif ccx >= nx:
+                            ccx -= nx
+                            sx = lx
+                        cf = ccy * nx + ccx
+                        for q9 in range(fixed_start[cf], fixed_start[cf + 1]):
+                            k = fixed_index[q9]
+                            tk = now + fixed_contact_time(
+                                xp - fixed_xy[k, 0] - sx, yp - fixed_xy[k, 1] - sy, upn, vpn,
+                                hgx, hgy, sigma2, horizon - now,
+                            )  # fmt: skip
+                            if tk < best:
+                                best = tk
+                                who = FIXED_BASE - k
+                                horizon = min(horizon, best)
             if not merge or best < kin[p, K_TCOLL]:
                 kin[p, K_TCOLL] = best
                 link[p, L_PARTNER] = who
                 link[p, L_PNCOL] = link[who, L_NCOL] if who >= 0 else 0
-            if new_cross:
+            if new_cross and gravity:
+                # next cell crossing: along an axis with gravity the exact first root of the
+                # parabola over the cell's edges, from p's state now (cell_exit_time);
+                # along one without, the straight line from the stored state, as below
+                if gx != 0.0:
+                    tx, hi_side = cell_exit_time(xp, upn, gx, cx * cw, (cx + 1) * cw, True, True)
+                    tx = _later(now, tx)
+                    dx = X_PLUS if hi_side else X_MINUS
+                else:
+                    edge_x = (cx + 1) * cw if up > 0.0 else cx * cw
+                    tx = tp + (edge_x - kin[p, K_X]) / up if up != 0.0 else math.inf
+                    dx = X_PLUS if up > 0.0 else X_MINUS
+                lo_open = periodic_y or cy > 0
+                hi_open = periodic_y or cy + 1 < ny  # the top row is open-ended
+                if gy != 0.0:
+                    ty, hi_side = cell_exit_time(
+                        yp, vpn, gy, cy * ch, (cy + 1) * ch, lo_open, hi_open
+                    )
+                    ty = _later(now, ty)
+                    dy = Y_PLUS if hi_side else Y_MINUS
+                else:
+                    up_y = vp > 0.0
+                    edge_y = (cy + 1) * ch if up_y else cy * ch
+                    open_y = hi_open if up_y else lo_open
+                    ty = tp + (edge_y - kin[p, K_Y]) / vp if vp != 0.0 and open_y else math.inf
+                    dy = Y_PLUS if up_y else Y_MINUS
+                if ty < tx:
+                    tx = ty
+                    dx = dy
+                if tx == math.inf:
+                    dx = -1
+                kin[p, K_TCROSS] = max(tx, now)
+                link[p, L_DIR] = dx
+            elif new_cross:
                 # next cell crossing, from the stored (lazy) position: a disk's cell changes
                 # only by crossing events, so round-off can never lose it
                 # (selects rather than branches: the signs of u and v are coin flips)
@@ -704,23 +987,38 @@ def _strip_virial(strip_vir, nstrip, ylo, yhi, yi, ry, rx, jx, jy):
 
 
 @njit
-def synchronized(state, now, lx, ly, periodic_y):
+def synchronized(state, now, lx, ly, periodic_y, gx=0.0, gy=0.0):
     """Positions of all disks at time ``now`` (wrapped into the cell), without touching the
-    state."""
+    state; ``(gx, gy)`` is the gravity they fall in."""
     kin = state[S_KIN]
     n = kin.shape[0]
     xs = np.empty(n)
     ys = np.empty(n)
     for i in range(n):
         dti = now - kin[i, K_T]
-        xx = kin[i, K_X] + kin[i, K_U] * dti
-        yy = kin[i, K_Y] + kin[i, K_V] * dti
+        xx = drift(kin[i, K_X], kin[i, K_U], 0.5 * gx, dti)
+        yy = drift(kin[i, K_Y], kin[i, K_V], 0.5 * gy, dti)
         xx -= lx * math.floor(xx / lx)
         if periodic_y:
             yy -= ly * math.floor(yy / ly)
         xs[i] = xx
         ys[i] = yy
     return xs, ys
+
+
+@njit
+def synchronized_velocities(state, now, gx, gy):
+    """Velocities of all disks at time ``now`` under gravity ``(gx, gy)`` (their stored
+    velocities are those at their own times), without touching the state."""
+    kin = state[S_KIN]
+    n = kin.shape[0]
+    us = np.empty(n)
+    vs = np.empty(n)
+    for i in range(n):
+        dti = now - kin[i, K_T]
+        us[i] = kin[i, K_U] + gx * dti
+        vs[i] = kin[i, K_V] + gy * dti
+    return us, vs
 
 
 def upper_wall_position(prm, now):

@@ -1,8 +1,13 @@
-"""Event prediction: when two disks touch, when a disk reaches a wall.
+"""Event prediction: when two disks touch, when a disk reaches a wall, a cell edge or a fixed
+disk.
 
-Between events every disk moves in a straight line (no gravity in the Couette cell), so the
+Between events every disk moves on a straight line, or on a parabola under uniform gravity
+``g``. Two disks fall alike, so the relative motion of a pair stays a straight line and the
 contact time of a pair is the smaller root of ``|r + v dt|^2 = sigma^2`` with ``r`` and ``v``
-the separation and relative velocity (j minus i) and ``sigma = 2R``.
+the separation and relative velocity (j minus i) and ``sigma = 2R``. A wall or a cell edge
+against a falling disk is a quadratic (:func:`wall_contact_time_accel`,
+:func:`cell_exit_time`); a fixed disk against a falling one a quartic
+(:func:`fixed_contact_time`).
 
 Finite precision (Bannerman, Strobl, Formella & Poeschel 2014, "Stable algorithm for event
 detection in event-driven particle dynamics", Comput. Part. Mech. 1, 191):
@@ -19,11 +24,21 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from granflow._jit import njit
 
-__all__ = ["NEVER", "pair_contact_time", "wall_contact_time"]
+__all__ = [
+    "NEVER",
+    "cell_exit_time",
+    "fixed_contact_time",
+    "pair_contact_time",
+    "wall_contact_time",
+    "wall_contact_time_accel",
+]
 
 NEVER = math.inf
+EPS = 2.220446049250313e-16  # float64 machine epsilon
 
 
 @njit
@@ -50,3 +65,197 @@ def wall_contact_time(distance, speed):
     if distance <= 0.0:
         return 0.0
     return distance / speed
+
+
+@njit
+def wall_contact_time_accel(distance, speed, accel):
+    """Time until a disk whose surface is ``distance`` from a wall, closing at ``speed`` and
+    accelerating towards it at ``accel`` (both positive towards the wall; uniform gravity),
+    touches it: the first zero crossing, going down, of
+    ``f(s) = distance - speed s - accel s^2 / 2``.
+
+    The same rules as :func:`wall_contact_time`, to which it reduces exactly at ``accel = 0``:
+    0 if touching and approaching (or at rest and pulled in), ``inf`` if it never reaches the
+    wall. A disk touching the wall and moving away is given the time it comes back (the larger
+    root), never 0, so a disk that has just bounced cannot bounce again at once. Every root is
+    taken in its cancellation-free form, ``2 distance / (speed + sqrt(disc))`` or
+    ``(sqrt(disc) - speed) / accel`` with ``disc = speed^2 + 2 accel distance``.
+    """
+    if accel == 0.0:
+        return wall_contact_time(distance, speed)
+    disc = speed * speed + 2.0 * accel * distance
+    if accel < 0.0:
+        # pulled away: it reaches the wall only closing fast enough, before it turns back
+        if speed <= 0.0 or disc < 0.0:
+            return math.inf
+        if distance <= 0.0:
+            return 0.0
+        return 2.0 * distance / (speed + math.sqrt(disc))
+    if speed >= 0.0:
+        if distance <= 0.0:
+            return 0.0
+        return 2.0 * distance / (speed + math.sqrt(disc))
+    # moving away and pulled back: the time it returns (if round-off has left it inside the
+    # wall by more than it rises, disc < 0: the top of its flight, where it starts to close)
+    return (math.sqrt(max(disc, 0.0)) - speed) / accel
+
+
+@njit
+def cell_exit_time(pos, vel, accel, lo, hi, lo_open, hi_open):
+    """Time until a point at ``pos`` in ``[lo, hi]`` moving at ``vel`` with constant
+    acceleration ``accel`` leaves the interval (through an open side), and whether through
+    ``hi``: the earlier of the two first crossings (:func:`wall_contact_time_accel` with each
+    edge as a wall), ``(inf, False)`` if it never leaves.
+
+    Exact roots of the parabola from the point's present state need no apex event: on a
+    parabola each edge is crossed outwards at most once before the point turns for good, and
+    the earlier of the two roots is the first exit whatever the order of edges and turn. A point
+    just across an edge and moving on (a crossing just made) is given the time it comes back to
+    that edge, never 0; at one and the same state a point cannot head out through both sides of
+    an edge, so two cells never pass it back and forth at one instant.
+    """
+    t_lo = wall_contact_time_accel(pos - lo, -vel, -accel) if lo_open else math.inf
+    t_hi = wall_contact_time_accel(hi - pos, vel, accel) if hi_open else math.inf
+    if t_hi < t_lo:
+        return t_hi, True
+    return t_lo, False
+
+
+@njit
+def _gap2(dx, dy, vx, vy, hx, hy, sigma2, s):
+    """``f(s) = |d + v s + h s^2|^2 - sigma^2`` (``h = g / 2``), from the path itself."""
+    px = dx + (vx + hx * s) * s
+    py = dy + (vy + hy * s) * s
+    return px * px + py * py - sigma2
+
+
+@njit
+def _gap2_slope(dx, dy, vx, vy, hx, hy, s):
+    """``f'(s) = 2 d(s) . d'(s)``."""
+    px = dx + (vx + hx * s) * s
+    py = dy + (vy + hy * s) * s
+    return 2.0 * (px * (vx + 2.0 * hx * s) + py * (vy + 2.0 * hy * s))
+
+
+@njit
+def _gap2_curvature(dx, dy, vx, vy, hx, hy, s):
+    """``f''(s) = 2 (|d'(s)|^2 + 2 d(s) . h)``."""
+    px = dx + (vx + hx * s) * s
+    py = dy + (vy + hy * s) * s
+    qx = vx + 2.0 * hx * s
+    qy = vy + 2.0 * hy * s
+    return 2.0 * (qx * qx + qy * qy + 2.0 * (px * hx + py * hy))
+
+
+@njit
+def _monotone_root(dx, dy, vx, vy, hx, hy, sigma2, lo, hi, order):
+    """The root in ``[lo, hi]`` of ``f`` (``order`` 0) or ``f'`` (``order`` 1), monotone there
+    with a change of sign: Newton steps kept inside a shrinking bracket, a bisection whenever a
+    step would leave it (Numerical Recipes' rtsafe). Returns the end of the final bracket on the
+    far side of the sign change (for ``f``: a time at or just inside contact)."""
+    if order == 0:
+        f_lo = _gap2(dx, dy, vx, vy, hx, hy, sigma2, lo)
+    else:
+        f_lo = _gap2_slope(dx, dy, vx, vy, hx, hy, lo)
+    positive_lo = f_lo > 0.0
+    s = lo
+    for _ in range(200):
+        if order == 0:
+            fs = _gap2(dx, dy, vx, vy, hx, hy, sigma2, s)
+            ds = _gap2_slope(dx, dy, vx, vy, hx, hy, s)
+        else:
+            fs = _gap2_slope(dx, dy, vx, vy, hx, hy, s)
+            ds = _gap2_curvature(dx, dy, vx, vy, hx, hy, s)
+        if fs == 0.0:
+            return s
+        if (fs > 0.0) == positive_lo:
+            lo = s
+        else:
+            hi = s
+        if hi - lo <= 4.0 * EPS * hi:
+            break
+        step = s - fs / ds if ds != 0.0 else math.nan
+        s = step if lo < step < hi else 0.5 * (lo + hi)
+    return hi
+
+
+@njit
+def fixed_contact_time(dx, dy, vx, vy, hx, hy, sigma2, horizon):
+    """Time until a disk at ``d`` from a fixed disk's centre, moving at ``v`` and falling with
+    ``h = g / 2``, first reaches centre distance ``sqrt(sigma2)``, if before ``horizon``
+    (``inf`` otherwise): the earliest root of the quartic
+    ``f(s) = |d + v s + h s^2|^2 - sigma^2`` where ``f`` falls through zero.
+
+    The same rules as :func:`pair_contact_time` (to which it reduces for ``h = 0``): a disk in
+    contact and approaching collides now; one in contact and moving away is never given that
+    contact again, only a later one where gravity brings it back. The roots are isolated, not
+    guessed: the roots of ``f''`` (a quadratic) split ``[0, horizon]`` into pieces on which
+    ``f'`` is monotone; the roots of ``f'`` found on them split it into pieces on which ``f``
+    is monotone, each holding at most one root of ``f``, found by a safeguarded Newton search
+    (so no contact is missed, and none is invented). The search stops at the horizon (the
+    disk's next event: a later contact is predicted afresh then) and where ``|d(s)|`` must
+    exceed ``sigma`` (``|h| s^2 - |v| s - |d| > sigma``).
+    """
+    hh = hx * hx + hy * hy
+    if hh == 0.0:
+        return pair_contact_time(-dx, -dy, -vx, -vy, sigma2)
+    f0 = dx * dx + dy * dy - sigma2
+    slope0 = 2.0 * (dx * vx + dy * vy)
+    if f0 <= 0.0 and slope0 < 0.0:
+        return 0.0
+    ah = math.sqrt(hh)
+    av = math.sqrt(vx * vx + vy * vy)
+    reach = math.sqrt(f0 + sigma2) + math.sqrt(sigma2)
+    s_max = (av + math.sqrt(av * av + 4.0 * ah * reach)) / (2.0 * ah)
+    end = min(horizon, s_max * (1.0 + 1e-9))
+    if not end > 0.0:
+        return math.inf
+    # f''(s) / 2 = a s^2 + b s + c: where f' turns
+    a = 6.0 * hh
+    b = 6.0 * (vx * hx + vy * hy)
+    c = vx * vx + vy * vy + 2.0 * (dx * hx + dy * hy)
+    disc = b * b - 4.0 * a * c
+    k1 = math.inf
+    k2 = math.inf
+    if disc > 0.0:
+        q = -0.5 * (b + math.copysign(math.sqrt(disc), b))
+        k1 = q / a
+        k2 = c / q if q != 0.0 else math.inf
+        if k2 < k1:
+            k1, k2 = k2, k1
+    # the turning points of f: roots of f' on each piece where f' is monotone
+    turns = np.empty(5)
+    nt = 0
+    turns[nt] = 0.0
+    nt += 1
+    left = 0.0
+    for m in range(3):
+        right = k1 if m == 0 else (k2 if m == 1 else end)
+        if right >= end:
+            right = end
+        if right > left:
+            sl = _gap2_slope(dx, dy, vx, vy, hx, hy, left)
+            sr = _gap2_slope(dx, dy, vx, vy, hx, hy, right)
+            if (sl < 0.0) != (sr < 0.0):
+                turns[nt] = _monotone_root(dx, dy, vx, vy, hx, hy, sigma2, left, right, 1)
+                nt += 1
+            left = right
+        if right >= end:
+            break
+    turns[nt] = end
+    nt += 1
+    # the first piece on which f falls through zero (or falls while already in contact)
+    f_left = f0
+    for m in range(nt - 1):
+        lo = turns[m]
+        hi = turns[m + 1]
+        if not hi > lo:
+            continue
+        f_right = _gap2(dx, dy, vx, vy, hx, hy, sigma2, hi)
+        if f_right < f_left:
+            if f_left <= 0.0:
+                return lo
+            if f_right <= 0.0:
+                return _monotone_root(dx, dy, vx, vy, hx, hy, sigma2, lo, hi, 0)
+        f_left = f_right
+    return math.inf

@@ -22,7 +22,7 @@ import numpy as np
 from granflow import engine as eg
 from granflow import invariants
 from granflow.calendar import new_queue, queue_rebuild
-from granflow.errors import StateError
+from granflow.errors import ConfigError, StateError
 from granflow.io import load_npz, save_npz
 from granflow.memory import packed
 from granflow.sections import Material
@@ -50,6 +50,18 @@ class Simulation:
 
     Build one with :meth:`box` (fully periodic), :meth:`from_config`, or
     :func:`granflow.flows.couette.couette_simulation`; then :meth:`run`.
+
+    The cell is periodic in x; in y periodic (``periodic_y``) or closed by a floor at ``y_lo``
+    and an upper wall at ``y_hi`` (type ``wall_type``: 1 rough, type A; 2 no-slip, type B), or
+    only by the floor (``open_top``: a free surface; the cells cover ``height_capacity`` and
+    their top row is open-ended, ``y_hi`` only bounds the strips of the stress profile). The
+    sources of a chute (:mod:`granflow.engine`, "Gravity and the floor of a chute"):
+
+    * ``gravity = (gx, gy)``: uniform gravity (per unit mass, in units of R and the time unit);
+    * ``floor_disks``: fixed disks of radius R making a bumpy floor, an array of centres'
+      x (centres on the floor line ``y_lo``, half sunk in it) or of centres ``(x, y)``; they
+      take the wall's tangential rule and their own normal restitution
+      ``floor_restitution`` (the material's ``wall_restitution`` if not given).
     """
 
     radius = 1.0
@@ -57,10 +69,21 @@ class Simulation:
 
     def __init__(self, x, y, u, v, w, *, lx, ly, periodic_y, material, wall_type=0,
                  y_lo=0.0, y_hi=None, wall_speed=0.0, tc=0.0, strips=0, angle_bins=0,
-                 bulk=(0.0, 0.0), height_capacity=None, check=True):  # fmt: skip
+                 bulk=(0.0, 0.0), height_capacity=None, gravity=(0.0, 0.0), floor_disks=None,
+                 floor_restitution=None, open_top=False, check=True):  # fmt: skip
         n = len(x)
         if n < 1:
             raise StateError("cell.particles must be at least 1")
+        gx, gy = _gravity(gravity)
+        if open_top and periodic_y:
+            raise ConfigError("open_top = True needs a floor: periodic_y must be False")
+        if open_top and not gy < 0.0:
+            raise ConfigError(
+                f"open_top = True needs gravity into the floor: gravity[1] = {gy!r} must be < 0"
+            )
+        e_f = material.wall_restitution if floor_restitution is None else floor_restitution
+        if not 0.0 < e_f <= 1.0:
+            raise ConfigError(f"floor_restitution = {e_f!r} is out of range: must be in (0, 1]")
         self.material = material
         self.periodic_y = bool(periodic_y)
         self.lx = float(lx)
@@ -97,6 +120,11 @@ class Simulation:
         self.prm[eg.P_UWALL] = wall_speed
         self.prm[eg.P_TC] = tc
         self.prm[eg.P_BULK_LO], self.prm[eg.P_BULK_HI] = bulk
+        self.prm[eg.P_GX] = gx
+        self.prm[eg.P_GY] = gy
+        self.prm[eg.P_EF] = e_f
+        self.iprm[eg.IP_OPEN_TOP] = int(bool(open_top))
+        self.fixed = _floor_disks(floor_disks, self.lx, self.prm[eg.P_LY], self.periodic_y, y_lo)
 
         ncell = int(self.iprm[eg.IP_NX] * self.iprm[eg.IP_NY])
         f8 = np.float64
@@ -146,8 +174,26 @@ class Simulation:
     def rebuild(self):
         """Re-locate every disk in its cell and predict all events afresh (after a change of
         geometry; not needed between runs)."""
+        self._file_fixed()
         eg.build_events(self.state, self.now, self.prm, self.iprm, self.counts, self.acc,
-                        self.strip_vir, self.angle_hist)  # fmt: skip
+                        self.strip_vir, self.angle_hist, self._fixed_lists)  # fmt: skip
+
+    def _file_fixed(self):
+        # the fixed disks' lists on the present cell grid
+        if len(self.fixed):
+            self._fixed_lists = eg.fixed_disk_lists(self.fixed, self.prm, self.iprm)
+        else:
+            self._fixed_lists = eg.no_fixed_disks(int(self.iprm[eg.IP_NX] * self.iprm[eg.IP_NY]))
+
+    @property
+    def gravity(self) -> tuple[float, float]:
+        """Uniform gravity ``(gx, gy)``."""
+        return float(self.prm[eg.P_GX]), float(self.prm[eg.P_GY])
+
+    @property
+    def open_top(self) -> bool:
+        """True if the cell has no upper wall (a free surface)."""
+        return bool(self.iprm[eg.IP_OPEN_TOP])
 
     # ------------------------------------------------------------------------------ running
     @property
@@ -163,13 +209,17 @@ class Simulation:
     # the disks' columns, as views in engine order
     @property
     def u(self):
-        """x velocities (the engine's own array: do not write)."""
-        return self.column("u")
+        """x velocities now (without gravity the engine's own array: do not write)."""
+        if self.prm[eg.P_GX] == 0.0:
+            return self.column("u")
+        return self.column("u") + self.prm[eg.P_GX] * (self.now - self.column("t"))
 
     @property
     def v(self):
-        """y velocities (the engine's own array: do not write)."""
-        return self.column("v")
+        """y velocities now (without gravity the engine's own array: do not write)."""
+        if self.prm[eg.P_GY] == 0.0:
+            return self.column("v")
+        return self.column("v") + self.prm[eg.P_GY] * (self.now - self.column("t"))
 
     @property
     def w(self):
@@ -237,9 +287,10 @@ class Simulation:
 
     @property
     def increments(self) -> int:
-        """Sum of the disks' collision counters (2 per pair collision, 1 per wall collision)."""
+        """Sum of the disks' collision counters (2 per pair collision, 1 per collision with a
+        wall or a fixed disk)."""
         c = self.counts
-        return int(2 * c[eg.C_PAIR] + c[eg.C_WALL_LO] + c[eg.C_WALL_HI])
+        return int(2 * c[eg.C_PAIR] + c[eg.C_WALL_LO] + c[eg.C_WALL_HI] + c[eg.C_FIXED])
 
     def process(self, todo):
         """Re-predict the events of the disks listed in ``todo`` (after a change of the walls'
@@ -255,7 +306,7 @@ class Simulation:
         t0 = time.perf_counter()
         code, now = eg.run_events(
             self.state, self.now, t_stop, max_collisions, self.prm, self.iprm, self.counts,
-            self.acc, self.strip_vir, self.angle_hist, todo,
+            self.acc, self.strip_vir, self.angle_hist, todo, self._fixed_lists,
         )  # fmt: skip
         self.wall_seconds += time.perf_counter() - t0
         self.now = now
@@ -269,11 +320,11 @@ class Simulation:
     def positions(self):
         """Disk centres ``(N, 2)`` at the current time, wrapped into the cell."""
         xs, ys = eg.synchronized(self.state, self.now, self.lx, self.prm[eg.P_LY],
-                                 self.periodic_y)  # fmt: skip
+                                 self.periodic_y, *self.gravity)  # fmt: skip
         return np.column_stack((xs, ys))
 
     def velocities(self):
-        """Translational velocities ``(N, 2)``."""
+        """Translational velocities ``(N, 2)`` now."""
         return np.column_stack((self.u, self.v))
 
     def spins(self):
@@ -292,10 +343,18 @@ class Simulation:
         if gap < -tol:
             raise StateError(f"disks overlap (smallest gap {gap:.3g} R): not a valid state")
         if wall_gap < -tol:
-            raise StateError(f"a disk overlaps a wall (gap {wall_gap:.3g} R): not a valid state")
+            raise StateError(f"a disk overlaps a wall or a floor disk (gap {wall_gap:.3g} R): "
+                             "not a valid state")  # fmt: skip
+
+    def potential_energy(self):
+        """Potential energy per disk in the gravity normal to the floor, ``-g_y <y>`` (m = 1;
+        the component along the periodic x axis has no potential: its work is the flow's
+        driving). Zero without gravity."""
+        gy = self.prm[eg.P_GY]
+        return 0.0 if gy == 0.0 else -float(gy) * float(np.mean(self.positions()[:, 1]))
 
     def kinetic_energy(self):
-        """Translational and rotational kinetic energy per disk (m = R = 1)."""
+        """Translational and rotational kinetic energy per disk (m = R = 1), now."""
         u, v, w = self.u, self.v, self.w
         beta = self.material.inertia
         return 0.5 * float(np.mean(u * u + v * v)), 0.5 * beta * float(np.mean(w * w))
@@ -308,13 +367,17 @@ class Simulation:
         return float(np.var(u)), float(np.var(v)), beta * float(np.var(w))
 
     def area(self):
+        """Area of the cell (with an open top: up to ``y_hi``, the strips' top)."""
         if self.periodic_y:
             return self.lx * self.prm[eg.P_LY]
-        return self.lx * (self.upper_wall - self.prm[eg.P_YLO])
+        top = self.prm[eg.P_YHI] if self.open_top else self.upper_wall
+        return self.lx * (top - self.prm[eg.P_YLO])
 
     @property
     def upper_wall(self) -> float:
-        """Position of the upper wall now (walled cells)."""
+        """Position of the upper wall now (walled cells; ``inf`` with an open top)."""
+        if self.open_top:
+            return math.inf
         return float(eg.upper_wall_position(self.prm, self.now))
 
     def kinetic_pressure(self):
@@ -336,6 +399,7 @@ class Simulation:
             "pair_collisions": int(c[eg.C_PAIR]),
             "wall_collisions_lower": int(c[eg.C_WALL_LO]),
             "wall_collisions_upper": int(c[eg.C_WALL_HI]),
+            "floor_disk_collisions": int(c[eg.C_FIXED]),
             "tc_elastic_collisions": int(c[eg.C_TC]),
             "cell_crossings": int(c[eg.C_CROSS]),
             "stale_events": int(c[eg.C_STALE]),
@@ -356,7 +420,7 @@ class Simulation:
             angle_hist=self.angle_hist, ids=self.ids, ncol=self._ncol, now=np.array(self.now),
             lx=np.array(self.lx), periodic_y=np.array(self.periodic_y),
             material=np.array([getattr(self.material, f) for f in MATERIAL_FIELDS]),
-            **arrays,
+            fixed=self.fixed, **arrays,
         )  # fmt: skip
 
     def snapshot(self):
@@ -386,18 +450,24 @@ class Simulation:
         self.material = Material(
             **dict(zip(MATERIAL_FIELDS, map(float, d["material"]), strict=True))
         )
-        self.prm = d["prm"].copy()
-        self.iprm = d["iprm"].copy()
+        # settings added since the file was written (gravity, fixed disks, an open top) are
+        # off: zero
+        self.prm = _widened(d["prm"], eg.P_SIZE, "prm", path, least=eg.P_SIZE_V2)
+        self.iprm = _widened(d["iprm"], eg.IP_SIZE, "iprm", path, least=eg.IP_SIZE_V2)
         self.lx = float(d["lx"])
         self.periodic_y = bool(d["periodic_y"])
+        self.fixed = np.asarray(d.get("fixed", np.zeros((0, 2))), dtype=np.float64)
+        if self.fixed.ndim != 2 or self.fixed.shape[1] != 2 or not np.isfinite(self.fixed).all():
+            raise StateError(f"{path}: fixed has shape {self.fixed.shape}, (M, 2) finite expected")
         try:
             fields = _records_v1(d) if version == 1 else tuple(d[k] for k in STATE_FIELDS)
             ncol = d["ncol"].astype(np.int64)
         except KeyError as err:
             raise StateError(f"{path}: not a complete granflow state (no {err})") from None
         _check_indexed(path, self.prm, self.iprm, *fields, d["strip_vir"], d["angle_hist"],
-                       d["ids"], ncol)  # fmt: skip
+                       d["ids"], ncol, len(self.fixed))  # fmt: skip
         self.state = packed((*fields, *new_queue(fields[0].shape[0])))
+        self._file_fixed()
         self.counts = _widened(d["counts"], eg.C_SIZE, "counts", path)
         self.acc = _widened(d["acc"], eg.A_SIZE, "acc", path)
         self.strip_vir = d["strip_vir"].copy()
@@ -422,7 +492,7 @@ class Simulation:
         return self
 
 
-def _check_indexed(path, prm, iprm, kin, link, head, strip_vir, angle_hist, ids, ncol):
+def _check_indexed(path, prm, iprm, kin, link, head, strip_vir, angle_hist, ids, ncol, n_fixed):
     """Refuse a state file whose arrays the compiled loop would index out of their bounds
     (a file of another version, cut short or edited by hand): shapes and every stored index,
     each named, before any compiled code sees them."""
@@ -450,21 +520,56 @@ def _check_indexed(path, prm, iprm, kin, link, head, strip_vir, angle_hist, ids,
     ranges = {
         "nxt": (link[:, eg.L_NXT], -1, n), "prv": (link[:, eg.L_PRV], -1, n),
         "cellx": (link[:, eg.L_CX], 0, nx), "celly": (link[:, eg.L_CY], 0, ny),
-        "partner": (link[:, eg.L_PARTNER], eg.NO_PARTNER, n), "head": (head, -1, n),
+        "partner": (link[:, eg.L_PARTNER], eg.FIXED_BASE + 1 - n_fixed, n),
+        "head": (head, -1, n),
     }  # fmt: skip
     for name, (a, lo, hi) in ranges.items():
         if a.size and (a.min() < lo or a.max() >= hi):
             bad(f"{name} holds indices outside [{lo}, {hi})")
 
 
-def _widened(saved, size, name, path):
-    """A saved counter array at this version's ``size`` (counters added since the file was
-    written start at zero); a longer one is refused before the compiled loop could index it."""
-    if saved.ndim != 1 or saved.shape[0] > size:
-        raise StateError(f"{path}: {name} has {saved.shape} entries, at most {size} expected")
+def _widened(saved, size, name, path, least=0):
+    """A saved counter (or settings) array at this version's ``size`` (entries added since the
+    file was written start at zero); a longer one, or one shorter than ``least``, is refused
+    before the compiled loop could index it."""
+    if saved.ndim != 1 or not least <= saved.shape[0] <= size:
+        raise StateError(f"{path}: {name} has {saved.shape} entries, "
+                         f"{least} to {size} expected")  # fmt: skip
     out = np.zeros(size, dtype=saved.dtype)
     out[: saved.shape[0]] = saved
     return out
+
+
+def _gravity(gravity):
+    """``(gx, gy)`` as two finite floats, or a one-line error naming the setting."""
+    try:
+        gx, gy = (float(g) for g in gravity)
+    except (TypeError, ValueError):
+        raise ConfigError(f"gravity = {gravity!r} must be a pair of numbers (gx, gy)") from None
+    if not (math.isfinite(gx) and math.isfinite(gy)):
+        raise ConfigError(f"gravity = {gravity!r} must be finite")
+    return gx, gy
+
+
+def _floor_disks(floor_disks, lx, ly, periodic_y, y_lo):
+    """The fixed disks' centres (M, 2): from x positions (centres on the floor line) or from
+    centres; each in the cell, x in [0, Lx) (and y in [0, Ly) if periodic in y)."""
+    if floor_disks is None:
+        return np.zeros((0, 2))
+    a = np.asarray(floor_disks, dtype=np.float64)
+    if a.ndim == 1:
+        if periodic_y:
+            raise ConfigError("floor_disks as x positions needs a floor: give centres (x, y)")
+        a = np.column_stack((a, np.full(a.shape, float(y_lo))))
+    if a.ndim != 2 or a.shape[1] != 2:
+        raise ConfigError(f"floor_disks has shape {a.shape}: x positions (M,) or centres (M, 2)")
+    if not np.isfinite(a).all():
+        raise ConfigError("floor_disks must be finite")
+    if a.size and not (a[:, 0].min() >= 0.0 and a[:, 0].max() < lx):
+        raise ConfigError(f"floor_disks: every x must be in [0, {lx:g}) (the period)")
+    if periodic_y and a.size and not (a[:, 1].min() >= 0.0 and a[:, 1].max() < ly):
+        raise ConfigError(f"floor_disks: every y must be in [0, {ly:g}) (the period)")
+    return np.ascontiguousarray(a)
 
 
 def _records_v1(d):

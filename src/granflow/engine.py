@@ -45,6 +45,10 @@ Gravity and the floor of a chute (the new event sources; a flow builds its cell 
   cells extends to infinity in y, so a disk that flies above the rows the cells cover stays
   filed (in the top row) and comes back under gravity (``P_YHI`` then only bounds the strips of
   the stress profile);
+* the floor's contacts enter the strip virial (``strip_vir``) under an open top, and a fixed
+  disk's always: the stress a floor contact carries runs along the line from the disk's centre
+  to the contact point (a flat floor) or to the fixed disk's centre, so the strips next to the
+  floor hold the whole momentum flux into it;
 * the TC guard (``P_TC``) covers every collision alike: a disk whose previous collision was
   less than ``tc`` ago collides elastically (smoothly) with a disk, a wall or a fixed disk, and
   the guard's use is counted in ``C_TC``.
@@ -680,8 +684,14 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                             ui, vi, wi, nxu, nyu, 0.0, 0.0, r, e_f, b_w, mu_w, beta
                         )
                     # impulse on the disk P_n n + P_t t, t = (-n_y, n_x); the floor takes -J
-                    acc[A_LO_X] -= p_n * nxu - p_t * nyu
-                    acc[A_LO_Y] -= p_n * nyu + p_t * nxu
+                    jx = p_n * nxu - p_t * nyu
+                    jy = p_n * nyu + p_t * nxu
+                    acc[A_LO_X] -= jx
+                    acc[A_LO_Y] -= jy
+                    if nstrip > 0:
+                        # the floor's contacts carry stress too: along the line of centres
+                        yhi = yhi0 + v_wall * (now - t_wall)
+                        _strip_virial(strip_vir, nstrip, ylo, yhi, yi, ry, rx, jx, jy)
                     counts[C_FIXED] += 1
                     kin[i, K_U] = un
                     kin[i, K_V] = vn
@@ -739,6 +749,10 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                         acc[A_LO_X] -= jx
                         acc[A_LO_Y] -= jy
                         counts[C_WALL_LO] += 1
+                        if nstrip > 0 and open_top:
+                            # under a free surface the floor's contacts are part of the stress
+                            # profile: the line from the centre to the contact point
+                            _strip_virial(strip_vir, nstrip, ylo, yhi0, yi, -r, 0.0, jx, jy)
                     else:
                         acc[A_HI_X] -= jx
                         acc[A_HI_Y] -= jy

@@ -121,7 +121,8 @@ SUMMARY = (
     "S_prime", "T_bulk", "uu_scaled", "vv_scaled", "ww_scaled", "spin_scaled_bulk",
     "kinetic_fraction_xy", "sigma_xy_bulk", "sigma_yy_bulk", "converged_at",
     "collisions_per_particle", "tc_elastic_collisions", "compressibility", "T", "pressure",
-    "collision_rate",
+    "collision_rate", "regime", "angle", "flow_rate", "mean_velocity", "surface_height",
+    "friction_floor", "sigma_yy_floor", "tc_share",
 )  # fmt: skip
 
 
@@ -135,7 +136,12 @@ def _summary(results, output):
     for name in SUMMARY:
         if name in results.data_vars and results[name].ndim == 0:
             var = results[name]
-            table.add_row(name, f"{float(var):.6g}", var.attrs.get("units", ""),
+            value = var.item()
+            text = value if isinstance(value, str) else f"{float(value):.6g}"
+            err = results.get(f"{name}_err")
+            if err is not None and not isinstance(value, str):
+                text += f" +- {float(err):.2g}"
+            table.add_row(name, text, var.attrs.get("units", ""),
                           var.attrs.get("long_name", ""))  # fmt: skip
     if "run_seconds" in results.attrs:
         table.caption = f"run time {results.attrs['run_seconds']:.1f} s"

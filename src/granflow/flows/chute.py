@@ -71,7 +71,9 @@ decided (``regime`` in results.nc):
   elastic (a bed collapsing onto the floor: the collisions pile up in time, and a schedule in
   collisions per particle no longer advances the flow), or time stopped advancing. Judged as
   soon as it holds (after the first window), which ends the run.
-* ``"accelerating"``: not steady, with K rising over the window: no plateau.
+* ``"accelerating"``: not steady, with K rising over the window: no plateau; or, at once,
+  K passed ``RUNAWAY_ENERGY`` (1e5 m g R per disk, speeds of hundreds of sqrt(g R): the flow
+  runs away, and its disks fly so high that round-off would soon matter).
 * ``"steady"``: steady by the drift test, or not steady but neither rising nor at rest (a
   ``ConvergenceWarning`` then says so).
 
@@ -110,7 +112,9 @@ ARREST_DECAY = 1e-3  # ... or below this fraction of its largest value, ...
 ARREST_TC_SHARE = 0.9  # ... or the TC guard on more than this share of the collisions
 MIN_WINDOW = 20.0  # collisions per particle: the least window of the drift test
 DRIFT_TOLERANCE = {"energy": 0.02, "flow_rate": 0.02, "surface": 0.01}
-REGRID_FILL = 0.75  # the cells are regridded when the surface passes this share of them
+REGRID_FILL = 0.75  # the cells are regridded when the surface passes this share of them, ...
+REGRID_MAX_CELLS = 16  # ... up to this many cells a disk (above, the open top row holds them)
+RUNAWAY_ENERGY = 1e5  # m g R per disk (speeds of ~450 sqrt(g R)): accelerating, stop at once
 
 # columns of the per-strip sums sampled for the profiles' errors
 _SUMS = ("w", "wu", "wv", "wo", "wuu", "wvv", "woo")
@@ -273,8 +277,10 @@ class ChuteRun(Experiment):
         h.top.append(float(y.max()) + sim.radius)
         h.tc_share.append((now[3] - then[3]) / max(now[2] - then[2], 1))
         h.collision_rate.append((now[1] - then[1]) / (sim.n * dt) if dt > 0 else math.inf)
-        if surface > REGRID_FILL * self.capacity:
-            self._regrid(2.0 * surface + 20.0)
+        rows = REGRID_MAX_CELLS * sim.n / int(sim.iprm[eg.IP_NX])
+        most = max(self.capacity, rows * sim.cell_size * sim.radius)
+        if surface > REGRID_FILL * self.capacity and self.capacity < most:
+            self._regrid(min(2.0 * surface + 20.0, most))
 
     def _window(self):
         """Indices of the history entries in the last window."""
@@ -298,7 +304,7 @@ class ChuteRun(Experiment):
         if slope > 0.0 and not steady:
             return ""  # still speeding up (from the start, or accelerating)
         if energy.mean() < ARREST_ENERGY:
-            return f"kinetic energy {energy.mean():.2g} m g R per disk, below {ARREST_ENERGY:g}"
+            return f"kinetic energy {energy.mean():.3g} m g R per disk, below {ARREST_ENERGY:g}"
         peak = max(self.history.energy)
         if energy[-1] < ARREST_DECAY * peak:
             return f"kinetic energy fell to {energy[-1] / peak:.1e} of its peak and still falls"
@@ -379,6 +385,13 @@ class ChuteRun(Experiment):
         if self.reached(self.next_check):
             self._check()
             self.next_check = self.next_mark(self.config.run.control_every)
+            if self.history.energy[-1] > RUNAWAY_ENERGY:
+                self._stop(
+                    "accelerating",
+                    f"kinetic energy {self.history.energy[-1]:.3g} m g R per disk passed "
+                    f"{RUNAWAY_ENERGY:g}: a runaway",
+                )
+                return
             if self.phase == "settle":
                 sel = self._window()
                 if math.isnan(self.converged_at) and sel is not None and self._steady(sel):

@@ -49,10 +49,13 @@ What is measured (results.nc)
   as in the Couette cell; they differ from ``sxy``, ``syy`` by a smoothing over a disk's height.
 * The floor's stresses ``sigma_xy_floor``, ``sigma_yy_floor`` from its impulses; in a steady
   state they carry the whole weight: ``sin(angle) pi N / L`` and ``cos(angle) pi N / L``.
+* Sampling: the averages are time averages. The state is sampled at fixed intervals of time
+  (collisions cluster in time, and a schedule in collisions would weight the busy moments),
+  ``run.sample_every`` collisions per particle apart on average: the interval is that over the
+  collision rate of the last window of the settling phase, fixed when averaging starts. The
+  collisional virial and the floor's impulses are summed over each interval.
 * Errors ``<name>_err``: standard errors by blocking (:mod:`granflow.measure.blocking`) of the
-  series sampled every ``run.sample_every``, each sample weighted by the time since the one
-  before (time averages, not averages over collisions); nu, u and T profiles by a jackknife over
-  blocks of the per-strip sums.
+  sampled series; nu, u and T profiles by a jackknife over blocks of the per-strip sums.
 
 Steady state and regimes
 ------------------------
@@ -226,7 +229,9 @@ class ChuteRun(Experiment):
         self.converged_at = math.nan
         self.history = _History()
         self.next_check = self.next_mark(run.control_every)
-        self.next_sample = math.inf
+        self.next_sample = math.inf  # a time, while averaging
+        self.sample_interval = math.nan
+        self.samples_taken = 0
         self.window = None
         self.profiles = None
         self.strip_top = math.nan
@@ -368,14 +373,13 @@ class ChuteRun(Experiment):
 
     # ------------------------------------------------------------------ running
     def _stops(self):
-        stops = [self.next_check]
-        if self.phase == "average":
-            stops.append(self.next_sample)
-        return stops
+        return [self.next_check]
 
     def _advance(self, step):
         before = self.sim.increments
-        self.sim.run(collisions=step, chunk=step)
+        # while averaging, the samples are taken at fixed intervals of time
+        span = self.next_sample - self.sim.now if self.phase == "average" else None
+        self.sim.run(collisions=step, time_span=span, chunk=step)
         if self.sim.increments == before and self.regime is None:
             self._stop("arrested", "no collision is left to happen")
 
@@ -402,9 +406,11 @@ class ChuteRun(Experiment):
                     return
         if self.phase == "settle" and self.regime is None and self.reached(self.settle_end):
             self._decide_regime()
-        if self.phase == "average" and self.reached(self.next_sample):
+        if self.phase == "average" and self.sim.now >= self.next_sample:
             self._sample()
-            self.next_sample = self.next_mark(self.config.run.sample_every)
+            self.samples_taken += 1
+            # multiples of the interval from the window's start: no drift of round-off
+            self.next_sample = self.window["time"] + (self.samples_taken + 1) * self.sample_interval
 
     def run(self, callback=None, checkpoint=None, checkpoint_every=None):
         super().run(callback, checkpoint, checkpoint_every)
@@ -452,7 +458,17 @@ class ChuteRun(Experiment):
             "counts": sim.counts.copy(),
         }
         self._last_sample = (sim.now, sim.strip_vir.copy(), sim.acc.copy())
-        self.next_sample = self.next_mark(run.sample_every)
+        # samples at fixed intervals of time (collisions cluster in time: a schedule in
+        # collisions would weight the busy moments), run.sample_every collisions per particle
+        # apart on average, at the collision rate of the end of settling
+        sel = self._window()
+        h = self.history.arrays(slice(None) if sel is None else sel)
+        if h["time"].size >= 2 and np.ptp(h["time"]) > 0.0:
+            rate = np.ptp(h["cpp"]) / np.ptp(h["time"])
+        else:
+            rate = self.cpp / sim.now if sim.now > 0.0 else 1.0
+        self.sample_interval = run.sample_every / rate
+        self.next_sample = sim.now + self.sample_interval
 
     def _sample(self):
         sim = self.sim

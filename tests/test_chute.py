@@ -33,7 +33,13 @@ from granflow import invariants
 from granflow.config import load_config
 from granflow.errors import ConfigError
 from granflow.flows.base import load_checkpoint
-from granflow.flows.chute import ARREST_ENERGY, ChuteRun, RegimeWarning, chute_simulation
+from granflow.flows.chute import (
+    ARREST_ENERGY,
+    ChuteRun,
+    RegimeWarning,
+    bagnold_fit,
+    chute_simulation,
+)
 from granflow.flows.couette import ConvergenceWarning
 from granflow.measure.strips import segment_fraction
 from granflow.measure.surface import area_above, mass_height
@@ -361,3 +367,14 @@ def test_surface_height_known_answers():
     assert area_above(y, h) == pytest.approx(1.0, abs=1e-12)
     with pytest.raises(ValueError, match="fraction"):
         mass_height(y, 1.0)
+
+
+def test_bagnold_fit_recovers_a_known_profile():
+    y = np.linspace(0.5, 24.5, 25)
+    h = 23.0
+    for alpha in (1.0, 1.5, 2.2):
+        u = 7.0 - 0.3 * (h - np.minimum(y, h)) ** alpha
+        fit = bagnold_fit(y, u, h, lowest=1.0)
+        assert fit == pytest.approx((alpha, 0.3, 7.0), rel=1e-5)
+    # too few strips clear of floor and surface: no fit
+    assert all(math.isnan(v) for v in bagnold_fit(y[:3], y[:3], 4.0))

@@ -103,7 +103,7 @@ from granflow.measure.surface import mass_height
 from granflow.sections import Material
 from granflow.simulation import Simulation
 
-__all__ = ["ChuteRun", "RegimeWarning", "chute_simulation"]
+__all__ = ["ChuteRun", "RegimeWarning", "bagnold_fit", "chute_simulation"]
 
 STRESS_UNIT = math.pi  # sigma / (rho_p g R) per (m g / R), m = R = g = 1: rho_p = 1 / pi
 START_PERTURBATION = 0.1  # r.m.s. of the random start velocities and spins, in sqrt(g R)
@@ -117,6 +117,7 @@ MIN_WINDOW = 20.0  # collisions per particle: the least window of the drift test
 DRIFT_TOLERANCE = {"energy": 0.02, "flow_rate": 0.02, "surface": 0.01}
 REGRID_FILL = 0.75  # the cells are regridded when the surface passes this share of them, ...
 REGRID_MAX_CELLS = 16  # ... up to this many cells a disk (above, the open top row holds them)
+BAGNOLD_MARGIN = 2.0  # R: the velocity fit leaves out the layers this close to floor and surface
 RUNAWAY_ENERGY = 1e5  # m g R per disk (speeds of ~450 sqrt(g R)): accelerating, stop at once
 
 # columns of the per-strip sums sampled for the profiles' errors
@@ -666,6 +667,33 @@ class ChuteRun(Experiment):
         }  # fmt: skip
         for name, (value, units, long_name) in plain.items():
             ds[name] = ((), value, _attrs(long_name, units))
+        self._add_bagnold(ds)
+
+    def _add_bagnold(self, ds):
+        """The exponent of the velocity profile below the surface (:func:`bagnold_fit`), its
+        error by a jackknife over blocks of the strips' momentum and mass and of h."""
+        y = ds["y"].values
+        lowest = self.config.cell.floor_top
+        s = self.series
+
+        def fit(w, wu, height):
+            if np.ndim(height) != 0:
+                raise TypeError("one replicate at a time")  # the jackknife then loops
+            return bagnold_fit(y, wu / w, height, lowest)[0]
+
+        alpha = jackknife(fit, s["w"], s["wu"], s["surface_height"])
+        _, coeff, u_s = bagnold_fit(y, ds["u"].values, ds["surface_height"].item(), lowest)
+        used = (y >= lowest + BAGNOLD_MARGIN) & (y <= ds["surface_height"].item() - BAGNOLD_MARGIN)
+        for name, value, units, long_name in (
+            ("bagnold_exponent", alpha.value, "1",
+             "alpha of u = u_s - A (h - y)^alpha below the surface (Bagnold: 3/2)"),
+            ("bagnold_exponent_err", alpha.error, "1", "standard error of bagnold_exponent"),
+            ("bagnold_coefficient", coeff, "sqrt(g R) / R^alpha", "A of the fit"),
+            ("bagnold_surface_velocity", u_s, "sqrt(g R)", "u_s of the fit"),
+            ("bagnold_strips", int(used.sum()), "1",
+             "strips fitted: centres 2R clear of the floor's top and of h"),
+        ):  # fmt: skip
+            ds[name] = ((), value, _attrs(long_name, units))
 
     def _add_history(self, ds):
         h = self.history.arrays()
@@ -712,6 +740,38 @@ class ChuteRun(Experiment):
         self._add_history(ds)
         ds.attrs = self._attrs()
         return ds
+
+
+def bagnold_fit(y, u, height, lowest=0.0, margin=BAGNOLD_MARGIN):
+    """Fit ``u(y) = u_s - A (h - y)^alpha`` to a velocity profile: ``(alpha, A, u_s)``.
+
+    ``h`` = ``height`` (the surface height); the strips used are those with centres in
+    ``[lowest + margin, h - margin]`` (clear of the floor's and the surface's layers) and a
+    finite velocity. Bagnold's scaling (stresses ~ (du/dy)^2 under a weight ~ depth) gives
+    ``alpha = 3/2``: the velocity relative to the floor grows as ``h^1.5 - (h - y)^1.5``. For
+    each ``alpha`` the best ``u_s`` and ``A`` are linear least squares; ``alpha`` minimises the
+    residual over [0.1, 6]. Returns nans with fewer than 4 strips.
+    """
+    from scipy.optimize import minimize_scalar
+
+    y = np.asarray(y, dtype=np.float64)
+    u = np.asarray(u, dtype=np.float64)
+    use = (y >= lowest + margin) & (y <= height - margin) & np.isfinite(u)
+    if use.sum() < 4:
+        return math.nan, math.nan, math.nan
+    depth = height - y[use]
+    target = u[use]
+
+    def solve(alpha):
+        basis = np.column_stack((np.ones_like(depth), -(depth**alpha)))
+        coef, *_ = np.linalg.lstsq(basis, target, rcond=None)
+        return coef, float(np.sum((basis @ coef - target) ** 2))
+
+    best = minimize_scalar(lambda a: solve(a)[1], bounds=(0.1, 6.0), method="bounded",
+                           options={"xatol": 1e-6})  # fmt: skip
+    alpha = float(best.x)
+    (u_s, coeff), _ = solve(alpha)
+    return alpha, float(coeff), float(u_s)
 
 
 def _combine(a: TimeSeries, b: TimeSeries, factor: float) -> TimeSeries:

@@ -151,6 +151,13 @@ A_WALL_WORK = 9  # kinetic energy change in wall and fixed-disk collisions
 A_CONTACT_ERR = 10  # largest | |r_ij| - 2R | (or wall gap) found at a collision
 A_SIZE = 11
 
+# event sources beyond pairs, walls and crossings: the ``sources`` argument of the kernels, a
+# compile-time switch carried by its type (numba compiles a kernel for each tuple length, and
+# len(sources) is a constant in it): the plain cell's kernel holds none of the code of the
+# others (measured 4-5 % faster than one kernel testing them at run time)
+PLAIN = ()  # no gravity, no fixed disks, no open top
+CHUTE = (1,)  # any of them
+
 # kernel return codes
 DONE_TIME = 0  # reached the stop time
 DONE_EVENTS = 1  # reached the collision budget
@@ -274,7 +281,7 @@ def _scan_block(cx, cy, crossing, direction, nx):
 
 
 @njit
-def build_events(state, now, prm, iprm, counts, acc, strip_vir, angle_hist, fixed):
+def build_events(state, now, prm, iprm, counts, acc, strip_vir, angle_hist, fixed, sources):
     """Locate every disk in its cell and predict all its events afresh at time ``now``.
 
     Stored positions are shifted by whole periods so that each disk lies inside the cell at
@@ -284,8 +291,9 @@ def build_events(state, now, prm, iprm, counts, acc, strip_vir, angle_hist, fixe
     n = kin.shape[0]
     lx = prm[P_LX]
     ly = prm[P_LY]
-    hgx = 0.5 * prm[P_GX]
-    hgy = 0.5 * prm[P_GY]
+    chute = len(sources) > 0
+    hgx = 0.5 * prm[P_GX] if chute else 0.0
+    hgy = 0.5 * prm[P_GY] if chute else 0.0
     head[:] = -1
     for i in range(n):
         dti = now - kin[i, K_T]
@@ -300,13 +308,14 @@ def build_events(state, now, prm, iprm, counts, acc, strip_vir, angle_hist, fixe
     # predict every disk, then file them all in the calendar at once
     q[-2][QI_DEFER] = 1
     todo = np.arange(n)
-    run_events(state, now, now, 0, prm, iprm, counts, acc, strip_vir, angle_hist, todo, fixed)
+    run_events(state, now, now, 0, prm, iprm, counts, acc, strip_vir, angle_hist, todo, fixed,
+               sources)  # fmt: skip
     queue_rebuild(q, kin, now, 0.0)
 
 
 @njit
 def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip_vir, angle_hist,
-               todo, fixed):  # fmt: skip
+               todo, fixed, sources):  # fmt: skip
     """Process events in time order until ``t_stop`` or ``max_collisions`` collisions.
 
     First re-predicts every disk listed in ``todo`` from scratch (used to build the calendar
@@ -315,7 +324,9 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
     to ``counts`` (``C_*``), ``acc`` (wall impulses, collisional virial, dissipation; ``A_*``),
     ``strip_vir`` (collisional virial per strip) and ``angle_hist`` (collision angles in the
     bulk). The budget counts collisions per disk involved: 2 for a pair, 1 for a wall or a
-    fixed disk. ``fixed`` holds the fixed disks' lists (:func:`fixed_disk_lists`).
+    fixed disk. ``fixed`` holds the fixed disks' lists (:func:`fixed_disk_lists`); ``sources``
+    is ``PLAIN`` (gravity, fixed disks and an open top ignored, their code compiled out) or
+    ``CHUTE``.
 
     The re-prediction block, the cell-list update and the common cases of the calendar
     (``calendar.queue_top`` / ``queue_push``) are written into the loop on purpose: numba
@@ -325,6 +336,7 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
     From ``PREFETCH_MIN_N`` disks on, the loop asks the memory for the data of the events a
     few places down the calendar's sorted near list while it works on the current one.
     """
+    chute = len(sources) > 0
     kin, link, head = state[S_KIN], state[S_LINK], state[S_HEAD]
     q = state[S_QUEUE:]
     near_t, near_i, in_t, in_i, qi, qf = q[5:]
@@ -360,16 +372,16 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
     y_reach = prm[P_YREACH]
     bulk_lo = prm[P_BULK_LO]
     bulk_hi = prm[P_BULK_HI]
-    gx = prm[P_GX]
-    gy = prm[P_GY]
+    gx = prm[P_GX] if chute else 0.0
+    gy = prm[P_GY] if chute else 0.0
     hgx = 0.5 * gx
     hgy = 0.5 * gy
     # without gravity none of its terms is evaluated (the same trajectories bit for bit)
     gravity = gx != 0.0 or gy != 0.0
     e_f = prm[P_EF]
-    open_top = iprm[IP_OPEN_TOP] == 1
+    open_top = chute and iprm[IP_OPEN_TOP] == 1
     fixed_xy, fixed_start, fixed_index = fixed
-    n_fixed = fixed_xy.shape[0]
+    n_fixed = fixed_xy.shape[0] if chute else 0
     # the rows holding fixed disks: only disks next to them scan for them
     frow_lo = ny
     frow_hi = -1
@@ -630,7 +642,7 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                             angle_hist[kb] += 1
                             counts[C_ANGLE] += 1
                     p1 = j
-                elif j <= FIXED_BASE:
+                elif chute and j <= FIXED_BASE:
                     # --- collision with a fixed disk (infinite mass, at rest) ---------------
                     k = FIXED_BASE - j
                     ui, vi, wi = kin[i, K_U], kin[i, K_V], kin[i, K_W]

@@ -176,7 +176,14 @@ class Simulation:
         geometry; not needed between runs)."""
         self._file_fixed()
         eg.build_events(self.state, self.now, self.prm, self.iprm, self.counts, self.acc,
-                        self.strip_vir, self.angle_hist, self._fixed_lists)  # fmt: skip
+                        self.strip_vir, self.angle_hist, self._fixed_lists,
+                        self._sources())  # fmt: skip
+
+    def _sources(self):
+        # the kernel for this cell: the plain one unless gravity, fixed disks or an open top
+        chute = (self.prm[eg.P_GX] != 0.0 or self.prm[eg.P_GY] != 0.0 or len(self.fixed) > 0
+                 or self.iprm[eg.IP_OPEN_TOP] == 1)  # fmt: skip
+        return eg.CHUTE if chute else eg.PLAIN
 
     def _file_fixed(self):
         # the fixed disks' lists on the present cell grid
@@ -306,7 +313,7 @@ class Simulation:
         t0 = time.perf_counter()
         code, now = eg.run_events(
             self.state, self.now, t_stop, max_collisions, self.prm, self.iprm, self.counts,
-            self.acc, self.strip_vir, self.angle_hist, todo, self._fixed_lists,
+            self.acc, self.strip_vir, self.angle_hist, todo, self._fixed_lists, self._sources(),
         )  # fmt: skip
         self.wall_seconds += time.perf_counter() - t0
         self.now = now

@@ -42,7 +42,8 @@ def run(outdir: Path) -> None:
             continue
         cfg = load_config(EXAMPLE, [*OVERRIDES, f"cell.angle={angle}"])
         resume = (where / "checkpoint.pkl").exists()
-        ds = run_config(cfg, where, resume=resume, log=lambda line: print(f"[{angle:g}] {line}"))
+        tag = f"[{angle:g}]"
+        ds = run_config(cfg, where, resume=resume, log=lambda line, tag=tag: print(tag, line))
         print(f"[{angle:g}] {ds['regime'].item()} in {ds.attrs['run_seconds']:.0f} s", flush=True)
 
 

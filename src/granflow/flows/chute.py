@@ -77,8 +77,12 @@ decided (``regime`` in results.nc):
 * ``"accelerating"``: not steady, with K rising over the window: no plateau; or, at once,
   K passed ``RUNAWAY_ENERGY`` (1e5 m g R per disk, speeds of hundreds of sqrt(g R): the flow
   runs away, and its disks fly so high that round-off would soon matter).
-* ``"steady"``: steady by the drift test, or not steady but neither rising nor at rest (a
-  ``ConvergenceWarning`` then says so).
+* ``"arrested"`` too, at the end of settling, when K is not steady and fell by more than half
+  over the window (a flow coming to rest slowly).
+* ``"steady"``: steady by the drift test, or not steady but neither rising nor falling fast (a
+  ``ConvergenceWarning`` then says which quantity drifts). The drift test is applied to the
+  averaging window as well; ``steady_while_averaging`` says whether it passed (a warning if
+  not).
 
 Only a steady flow is averaged; otherwise the run stops after settling, with a one-line
 ``RegimeWarning``, and results.nc holds the regime and the settling history.
@@ -113,6 +117,7 @@ STRIP_TOP_MARGIN = 2.0  # ... plus this (in R)
 ARREST_ENERGY = 1e-2  # kinetic energy per disk (m g R) below which the flow is at rest, ...
 ARREST_DECAY = 1e-3  # ... or below this fraction of its largest value, ...
 ARREST_TC_SHARE = 0.9  # ... or the TC guard on more than this share of the collisions
+ARREST_FALL = 0.5  # at the end of settling: K fell by more than this share over the window
 MIN_WINDOW = 20.0  # collisions per particle: the least window of the drift test
 DRIFT_TOLERANCE = {"energy": 0.02, "flow_rate": 0.02, "surface": 0.01}
 REGRID_FILL = 0.75  # the cells are regridded when the surface passes this share of them, ...
@@ -227,6 +232,7 @@ class ChuteRun(Experiment):
         self.phase = "settle"
         self.regime = None
         self.regime_reason = ""
+        self.averaging_drift = ""  # what drifted over the averaging window ("" if nothing)
         self.converged_at = math.nan
         self.history = _History()
         self.next_check = self.next_mark(run.control_every)
@@ -341,24 +347,40 @@ class ChuteRun(Experiment):
             self.regime = "steady"
             return
         h = self.history.arrays(sel)
-        _, slope = _drift(h["time"], h["energy"], 0.0)
-        if slope > 0.0:
-            growth = slope * np.ptp(h["time"]) / h["energy"].mean()
+        steady, slope = _drift(h["time"], h["energy"], DRIFT_TOLERANCE["energy"])
+        change = slope * np.ptp(h["time"]) / h["energy"].mean()
+        span = f"{h['cpp'][-1] - h['cpp'][0]:.0f} collisions per particle"
+        if not steady and change > 0.0:
             self._stop(
                 "accelerating",
-                f"kinetic energy still rising ({growth:+.0%} over the last "
-                f"{h['cpp'][-1] - h['cpp'][0]:.0f} collisions per particle), no plateau",
+                f"kinetic energy still rising ({change:+.0%} over the last {span}), no plateau",
+            )
+            return
+        if not steady and change < -ARREST_FALL:
+            self._stop(
+                "arrested",
+                f"kinetic energy falling towards rest ({change:+.0%} over the last {span})",
             )
             return
         self.regime = "steady"
-        self.regime_reason = "not judged steady, but neither accelerating nor at rest"
+        drifting = ", ".join(self._drifting(sel))
+        self.regime_reason = f"not judged steady ({drifting} drifting), but neither "
+        self.regime_reason += "accelerating nor coming to rest"
         warnings.warn(
             f"the chute flow had not converged after {self.cpp:.0f} collisions per particle "
-            "(K, Q or h still drifting down, not at rest); the averages may not be steady: "
-            "raise run.settle",
+            f"({drifting} still drifting, neither accelerating nor coming to rest); the "
+            "averages may not be steady: raise run.settle",
             ConvergenceWarning,
             stacklevel=3,
         )
+
+    def _drifting(self, sel):
+        """The names of the watched quantities that drift over the entries ``sel``."""
+        h = self.history.arrays(sel)
+        names = {"energy": "K", "flow_rate": "Q", "surface": "h"}
+        return [
+            names[k] for k, rel in DRIFT_TOLERANCE.items() if not _drift(h["time"], h[k], rel)[0]
+        ]
 
     def _stop(self, regime, why):
         """End the run in a regime that is not averaged."""
@@ -416,6 +438,19 @@ class ChuteRun(Experiment):
     def run(self, callback=None, checkpoint=None, checkpoint_every=None):
         super().run(callback, checkpoint, checkpoint_every)
         self.stats_at_end = self.sim.stats()
+        if self.regime == "steady" and self.window is not None and not self.averaging_drift:
+            cpp = np.asarray(self.history.cpp)
+            sel = np.nonzero(cpp >= self.window["cpp"])[0]
+            drifting = self._drifting(sel) if sel.size >= 4 else []
+            if drifting:
+                self.averaging_drift = ", ".join(drifting)
+                warnings.warn(
+                    f"the chute flow drifted while it was averaged ({self.averaging_drift}: "
+                    "the drift test failed over the averaging window); the averages may not "
+                    "be those of a steady flow: raise run.settle",
+                    ConvergenceWarning,
+                    stacklevel=2,
+                )
         return self
 
     def _start_averaging(self):
@@ -662,6 +697,9 @@ class ChuteRun(Experiment):
                                "1 / sqrt(R / g)", "collisions per disk per unit time averaging"),
             "tc_elastic_collisions": (int(sim.counts[eg.C_TC]), "1",
                                       "collisions made elastic by the TC model (whole run)"),
+            "steady_while_averaging": (int(not self.averaging_drift), "1",
+                                       "1 if K, Q and h passed the drift test over the "
+                                       "averaging window too (else a warning said which not)"),
             "tc_share": (int(counts[eg.C_TC]) / max(collisions, 1), "1",
                          "share of the averaging phase's collisions the TC model made elastic"),
         }  # fmt: skip

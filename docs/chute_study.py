@@ -21,12 +21,12 @@ import xarray as xr
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "chute.toml"
-ANGLES = (18.0, 20.0, 22.0, 24.0, 26.0, 28.0, 30.0, 34.0)
+ANGLES = (18.0, 20.0, 22.0, 24.0, 26.0, 30.0, 34.0, 42.0)
 OVERRIDES = [
     "cell.particles=300",
     "cell.length=60.0",
-    "run.settle=100000",
-    "run.average=40000",
+    "run.settle=250000",
+    "run.average=50000",
     "run.progress=false",
     "output.checkpoint_every=20000",
 ]

@@ -26,6 +26,8 @@ from granflow.errors import ConfigError, GranflowError
 
 BOX = {"kind": "box", "particles": 400, "solid_fraction": 0.5}
 COUETTE = {"kind": "couette", "particles": 400, "wall": "A", "normal_stress": 0.05}
+CHUTE = {"kind": "chute", "particles": 400, "angle": 25.0, "floor": "bumpy",
+         "floor_spacing": 3.0}  # fmt: skip
 
 
 def box(**cell):
@@ -34,6 +36,10 @@ def box(**cell):
 
 def couette(**cell):
     return {"cell": {**COUETTE, **cell}}
+
+
+def chute(**cell):
+    return {"cell": {**CHUTE, **cell}}
 
 
 def error_of(data, overrides=()) -> ConfigError:
@@ -79,6 +85,14 @@ OUT_OF_RANGE = [
     ("couette", "cell.gap", [2.0, 1.0, -3.0]),
     ("couette", "cell.start_solid_fraction", [0.0, 0.9, 1.5]),
     ("couette", "cell.wall_speed", [0.0, -1.0]),
+    ("chute", "cell.particles", [0, -5, 50_000_001]),
+    ("chute", "cell.length", [0.0, -3.0, 1.0, math.nan]),
+    ("chute", "cell.angle", [0.0, 90.0, -5.0, 180.0, math.inf, "steep"]),
+    ("chute", "cell.floor", ["C", "none", 1]),
+    ("chute", "cell.floor_spacing", [1.99, 0.0, -3.0, 100.0]),
+    ("chute", "cell.floor_restitution", [0.0, 1.01]),
+    ("chute", "cell.start_solid_fraction", [0.0, 0.9, 1.5]),
+    ("chute", "cell.strip_height", [2.0, -1.0]),
     ("box", "material.restitution", [0.0, 1.5, -0.2]),
     ("box", "material.tangential_restitution", [-1.01, 1.01]),
     ("box", "material.friction", [-0.1, -math.inf, math.nan]),
@@ -113,7 +127,7 @@ CASES = [(kind, key, v) for kind, key, values in OUT_OF_RANGE for v in values]
 @pytest.mark.parametrize(("kind", "key", "value"), CASES, ids=[f"{k}={v!r}" for _, k, v in CASES])
 def test_out_of_range_names_the_setting(kind, key, value):
     section, name = key.split(".")
-    data = box() if kind == "box" else couette()
+    data = {"box": box, "couette": couette, "chute": chute}[kind]()
     data.setdefault(section, {})[name] = value
     err = error_of(data)
     assert key in str(err)
@@ -162,8 +176,8 @@ def test_unknown_keys():
 
 
 def test_cell_kind():
-    assert 'cell.kind = "chute" is not valid: must be one of "box", "couette"' in str(
-        error_of(box(kind="chute"))
+    assert 'cell.kind = "shear" is not valid: must be one of "box", "couette", "chute"' in str(
+        error_of(box(kind="shear"))
     )
     assert "missing setting cell.kind" in str(error_of({"cell": {"particles": 10}}))
     assert "missing section [cell]" in str(error_of({}))

@@ -342,7 +342,7 @@ def test_tc_duration_is_fixed_while_averaging_and_its_share_reported(small):
     ds, out = small
     from granflow.flows.base import load_checkpoint
 
-    run = load_checkpoint(out / "checkpoint.pkl")
+    run = load_checkpoint(out / "checkpoint.gfc")
     assert (
         run.sim.prm[13]
         == float(ds["tc"])

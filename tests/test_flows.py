@@ -4,10 +4,11 @@
 rule with finite friction, TC guard on) and a type-A Couette cell under stress control, run
 from fixed seeds by the code as it stood before the flows were split into ``granflow/flows/``.
 Moving code between modules must not change a single bit of either trajectory; a deliberate
-change of the physics or of the schedule regenerates the file (and says so). The Couette entries
-were regenerated when the schedule moved from collision counts to time (control steps at
+change of the physics or of the schedule regenerates the file (and says so). The Couette record
+was regenerated when the schedule moved from collision counts to time (control steps at
 intervals of time, samples on a fixed time grid, the TC duration relative to Enskog's
-collision time); the box entries are unchanged.
+collision time) and the TC guard was extended to wall collisions; the box has no walls and
+kept its record.
 """
 
 from __future__ import annotations

@@ -194,7 +194,8 @@ SUMMARY = (
     "kinetic_fraction_xy", "sigma_xy_bulk", "sigma_yy_bulk", "momentum_mismatch_xy",
     "tc_fraction", "collision_rate", "converged_at", "converged_at_strain",
     "collisions_per_particle", "averaged_collisions_per_particle", "averaging_strain",
-    "averaging_time", "compressibility", "T", "pressure",
+    "averaging_time", "compressibility", "T", "pressure", "regime", "angle", "flow_rate",
+    "mean_velocity", "surface_height", "friction_floor", "sigma_yy_floor", "tc_share",
 )  # fmt: skip
 
 

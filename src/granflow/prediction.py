@@ -24,8 +24,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from granflow._jit import njit
 
 __all__ = [
@@ -194,7 +192,8 @@ def fixed_contact_time(dx, dy, vx, vy, hx, hy, sigma2, horizon):
     is monotone, each holding at most one root of ``f``, found by a safeguarded Newton search
     (so no contact is missed, and none is invented). The search stops at the horizon (the
     disk's next event: a later contact is predicted afresh then) and where ``|d(s)|`` must
-    exceed ``sigma`` (``|h| s^2 - |v| s - |d| > sigma``).
+    exceed ``sigma`` (``|h| s^2 - |v| s - |d| > sigma``); a fixed disk that cannot be reached
+    before then (``|v| s + |h| s^2 < |d| - sigma``, the common case) costs no search at all.
     """
     hh = hx * hx + hy * hy
     if hh == 0.0:
@@ -205,10 +204,15 @@ def fixed_contact_time(dx, dy, vx, vy, hx, hy, sigma2, horizon):
         return 0.0
     ah = math.sqrt(hh)
     av = math.sqrt(vx * vx + vy * vy)
-    reach = math.sqrt(f0 + sigma2) + math.sqrt(sigma2)
-    s_max = (av + math.sqrt(av * av + 4.0 * ah * reach)) / (2.0 * ah)
+    dist = math.sqrt(f0 + sigma2)
+    sigma = math.sqrt(sigma2)
+    s_max = (av + math.sqrt(av * av + 4.0 * ah * (dist + sigma))) / (2.0 * ah)
     end = min(horizon, s_max * (1.0 + 1e-9))
     if not end > 0.0:
+        return math.inf
+    # too far to reach it before the end: |d(s)| >= |d| - |v| s - |h| s^2 (the common case,
+    # a fixed disk of the block beyond the disk's next event)
+    if (av + ah * end) * end < (dist - sigma) * (1.0 - 1e-12) - 1e-300:
         return math.inf
     # f''(s) / 2 = a s^2 + b s + c: where f' turns
     a = 6.0 * hh
@@ -223,11 +227,12 @@ def fixed_contact_time(dx, dy, vx, vy, hx, hy, sigma2, horizon):
         k2 = c / q if q != 0.0 else math.inf
         if k2 < k1:
             k1, k2 = k2, k1
-    # the turning points of f: roots of f' on each piece where f' is monotone
-    turns = np.empty(5)
+    # the turning points of f, t1 <= t2 <= t3 (end where there are fewer): the roots of f' on
+    # each piece where f' is monotone
+    t1 = end
+    t2 = end
+    t3 = end
     nt = 0
-    turns[nt] = 0.0
-    nt += 1
     left = 0.0
     for m in range(3):
         right = k1 if m == 0 else (k2 if m == 1 else end)
@@ -237,18 +242,23 @@ def fixed_contact_time(dx, dy, vx, vy, hx, hy, sigma2, horizon):
             sl = _gap2_slope(dx, dy, vx, vy, hx, hy, left)
             sr = _gap2_slope(dx, dy, vx, vy, hx, hy, right)
             if (sl < 0.0) != (sr < 0.0):
-                turns[nt] = _monotone_root(dx, dy, vx, vy, hx, hy, sigma2, left, right, 1)
+                tm = _monotone_root(dx, dy, vx, vy, hx, hy, sigma2, left, right, 1)
+                if nt == 0:
+                    t1 = tm
+                elif nt == 1:
+                    t2 = tm
+                else:
+                    t3 = tm
                 nt += 1
             left = right
         if right >= end:
             break
-    turns[nt] = end
-    nt += 1
     # the first piece on which f falls through zero (or falls while already in contact)
+    points = (0.0, t1, t2, t3, end)
     f_left = f0
-    for m in range(nt - 1):
-        lo = turns[m]
-        hi = turns[m + 1]
+    for m in range(4):
+        lo = points[m]
+        hi = points[m + 1]
         if not hi > lo:
             continue
         f_right = _gap2(dx, dy, vx, vy, hx, hy, sigma2, hi)

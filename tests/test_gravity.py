@@ -293,6 +293,33 @@ def test_dense_inelastic_bed_never_overlaps(spacing, angle):
         assert sim.counts[eg.C_WALL_LO] == 0
 
 
+def test_disks_bouncing_on_a_bumpy_floor_never_pass_through_it():
+    """A dilute elastic gas over fixed disks 4 R apart (and the flat floor between them),
+    sampled every 0.02 time units: a contact missed by the quartic search, by its horizon or
+    by a one-sided scan after a crossing would let a disk sink into a fixed disk for a while."""
+    rng = np.random.default_rng(8)
+    n = 30
+    x = np.arange(n) * 2.0 + 0.5
+    y = rng.uniform(4.0, 12.0, n)
+    sim = Simulation(x, y, rng.normal(0.0, 2.0, n), rng.normal(0.0, 2.0, n),
+                     rng.normal(0.0, 1.0, n), lx=60.0, ly=8.0, periodic_y=False,
+                     material=ROUGH_ELASTIC, wall_type=1, gravity=(0.2, -1.0), open_top=True,
+                     floor_disks=np.arange(0.0, 60.0, 4.0), height_capacity=8.0)  # fmt: skip
+    p0 = sim.velocities().sum(axis=0)
+    gaps = []
+    for _ in range(5000):
+        sim.run(time_span=0.02)
+        gaps.append(sim.min_gap()[1])
+    assert sim.counts[eg.C_FIXED] > 300 and sim.counts[eg.C_WALL_LO] > 20
+    assert sim.counts[eg.C_CROSS] > 3000
+    assert min(gaps) > -OVERLAP_TOL
+    assert invariants.cells_consistent(sim)
+    # momentum: gravity's impulse less the floor's, to round-off
+    p = sim.velocities().sum(axis=0)
+    impulse = n * np.array(sim.gravity) * sim.now - sim.acc[[eg.A_LO_X, eg.A_LO_Y]]
+    np.testing.assert_allclose(p - p0, impulse, rtol=0.0, atol=1e-9 * n * sim.now)
+
+
 def test_save_and_load_continue_bit_for_bit_with_gravity(tmp_path):
     a = bed(150, spacing=2.5, tc=1e-4)
     a.run(collisions=10)

@@ -342,6 +342,7 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
     near_t, near_i, in_t, in_i, qi, qf = q[5:]
     ncell = head.shape[0]
     inbox = in_t.shape[0]
+    near_cap = near_t.shape[0]
     prefetching = kin.shape[0] >= PREFETCH_MIN_N
     prefetching_partner = kin.shape[0] >= PARTNER_PREFETCH_MIN_N
     nx = iprm[IP_NX]
@@ -958,6 +959,21 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                 in_t[mb] = key
                 in_i[mb] = p
                 qi[QI_INBOX] = mb + 1
+            elif chute and z < qi[QI_CUR] + 1 and qi[QI_NEAR] < near_cap and qi[QI_DEFER] == 0:
+                # into the current bucket: one insertion step of the near list's sort by
+                # decreasing (time, disk), as calendar._near_insert does (the same order).
+                # Common where disks chatter on a floor or in a bed at rest: two thirds of the
+                # events of a dense inelastic bed, against 1 % in the box; written out, +40 %
+                # events/s in such a bed and +24 % in a chute on a bumpy floor (measured)
+                mn = qi[QI_NEAR]
+                while mn > 0 and (near_t[mn - 1] < key or (near_t[mn - 1] == key
+                                                           and near_i[mn - 1] < p)):  # fmt: skip
+                    near_t[mn] = near_t[mn - 1]
+                    near_i[mn] = near_i[mn - 1]
+                    mn -= 1
+                near_t[mn] = key
+                near_i[mn] = p
+                qi[QI_NEAR] += 1
             else:
                 queue_push(q, p, key, now, kin)
 

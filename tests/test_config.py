@@ -76,6 +76,7 @@ OUT_OF_RANGE = [
     ("couette", "cell.length", [0.0, -3.0, 1.0, math.nan]),
     ("couette", "cell.wall", ["C", 1]),
     ("couette", "cell.normal_stress", [0.0, -1.0, math.inf]),
+    ("couette", "cell.normal_stress_paper", [0.0, -1.0, math.inf]),
     ("couette", "cell.gap", [2.0, 1.0, -3.0]),
     ("couette", "cell.start_solid_fraction", [0.0, 0.9, 1.5]),
     ("couette", "cell.wall_speed", [0.0, -1.0]),
@@ -177,13 +178,20 @@ def test_missing_required_setting():
     assert msg == "missing setting cell.solid_fraction (must be a number in (0, 0.85])"
 
 
-@pytest.mark.parametrize("extra", [{"gap": 30.0}, {"normal_stress": None}])
+@pytest.mark.parametrize(
+    "extra",
+    [{"gap": 30.0}, {"normal_stress": None}, {"normal_stress_paper": 1e-4},
+     {"normal_stress": None, "normal_stress_paper": 1e-4, "gap": 30.0}],
+)  # fmt: skip
 def test_exactly_one_of_gap_and_normal_stress(extra):
     data = couette(**extra)
     if extra.get("normal_stress", 1) is None:
         del data["cell"]["normal_stress"]
     msg = str(error_of(data))
-    assert msg == "cell: give exactly one of normal_stress (stress control) or gap (fixed gap)"
+    assert msg == (
+        "cell: give exactly one of normal_stress (stress control), normal_stress_paper "
+        "(the same in the paper's unit) or gap (fixed gap)"
+    )
 
 
 def test_gap_smaller_than_a_diameter():

@@ -154,7 +154,7 @@ def demo(
     try:
         cfg = load_config(path)
         console.print(f"running {path.name}: {cfg.cell.particles} disks, type-{cfg.cell.wall} "
-                      f"walls, sigma_N = {cfg.cell.normal_stress}")  # fmt: skip
+                      f"walls, sigma_N = {cfg.cell.target_normal_stress:.4g}")  # fmt: skip
         results = _run(cfg, output, False, progress)
     except (GranflowError, ValueError, OSError) as err:
         _fail(err)

@@ -503,6 +503,9 @@ def cell_schematic(config_or_ds, ax=None, disks=14, seed=0):
     strips = int(flat.get("run.strips", 20))
     wall = flat.get("cell.wall", "B")
     stress = flat.get("cell.normal_stress")
+    stress_text = None if stress is None else rf"$\sigma_N = {stress:g}$"
+    if flat.get("cell.normal_stress_paper") is not None:
+        stress_text = rf"$\sigma_N = {flat['cell.normal_stress_paper']:g}$ (paper's unit)"
     if ax is None:
         _, ax = plt.subplots(figsize=(7.0, 7.0 * min(1.6, max(0.45, height / length))))
     t = 0.04 * max(length, height)  # wall thickness in the drawing
@@ -515,10 +518,10 @@ def cell_schematic(config_or_ds, ax=None, disks=14, seed=0):
     ax.text(0.77 * length, height + 2.2 * t, r"$U$", va="center", fontsize="large")
     ax.text(0.2 * length, height + 2.2 * t, f"moving wall (type {wall})", ha="center",
             va="center")  # fmt: skip
-    if stress is not None:
+    if stress_text is not None:
         ax.annotate("", xy=(0.92 * length, height + t), xytext=(0.92 * length, height + 3.2 * t),
                     arrowprops={"arrowstyle": "-|>", "linewidth": 1.5})  # fmt: skip
-        ax.text(0.94 * length, height + 2.6 * t, rf"$\sigma_N = {stress:g}$", va="center")
+        ax.text(0.94 * length, height + 2.6 * t, stress_text, va="center")
     for xb in (0.0, length):
         ax.plot([xb, xb], [0.0, height], "k--", linewidth=0.8)
         ax.text(xb, 0.5 * height, " periodic ", rotation=90, va="center",

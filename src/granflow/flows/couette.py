@@ -33,8 +33,11 @@ run with a different gain and interval gives the same stress and solid fraction)
 ``cell.gap`` the walls stay fixed.
 
 Units: R = m = U = 1; stresses are reported as sigma / (rho_p U^2) with rho_p = m / (pi R^2),
-the form of ``cell.normal_stress`` (DESIGN.md section 1), so ``sigma_paper = pi sigma_engine``;
-f_ij = sigma_ij / (R du/dy / U)^2 (eq. 7).
+the form of ``cell.normal_stress`` (DESIGN.md section 1); the paper's captions print
+sigma_N in another unit, ``cell.normal_stress_paper`` (see
+:data:`granflow.flows.couette_cell.PAPER_STRESS_FACTOR`); f_ij = sigma_ij / (R du/dy / U)^2
+(eq. 7). (``STRESS_TO_PAPER`` below turns the engine's impulses per time, in m U / R, into
+granflow's unit.)
 """
 
 from __future__ import annotations
@@ -120,7 +123,7 @@ class CouetteRun(Experiment):
         run = config.run
         self.length = cell.length
         self.wall_speed = cell.wall_speed
-        self.target = cell.normal_stress  # None in fixed-gap mode
+        self.target = cell.target_normal_stress  # None in fixed-gap mode
         self.settle_end = float(run.settle)
         self.average_end = float(run.settle + run.average)
         beta = config.material.inertia

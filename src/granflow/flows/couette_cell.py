@@ -18,7 +18,17 @@ from granflow.sections import (
     _note,
 )
 
-__all__ = ["CouetteCell", "Lattice", "square_lattice"]
+__all__ = ["PAPER_STRESS_FACTOR", "CouetteCell", "Lattice", "square_lattice"]
+
+#: granflow's normal stress per unit of the paper's printed sigma_N. The paper divides
+#: stresses by m U^2 / R^3 (section 2), a 3-D stress: the disks read as cylinders of
+#: thickness d = 2R, sigma*_3D = sigma*_2D / d. With rho_p = m / (pi R^2),
+#: sigma / (rho_p U^2) = sigma*_2D pi R^2 / (m U^2) = 2 pi sigma*_3D R^3 / (m U^2), so
+#: ``normal_stress = 2 pi normal_stress_paper``. The captions then ask for
+#: f_yy = sigma_N (H/R)^2 = 0.16 -> 1.005 in granflow's unit, just above the least value a
+#: steady type-B flow reaches, and eq. (3)'s 0.567 -> 3.56, which gives nu = 0.59 where
+#: figure 2(a) suggests 0.56 (docs/reproduction.md has the measurements behind this choice).
+PAPER_STRESS_FACTOR = 2.0 * math.pi
 
 
 class Lattice(NamedTuple):
@@ -90,13 +100,26 @@ class CouetteCell(_CellBase):
         gt=0.0,
         description=(
             "Normal stress sigma_N = sigma_N* / (rho_p U^2), rho_p = m / (pi R^2), held by "
-            "moving the upper wall (stress control). Give this or gap, not both."
+            "moving the upper wall (stress control). Give one of normal_stress, "
+            "normal_stress_paper, gap."
+        ),
+    )
+    normal_stress_paper: float | None = Field(
+        None,
+        gt=0.0,
+        description=(
+            "The normal stress in the unit of the paper's captions (sigma_N* R^3 / (m U^2) "
+            "for disks read as cylinders of thickness 2R): normal_stress = 2 pi times it. "
+            "Give one of normal_stress, normal_stress_paper, gap."
         ),
     )
     gap: float | None = Field(
         None,
         gt=2.0,
-        description="Fixed wall separation H/R (fixed-gap mode). Give this or normal_stress.",
+        description=(
+            "Fixed wall separation H/R (fixed-gap mode). Give one of normal_stress, "
+            "normal_stress_paper, gap."
+        ),
         json_schema_extra=_note("the gap must exceed one diameter 2R"),
     )
     start_solid_fraction: float = Field(
@@ -117,10 +140,12 @@ class CouetteCell(_CellBase):
 
     @model_validator(mode="after")
     def _check_mode_and_fit(self) -> CouetteCell:
-        if (self.normal_stress is None) == (self.gap is None):
+        given = [v is not None for v in (self.normal_stress, self.normal_stress_paper, self.gap)]
+        if sum(given) != 1:
             raise _custom(
                 "cell",
-                "cell: give exactly one of normal_stress (stress control) or gap (fixed gap)",
+                "cell: give exactly one of normal_stress (stress control), normal_stress_paper "
+                "(the same in the paper's unit) or gap (fixed gap)",
             )
         n, length = self.particles, self.length
         if length < 2.0:
@@ -163,8 +188,17 @@ class CouetteCell(_CellBase):
 
     @property
     def stress_control(self) -> bool:
-        """True when the upper wall moves to hold ``normal_stress``; False for a fixed gap."""
-        return self.normal_stress is not None
+        """True when the upper wall moves to hold a normal stress; False for a fixed gap."""
+        return self.gap is None
+
+    @property
+    def target_normal_stress(self) -> float | None:
+        """The normal stress the upper wall holds, in granflow's unit sigma / (rho_p U^2):
+        ``normal_stress``, or :data:`PAPER_STRESS_FACTOR` times ``normal_stress_paper``;
+        None for a fixed gap."""
+        if self.normal_stress_paper is not None:
+            return PAPER_STRESS_FACTOR * self.normal_stress_paper
+        return self.normal_stress
 
     @property
     def start_height(self) -> float:

@@ -291,6 +291,47 @@ def animate(
     sys.stdout.write(f"{path}\n")
 
 
+@app.command()
+def reproduce(
+    figure: str = typer.Argument(..., help="A figure of the paper, 1-17 (or 3,4,...), or all."),
+    output: Path = typer.Option(None, "-o", "--output",
+                                help="Directory (runs/reproduce, --quick: runs/reproduce-quick)."),
+    quick: bool = typer.Option(False, "--quick",
+                               help="Half the disks, a fifth of the collisions: a quick look."),
+    workers: int = typer.Option(None, "--workers", help="Worker processes (default: one a core)."),
+    scheduler: str = typer.Option(None, "--scheduler", help="Address of a running Dask scheduler."),
+    docs: Path = typer.Option(None, "--docs", help="Also write the scorecard here, small PNGs."),
+):  # fmt: skip
+    """Reproduce the paper: the runs behind each figure (reused when done), the figures as PNG,
+    PDF and netCDF, the scorecard reproduction.md, and the type-B film."""
+    from granflow.reproduce import parse_figures
+    from granflow.reproduce import reproduce as run_reproduction
+
+    if output is None:
+        output = Path("runs/reproduce-quick" if quick else "runs/reproduce")
+    try:
+        nums = parse_figures(figure)
+        if workers is not None and workers < 1:
+            raise GranflowError(f"--workers = {workers} is out of range: must be an integer >= 1")
+        if workers is not None and scheduler is not None:
+            raise GranflowError("--workers is for the embedded cluster; it cannot be combined "
+                                "with --scheduler (start the workers there)")  # fmt: skip
+        _announce_compile()
+        report = run_reproduction(nums, output, quick=quick, workers=workers,
+                                  scheduler=scheduler, docs=docs, log=_log)  # fmt: skip
+    except (GranflowError, ValueError, OSError) as err:
+        _fail(err)
+    counts = {k: sum(v.holds == k for v in report.verdicts.values()) for k in ("yes", "partly")}
+    t = report.timing
+    _log(f"{len(report.figures)} figures in {output}/ (fig*.png, .pdf, .nc); scorecard "
+         f"{report.scorecard}" + (f"; film {report.film}" if report.film else ""))  # fmt: skip
+    if report.verdicts:
+        _log(f"{counts['yes']} of {len(report.verdicts)} claims hold, {counts['partly']} partly")
+    _log(f"runs {t.get('runs', 0):.1f} s ({t.get('runs_done', 0):.0f} made, "
+         f"{t.get('runs_reused', 0):.0f} reused), figures {t.get('draw', 0):.1f} s, "
+         f"total {t.get('total', 0):.1f} s")  # fmt: skip
+
+
 def main():  # pragma: no cover
     app()
 

@@ -236,6 +236,8 @@ def _parse(data: dict[str, Any], root: Path, path: Path | None) -> Sweep:
     keys = list(vary)
     points: list[Point] = []
     seen: dict[str, Point] = {}
+    # the resolved values of each list, in its own order (1 and 1.0 both read as 1.0)
+    resolved: dict[str, list[Any]] = {k: list(v) for k, v in vary.items()}
     for index, position in enumerate(itertools.product(*axes)):
         if mode == "grid":
             raw = {k: vary[k][j] for k, j in zip(keys, position, strict=False)}
@@ -253,14 +255,8 @@ def _parse(data: dict[str, Any], root: Path, path: Path | None) -> Sweep:
             )
         seen[point.key] = point
         points.append(point)
-
-    # the resolved values of each list, in its own order (1 and 1.0 both read as 1.0)
-    resolved: dict[str, list[Any]] = {k: [] for k in keys}
-    for k, axis in zip(keys, range(len(keys)), strict=True):
-        n = len(vary[k])
-        for j in range(n):
-            p = next(p for p in points if p.position[axis if mode == "grid" else 0] == j)
-            resolved[k].append(p.values[k])
+        for axis, k in enumerate(keys):
+            resolved[k][position[axis] if mode == "grid" else position[0]] = point.values[k]
     return Sweep(mode=mode, vary=resolved, seeds=list(seeds) if seeds is not None else None,
                  points=tuple(points), source=path)  # fmt: skip
 
@@ -501,12 +497,49 @@ def _announce(topic: str | None, index: int, state: str) -> None:
         pass
 
 
+@contextlib.contextmanager
+def _compiling_alone(topic: str | None, index: int) -> Iterator[None]:
+    """While the kernels are not compiled yet, one worker of the cluster at a time runs (and
+    so compiles them into the shared cache); the others wait, then load them."""
+    from granflow._jit import JIT_DISABLED, kernels_cached
+
+    if JIT_DISABLED or kernels_cached():
+        yield
+        return
+    try:
+        from distributed import Lock, get_worker
+
+        get_worker()
+        lock = Lock("granflow-compile-kernels")
+    except (ImportError, ValueError):  # not in a worker
+        yield
+        return
+    _announce(topic, index, "compiling")
+    lock.acquire()
+    if kernels_cached():  # compiled by the worker that held the lock
+        lock.release()
+        yield
+        return
+    try:
+        yield
+    finally:
+        lock.release()
+
+
+def _log_line(point_dir: Path, text: str) -> None:
+    """Append a line to the point's sweep.log (a log, so appended, not replaced)."""
+    with open(point_dir / LOG_NAME, "a", encoding="utf-8") as fh:
+        fh.write(f"{time.strftime('%Y-%m-%d %H:%M:%S')} {text}\n")
+
+
 def run_point(config: Mapping[str, Any], point_dir: str, index: int = 0,
               topic: str | None = None) -> dict[str, Any]:  # fmt: skip
     """Run one point into ``point_dir`` (the task a worker runs; a plain function, so it
     pickles). Under the point's lock: skip it if finished, resume it if it has a checkpoint,
     run it otherwise. Its own failure is returned, not raised: ``{"status": "failed",
-    "error": ...}``; else ``"done"`` or ``"skipped"``, with ``resumed`` and ``seconds``."""
+    "error": ...}``; else ``"done"`` or ``"skipped"``, with ``resumed``, ``seconds`` and its
+    ``results`` (the Dataset in results.nc)."""
+    from granflow.io import netcdf_attrs
     from granflow.runner import run_config
 
     t0 = time.perf_counter()
@@ -515,23 +548,29 @@ def run_point(config: Mapping[str, Any], point_dir: str, index: int = 0,
     with point_lock(out):
         _announce(topic, index, "start")
         cfg = load_config(config)
-        if finished_results(out, cfg) is not None:
-            return {"status": "skipped", "resumed": False, "seconds": 0.0, "error": None}
+        ds = finished_results(out, cfg)
+        if ds is not None:
+            return {"status": "skipped", "resumed": False, "seconds": 0.0, "error": None,
+                    "results": ds}  # fmt: skip
         resume = _checkpoint_exists(out)
-        messages: list[str] = []
-        status, error = "done", None
+        host = f"{socket.gethostname()} pid {os.getpid()}"
+        _log_line(out, f"{'resumed' if resume else 'started'} on {host}")
+        status, error, ds = "done", None, None
         try:
-            run_config(cfg, out, resume=resume, progress=None, log=messages.append)
+            with _compiling_alone(topic, index):
+                ds = run_config(cfg, out, resume=resume, progress=None,
+                                log=lambda message: _log_line(out, f"    {message}"))  # fmt: skip
         except Exception as err:  # the point's own failure: recorded, the sweep goes on
             status, error = "failed", _one_line(err)
-            messages.append(f"failed: {error}")
         seconds = time.perf_counter() - t0
-        stamp = time.strftime("%Y-%m-%d %H:%M:%S")
-        with open(out / LOG_NAME, "a", encoding="utf-8") as fh:
-            fh.write(f"{stamp} {'resumed' if resume else 'started'} on {socket.gethostname()} "
-                     f"pid {os.getpid()}; {status} after {seconds:.2f} s\n")  # fmt: skip
-            fh.writelines(f"    {m}\n" for m in messages)
-    return {"status": status, "resumed": resume, "seconds": seconds, "error": error}
+        _log_line(out, f"{status} after {seconds:.2f} s" + (f": {error}" if error else ""))
+    if ds is not None:
+        # the attributes as results.nc holds them (the sweep merges the two kinds alike)
+        ds.attrs = netcdf_attrs(ds.attrs)
+        for var in ds.variables.values():
+            var.attrs = netcdf_attrs(var.attrs)
+    return {"status": status, "resumed": resume, "seconds": seconds, "error": error,
+            "results": ds}  # fmt: skip
 
 
 # --------------------------------------------------------------------------------------------
@@ -563,8 +602,6 @@ def local_cluster(workers: int | None = None, dashboard: bool = False):
     distributed = _distributed()
     import dask
 
-    from granflow._jit import KERNEL_CACHE
-
     n = _cores() if workers is None else workers
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise ConfigError(f"--workers = {n!r} is out of range: must be an integer >= 1",
@@ -575,23 +612,32 @@ def local_cluster(workers: int | None = None, dashboard: bool = False):
         if importlib.util.find_spec("bokeh") is None:
             raise GranflowError("--dashboard needs the bokeh package, which is not installed "
                                 "(pip install 'bokeh>=3.1')")  # fmt: skip
-    env = {"GRANFLOW_CACHE_DIR": str(KERNEL_CACHE.parent)}
-    for name in ("GRANFLOW_DISABLE_JIT", "NUMBA_DISABLE_JIT"):
+    # the workers inherit this process's environment; these are passed on explicitly, so
+    # that every worker uses the same kernel cache (granflow._jit reads it) and JIT mode
+    env = {}
+    for name in ("GRANFLOW_CACHE_DIR", "XDG_CACHE_HOME", "GRANFLOW_DISABLE_JIT",
+                 "NUMBA_DISABLE_JIT"):  # fmt: skip
         if name in os.environ:
             env[name] = os.environ[name]
-    settings = {
+    settings: dict[str, Any] = {
         "distributed.scheduler.allowed-failures": ALLOWED_FAILURES,
         # one task per single-threaded worker: the others wait at the scheduler, so a dying
         # worker takes only the point it was running with it
         "distributed.scheduler.worker-saturation": 1.0,
     }
+    if not dashboard:
+        # dask's scheduler always runs an HTTP server; without the dashboard it serves only
+        # its health check, on a free port of 127.0.0.1 (not 8787, which others may use)
+        settings["distributed.scheduler.http.routes"] = ["distributed.http.health"]
+        settings["distributed.worker.http.routes"] = ["distributed.http.health"]
     with dask.config.set(settings):
         return distributed.LocalCluster(
             n_workers=n,
             threads_per_worker=1,
             processes=True,
             host="127.0.0.1",
-            dashboard_address="127.0.0.1:8787" if dashboard else None,
+            dashboard_address="127.0.0.1:8787" if dashboard else "127.0.0.1:0",
+            scheduler_kwargs={"dashboard": dashboard},
             worker_dashboard_address=None,
             silence_logs=logging.ERROR,
             env=env,
@@ -607,7 +653,7 @@ def _connect(client, scheduler, workers, dashboard, log) -> Iterator[Any]:
     if scheduler is not None:
         try:
             c = distributed.Client(scheduler, timeout="20s")
-        except (OSError, TimeoutError, ValueError) as err:
+        except Exception as err:  # refused, timed out, a TLS scheduler without credentials...
             raise GranflowError(f"--scheduler {scheduler}: cannot connect: {_one_line(err)}"
                                 ) from None  # fmt: skip
         try:
@@ -692,8 +738,19 @@ def _execute(client, sweep: Sweep, todo: list[Point], outdir: Path, tally: _Tall
     distributed = _distributed()
     token = uuid.uuid4().hex[:8]
     topic = f"granflow-sweep-{token}"
+    said: set[str] = set()
+
+    def on_event(event) -> None:
+        msg = event[1]
+        if msg.get("state") == "start":
+            tally.started(int(msg["point"]))
+        elif msg.get("state") == "compiling" and "compiling" not in said:
+            said.add("compiling")
+            log("compiling kernels, once, on one worker (about a minute; the others wait, "
+                "then load them)")  # fmt: skip
+
     try:
-        client.subscribe_topic(topic, lambda event: tally.started(int(event[1]["point"])))
+        client.subscribe_topic(topic, on_event)
     except Exception:  # older schedulers: the bar then counts no running points
         topic = None
 
@@ -702,52 +759,42 @@ def _execute(client, sweep: Sweep, todo: list[Point], outdir: Path, tally: _Tall
                              topic, key=f"granflow-point-{p.index}-{p.key}-{token}-{attempt}",
                              pure=False, retries=0)  # fmt: skip
 
-    from granflow._jit import JIT_DISABLED, kernels_cached
-
     outcome: dict[int, dict[str, Any]] = {}
     attempts = {p.index: 0 for p in todo}
     pending: dict[Any, Point] = {}
-    queue = list(todo)
-    if not JIT_DISABLED and not kernels_cached() and len(queue) > 1:
-        # one worker compiles the kernels into the shared cache; the others then load them
-        log("compiling kernels, once, on the first point (about a minute; later starts are fast)")
-        first = queue.pop(0)
-        pending[submit(first, 0)] = first
-        batches = [[], queue]
-    else:
-        batches = [queue]
     try:
-        for extra in batches:
-            for p in extra:
-                pending[submit(p, 0)] = p
-            done_iter = distributed.as_completed(list(pending))
-            for future in done_iter:
-                p = pending.pop(future)
-                try:
-                    result = future.result()
-                except distributed.KilledWorker as err:
-                    attempts[p.index] += 1
-                    if attempts[p.index] <= RESUBMITS:
-                        log(f"point {p.index}: its worker died; submitting it again")
-                        again = submit(p, attempts[p.index])
-                        pending[again] = p
-                        done_iter.add(again)
-                        continue
-                    result = {"status": "failed", "error": "its worker died every time it ran "
-                              f"(out of memory? crashed?): {_one_line(err)}"}  # fmt: skip
-                except (KeyboardInterrupt, SystemExit):
-                    raise
-                except BaseException as err:  # lost by the scheduler (cancelled, ...)
-                    result = {"status": "failed", "error": f"lost by dask: {_one_line(err)}"}
-                future.release()
-                outcome[p.index] = result
-                ok = result["status"] != "failed"
-                tally.finished(p.index, ok)
-                if tally.bar is None:
-                    word = "failed" if not ok else result["status"]
-                    extra_text = f": {result['error']}" if not ok else ""
-                    log(f"point {p.index} ({p.label}) {word} "
-                        f"[{tally.done}/{tally.total}]{extra_text}")  # fmt: skip
+        for p in todo:
+            pending[submit(p, 0)] = p
+        with contextlib.suppress(ImportError):
+            import h5netcdf  # noqa: F401  (for sweep.nc; imported while the points run)
+        done_iter = distributed.as_completed(list(pending))
+        for future in done_iter:
+            p = pending.pop(future)
+            try:
+                result = future.result()
+            except distributed.KilledWorker as err:
+                attempts[p.index] += 1
+                if attempts[p.index] <= RESUBMITS:
+                    log(f"point {p.index}: its worker died; submitting it again")
+                    again = submit(p, attempts[p.index])
+                    pending[again] = p
+                    done_iter.add(again)
+                    continue
+                result = {"status": "failed", "error": "its worker died every time it ran "
+                          f"(out of memory? crashed?): {_one_line(err)}"}  # fmt: skip
+            except (KeyboardInterrupt, SystemExit):
+                raise
+            except BaseException as err:  # lost by the scheduler (cancelled, ...)
+                result = {"status": "failed", "error": f"lost by dask: {_one_line(err)}"}
+            future.release()
+            outcome[p.index] = result
+            ok = result["status"] != "failed"
+            tally.finished(p.index, ok)
+            if tally.bar is None and result["status"] != "skipped":
+                word = "failed" if not ok else result["status"]
+                extra_text = f": {result['error']}" if not ok else ""
+                log(f"point {p.index} ({p.label}) {word} "
+                    f"[{tally.done}/{tally.total}]{extra_text}")  # fmt: skip
     finally:
         if pending:
             client.cancel(list(pending))
@@ -790,50 +837,45 @@ def run_sweep(
     if scheduler is not None and workers is not None:
         raise GranflowError("--workers is for the embedded cluster; it cannot be combined with "
                             "--scheduler (start the workers there)")  # fmt: skip
+    if dashboard and (client is not None or scheduler is not None):
+        raise GranflowError("--dashboard is for the embedded cluster; a running scheduler "
+                            "serves its own (dask scheduler --dashboard-address)")  # fmt: skip
     out = Path(outdir).resolve()
     if out.exists() and not out.is_dir():
         raise GranflowError(f"output {out} exists and is not a directory")
     out.mkdir(parents=True, exist_ok=True)
     write_text(out / "sweep.toml", sw.to_toml())
 
-    results: dict[int, Any] = {}
-    todo = []
-    for p in sw.points:
-        ds = finished_results(out / p.name, p.config)
-        if ds is not None:
-            results[p.index] = ds
-        else:
-            todo.append(p)
-    counts = {"skipped": len(results), "ran": 0, "resumed": 0}
-    errors: dict[int, str] = {}
-    if todo:
-        resumable = sum(_checkpoint_exists(out / p.name) for p in todo)
-        log(f"{len(sw.points)} points: {len(results)} finished before, {len(todo)} to run"
-            + (f" ({resumable} from their checkpoints)" if resumable else ""))  # fmt: skip
-        bar = None
-        if progress:
-            from rich.console import Console
+    # every point goes to the workers, which skip finished ones after reading their results
+    # (in parallel, under each point's lock), resume or run the others
+    with_results = sum((out / p.name / "results.nc").is_file() for p in sw.points)
+    resumable = sum(_checkpoint_exists(out / p.name) for p in sw.points)
+    if with_results or resumable:
+        log(f"{len(sw.points)} points in {out}: {with_results} with results from before "
+            f"(checked as they are read), {resumable} with checkpoints")  # fmt: skip
+    bar = None
+    if progress:
+        from rich.console import Console
 
-            bar = _progress_bar(console or Console(stderr=True))
-        tally = _Tally(len(todo), bar)
-        with contextlib.ExitStack() as stack:
-            if bar is not None:
-                stack.enter_context(bar)
-            cl = stack.enter_context(_connect(client, scheduler, workers, dashboard, log))
-            outcome = _execute(cl, sw, todo, out, tally, log)
-        for p in todo:
-            res = outcome.get(p.index, {"status": "failed", "error": "not run"})
-            if res["status"] == "failed":
-                errors[p.index] = res["error"]
-                continue
-            counts["ran"] += res["status"] == "done"
-            counts["resumed"] += bool(res.get("resumed"))
-            counts["skipped"] += res["status"] == "skipped"
-            ds = finished_results(out / p.name, p.config)
-            if ds is None:
-                errors[p.index] = f"{out / p.name / 'results.nc'} is missing or unreadable"
-            else:
-                results[p.index] = ds
+        bar = _progress_bar(console or Console(stderr=True))
+    tally = _Tally(len(sw.points), bar)
+    with contextlib.ExitStack() as stack:
+        if bar is not None:
+            stack.enter_context(bar)
+        cl = stack.enter_context(_connect(client, scheduler, workers, dashboard, log))
+        outcome = _execute(cl, sw, list(sw.points), out, tally, log)
+    results: dict[int, Any] = {}
+    errors: dict[int, str] = {}
+    counts = {"skipped": 0, "ran": 0, "resumed": 0}
+    for p in sw.points:
+        res = outcome.get(p.index, {"status": "failed", "error": "not run"})
+        if res["status"] == "failed":
+            errors[p.index] = res["error"]
+            continue
+        counts["ran"] += res["status"] == "done"
+        counts["resumed"] += bool(res.get("resumed"))
+        counts["skipped"] += res["status"] == "skipped"
+        results[p.index] = res["results"]
     merged = merge_results(sw, results, errors)
     merged.attrs.update({f"points_{k}": v for k, v in counts.items()})
     write_netcdf(merged, out / "sweep.nc")
@@ -870,43 +912,47 @@ def merge_results(sweep: Sweep, results: Mapping[int, Any], errors: Mapping[int,
     dim_map: dict[str, str] = {}
     if done:
         ref = done[0]
+        # plain Variables (a Dataset builds a DataArray on every lookup)
+        tables = [ds.variables for ds in done]
+        rv = tables[0]
         sizes = {d: n for d, n in ref.sizes.items() if all(ds.sizes.get(d) == n for ds in done)}
-        # result dimensions: keep an index coordinate that agrees; else index by a 1-D
-        # coordinate that does; else none
+
+        def agree(name: str, dims: tuple[str, ...]) -> bool:
+            return all(name in t and t[name].dims == dims and _same(t[name].values,
+                       rv[name].values) for t in tables)  # fmt: skip
+
+        # result dimensions: keep an index coordinate that agrees across points; else index
+        # the dimension by a 1-D coordinate that does; else leave it without one
         index_names: set[str] = set()
         renamed: dict[str, str] = {}
         for d in sizes:
-            if d in ref.indexes and all(d in ds.indexes and _same(ds[d].values, ref[d].values)
-                                        for ds in done):  # fmt: skip
+            if d in rv and agree(d, (d,)):
                 index_names.add(d)
                 continue
             for c in ref.coords:
-                if c == d or ref[c].dims != (d,) or c in ref.dims:
-                    continue
-                if all(c in ds.coords and ds[c].dims == (d,) and _same(ds[c].values, ref[c].values)
-                       for ds in done):  # fmt: skip
+                if c not in ref.dims and rv[c].dims == (d,) and agree(c, (d,)):
                     dim_map[d] = c
                     index_names.add(c)
                     break
-            if d in ref.indexes and d not in dim_map:
+            if d in rv and d not in dim_map:
                 renamed[d] = f"{d}_value"  # a coordinate of that name cannot vary per point
         for d in sizes:
             new = dim_map.get(d, d)
             source = dim_map.get(d) or (d if d in index_names else None)
             if source is not None:
-                coords[new] = ((new,), ref[source].values, dict(ref[source].attrs))
-        for name, var in ref.variables.items():
+                coords[new] = ((new,), rv[source].values, dict(rv[source].attrs))
+        for name, var in rv.items():
             if name in index_names or any(dim not in sizes for dim in var.dims):
                 continue
             if var.dtype.kind not in "biuf":
                 continue
-            if not all(name in ds.variables and ds[name].dims == var.dims
-                       and ds[name].shape == var.shape for ds in done):  # fmt: skip
+            if not all(name in t and t[name].dims == var.dims and t[name].shape == var.shape
+                       for t in tables):  # fmt: skip
                 continue
             new_dims = tuple(dim_map.get(d, d) for d in var.dims)
             out_name = renamed.get(name, name)
             is_coord = name in ref.coords
-            if is_coord and all(_same(ds[name].values, var.values) for ds in done):
+            if is_coord and agree(name, var.dims):
                 coords[out_name] = (new_dims, var.values, dict(var.attrs))
                 continue
             stacked = _stack(sweep, results, pos, shape, name, var)
@@ -986,7 +1032,7 @@ def _stack(sweep, results, pos, shape, name, var) -> np.ndarray:
     fill = 0 if complete else np.nan
     arr = np.full((*shape, *var.shape), fill, dtype=dtype)
     for index, ds in results.items():
-        arr[pos[index]] = ds[name].values
+        arr[pos[index]] = ds.variables[name].values
     return arr
 
 

@@ -90,12 +90,14 @@ def reproduce(
     report = Report(outdir)
 
     t0 = time.perf_counter()
-    data = run_studies(names, outdir, quick=quick, workers=workers, scheduler=scheduler,
-                       log=log) if names else {}  # fmt: skip
+    data, counts = (
+        ({}, {"ran": 0, "reused": 0})
+        if not names
+        else run_studies(names, outdir, quick=quick, workers=workers, scheduler=scheduler, log=log)
+    )
     report.timing["runs"] = time.perf_counter() - t0
-    report.timing["runs_done"] = sum(int(ds.attrs.get("points_ran", 0)) for ds in data.values())
-    report.timing["runs_reused"] = sum(int(ds.attrs.get("points_skipped", 0))
-                                       for ds in data.values())  # fmt: skip
+    report.timing["runs_done"] = counts["ran"]
+    report.timing["runs_reused"] = counts["reused"]
 
     t1 = time.perf_counter()
     ctx = Context(outdir, data, quick=quick)

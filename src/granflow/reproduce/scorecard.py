@@ -73,7 +73,7 @@ def unit_rows(ctx: Context) -> list[str]:
         per_length = n / length
         sig = stress.get(name, [0.567 / t**2 for t in (40.0, 1 / 0.033, 1 / 0.042, 20.0)])[i]
         implied = float(nu) * target / math.pi
-        lines.append(f"| {name[3:].lstrip('0')}.{i + 1} | {sig:.4g} | {target:.1f} | "
+        lines.append(f"| {int(name[3:])}.{i + 1} | {sig:.4g} | {target:.1f} | "
                      f"{h.text(3)} | {nu.text(3)} | {per_length:.2f} | "
                      f"{20 * implied:.0f}, {40 * implied:.0f} |")  # fmt: skip
     return lines
@@ -193,9 +193,9 @@ def scorecard(
             "|---|---|---|---|---|---|"]  # fmt: skip
     for k, c in enumerate([c for c in CLAIMS if c.key in verdicts], start=1):
         v = verdicts[c.key]
-        figs = ", ".join(str(f) for f in c.figures) or "section 2"
+        figs = f" (fig. {', '.join(str(f) for f in c.figures)})" if c.figures else ""
         out.append(
-            f"| {k} | {_cell(c.text)} (fig. {figs}) | {_cell(c.criterion)} | "
+            f"| {k} | {_cell(c.text)}{figs} | {_cell(c.criterion)} | "
             f"{_cell(v.value)} | {_MARK.get(v.holds, v.holds)} | {_cell(v.note)} |"
         )
     out.append("")

@@ -24,6 +24,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from granflow.errors import GranflowError
 
 __all__ = [
@@ -237,10 +239,11 @@ def run_studies(
     workers: int | None = None,
     scheduler: str | None = None,
     log: Callable[[str], None] | None = None,
-) -> dict[str, Any]:
+) -> tuple[dict[str, Any], dict[str, int]]:
     """Run the studies ``names`` into ``outdir/runs/<name>`` and return each one's merged
-    Dataset (``sweep.nc``). Finished points are reused; a cluster is started only if some
-    point is left to run. Every point that failed is named in one line of the error."""
+    Dataset (``sweep.nc``) and the counts of points run and reused. Finished points are
+    reused; a cluster is started only if some point is left to run. Every point that failed is
+    named in one line of the error."""
     from granflow._jit import JIT_DISABLED, kernels_cached
     from granflow.io import read_netcdf
     from granflow.sweep import finished_results, run_sweep
@@ -255,17 +258,18 @@ def run_studies(
     names = list(dict.fromkeys(names))
     sweeps = {name: _sweep_of(name, quick) for name in names}
     todo = {}
+    results: dict[str, Any] = {}
     for name, sw in sweeps.items():
         root = outdir / "runs" / name
-        left = sum(finished_results(root / p.name, p.config) is None for p in sw.points)
-        if left or not (root / "sweep.nc").is_file():
-            todo[name] = left
-    results: dict[str, Any] = {}
-    for name in names:
-        if name not in todo:
-            results[name] = read_netcdf(outdir / "runs" / name / "sweep.nc")
+        merged = _reusable(sw, root, read_netcdf)
+        if merged is not None:
+            results[name] = merged
+            continue
+        todo[name] = sum(finished_results(root / p.name, p.config) is None for p in sw.points)
+    counts = {"ran": sum(todo.values()), "reused": sum(len(s.points) for s in sweeps.values())}
+    counts["reused"] -= counts["ran"]
     if not todo:
-        return results
+        return results, counts
     points = sum(todo.values())
     log(f"{points} runs to do in {len(todo)} studies ({', '.join(todo)}); "
         f"{sum(len(sweeps[n].points) for n in names) - points} reused")  # fmt: skip
@@ -300,4 +304,26 @@ def run_studies(
     ]
     if failed:
         raise GranflowError(f"{len(failed)} runs failed: " + "; ".join(failed))
-    return {name: results[name] for name in names}
+    return {name: results[name] for name in names}, counts
+
+
+def _reusable(sweep, root: Path, read):
+    """The study's merged ``sweep.nc`` if it is complete and newer than every point's
+    ``results.nc``, else None. A point directory's name carries the hash of its resolved
+    config, so the names agreeing means the configs do: nothing needs reading but sweep.nc."""
+    path = root / "sweep.nc"
+    if not path.is_file():
+        return None
+    try:
+        merged = read(path)
+    except Exception:  # a damaged file: the sweep rebuilds it
+        return None
+    names = {str(n) for n in np.atleast_1d(merged["point_dir"].values).ravel()}
+    if names != {p.name for p in sweep.points} or int(merged.attrs.get("failed", 1)) != 0:
+        return None
+    stamp = path.stat().st_mtime
+    for p in sweep.points:
+        result = root / p.name / "results.nc"
+        if not result.is_file() or result.stat().st_mtime > stamp:
+            return None
+    return merged

@@ -56,7 +56,8 @@ def seed_mean(ds: xr.Dataset) -> xr.Dataset:
     the seeds, and ``<name>_err`` the standard error of that mean, the larger of the spread
     over seeds, s / sqrt(n), and the runs' own errors (a ``<name>_err`` of each run, combined
     as sqrt(sum err^2) / n). Counts are summed; the point directories of every seed are kept
-    as ``point_dirs`` (seed first). A Dataset without seeds is returned with its own errors."""
+    as ``point_dirs`` along ``seed_run``. A Dataset without seeds is returned with its own
+    errors."""
     if "seed" not in ds.dims:
         return ds
     n = ds.sizes["seed"]
@@ -97,7 +98,8 @@ def seed_mean(ds: xr.Dataset) -> xr.Dataset:
         elif c not in red.coords:
             red = red.assign_coords({c: coord})
     if "point_dir" in ds:
-        red["point_dirs"] = ds["point_dir"].transpose(..., "seed")
+        dirs = ds["point_dir"].transpose(..., "seed").drop_vars("seed", errors="ignore")
+        red["point_dirs"] = dirs.rename(seed="seed_run")
     red.attrs["seeds"] = [int(s) for s in np.atleast_1d(ds["seed"].values)]
     return red
 

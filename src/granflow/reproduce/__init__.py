@@ -10,7 +10,6 @@ the paper's claims (:data:`CLAIMS`, :mod:`granflow.reproduce.claims`), writes th
 
 from __future__ import annotations
 
-import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -25,7 +24,7 @@ __all__ = ["CLAIMS", "FIGURES", "STUDIES", "Claim", "FigureSpec", "Report", "Ver
            "parse_figures", "reproduce"]  # fmt: skip
 
 FILM_NAME = "film_typeB.mp4"  # a GIF beside it where ffmpeg is missing (granflow.animate)
-FILM_FRAMES = {False: 120, True: 24}
+FILM_FRAMES = {False: 60, True: 24}
 DOCS_WIDTH = 900  # pixels of the PNGs written under docs/figures/
 
 
@@ -179,17 +178,15 @@ def _write_docs(report, ctx, specs, docs: Path, quick, nums, everything) -> None
             with atomic_path(target) as tmp:
                 out.save(tmp, format="PNG", optimize=True)
         small[number] = [target]
-    film = None
-    if report.film is not None and report.film.stat().st_size < 4_000_000:
-        film = figdir / report.film.name
-        shutil.copyfile(report.film, film)
+    # the film stays with the runs (a GIF of megabytes is no file for a repository): the
+    # committed scorecard names it
     text = scorecard(
         ctx,
         specs,
         small,
         report.verdicts,
         timing=report.timing,
-        film=film,
+        film=report.film,
         image_dir="figures/",
         command=_command(nums, everything, quick),
     )

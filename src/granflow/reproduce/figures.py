@@ -148,6 +148,17 @@ def nu_3d_axis(ax):
     return top
 
 
+def legend_below(fig, ax, ncol=3):
+    """Move ``ax``'s legend under the figure (profiles: the curves fill the panels)."""
+    leg = ax.get_legend()
+    if leg is None:
+        return
+    handles, labels = leg.legend_handles, [t.get_text() for t in leg.get_texts()]
+    leg.remove()
+    fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.02), ncol=ncol,
+               fontsize="small", frameon=False)  # fmt: skip
+
+
 def _errorbars(ax, ds: xr.Dataset, x: str, y: str, **style):
     xs = np.asarray(ds[x].values, dtype=float)
     ys = np.asarray(ds[y].values, dtype=float)
@@ -270,6 +281,7 @@ def _fig03(ctx: Context):
     plt = _plt()
     fig, axes = plt.subplots(1, 3, figsize=(11.0, 4.2))
     profiles(plot, axes=axes, log_T=True, quantities=("u", "nu", "T"))
+    legend_below(fig, axes[-1])
     fig.suptitle(r"type A, $\epsilon_w$ = 0.8, $\epsilon_p$ = 0.6 ($\sigma_N$ in the paper's "
                  "unit; R/H reached)", fontsize="medium")  # fmt: skip
     return fig, _profile_data(ds, rh, stress)
@@ -285,6 +297,7 @@ def _fig04(ctx: Context):
     plt = _plt()
     fig, axes = plt.subplots(1, 3, figsize=(11.0, 4.2))
     profiles(plot, axes=axes, scale_T_by_RH2=True, quantities=("u", "nu", "T"))
+    legend_below(fig, axes[-1])
     fig.suptitle(r"type B, $\epsilon_w$ = 0.8, $\epsilon_p$ = 0.6; T scaled by $(R/H)^2$",
                  fontsize="medium")  # fmt: skip
     return fig, _profile_data(ds, rh, stress)
@@ -302,6 +315,7 @@ def _fig05(ctx: Context):
     plt = _plt()
     fig, axes = plt.subplots(1, 3, figsize=(11.0, 4.2))
     profiles(plot, axes=axes, scale_T_by_RH2=True, quantities=("u", "nu", "T"))
+    legend_below(fig, axes[-1])
     fig.suptitle(r"type B, $\sigma_N$ = 0.567 $(R/H)^2$ (eq. 3, paper's unit); "
                  r"T scaled by $(R/H)^2$", fontsize="medium")  # fmt: skip
     return fig, _profile_data(ds, FIG05_RH, stress)
@@ -510,9 +524,9 @@ def _fig09(ctx: Context):
 
     ds = velocity_cases(ctx)
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    fig, ax = plt.subplots(figsize=(6.0, 4.6))
     velocity_distribution(ds, ax=ax)
-    ax.set_title("translational-velocity distributions (eq. 6), 5 strips, and the 2-D "
+    ax.set_title("translational-velocity distributions (eq. 6) and the 2-D "
                  "Maxwellian", fontsize="medium")  # fmt: skip
     return fig, ds
 
@@ -548,7 +562,7 @@ def _fig15(ctx: Context):
     ds = _dense_series(ctx)
     plot = cases(ds, N=[int(n) for n in ds["particles"].values])
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    fig, ax = plt.subplots(figsize=(6.0, 4.6))
     collision_angles(plot, ax=ax, paper_convention=True, which=("P",), theory=False)
     ax.set_title(r"collision angles against $\nu$, type B, $\epsilon_w$ = 0.8, "
                  r"$\epsilon_p$ = 0.6", fontsize="medium")  # fmt: skip
@@ -562,12 +576,23 @@ def _pairs(ctx: Context, which: int):
     ds = _dense_series(ctx)
     plot = cases(ds, N=[int(n) for n in ds["particles"].values])
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    fig, ax = plt.subplots(figsize=(6.0, 4.6))
     spare, other = plt.subplots()
     axes = [ax, other] if which == 0 else [other, ax]
     pair_correlations(plot, axes=axes)
     plt.close(spare)
-    ax.legend(fontsize="x-small")
+    if which == 0:
+        # beyond H/2 - 2R from the mid-plane the window reaches past the walls, where the
+        # normalisation divides by little area: keep to the range all points measure
+        reach = 0.5 * float(np.min(ds["H"].values)) - 2.5
+        sep = np.asarray(ds["separation"].values, dtype=float)
+        inside = np.asarray(ds["P_y"].values, dtype=float)[..., sep <= reach]
+        ax.set_xlim(0.0, reach)
+        ax.set_ylim(0.0, 1.1 * float(np.nanmax(inside)))
+    leg = ax.get_legend()
+    if leg is not None:
+        leg.remove()
+    ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
     ax.set_title(("normal pair correlation", r"parallel pair correlation, $|y - y_0| < 2R$")[which]
                  + r", type B, $\epsilon_p$ = 0.6", fontsize="medium")  # fmt: skip
     data = _keep(ds, ("P_y", "P_x", "pair_n", "nu_bulk"))

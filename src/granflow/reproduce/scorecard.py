@@ -204,10 +204,11 @@ def scorecard(
         out += _figure_section(spec, paths, verdicts, image_dir)
     if film is not None:
         out += ["## The film", "",
-                f"`{film.name}`: figure 4's second type-B case from its square-lattice start, "
-                "disks to scale coloured by spin, the walls where the stress control holds "
-                "them, the upper wall's motion, a counter in collisions per particle "
-                "(`granflow animate`).", ""]  # fmt: skip
+                f"`{film.name}` in the output directory, beside the figures: figure 4's second "
+                "type-B case from its square-lattice start, disks to scale coloured by spin, "
+                "the walls where the stress control holds them, the upper wall's motion, a "
+                "counter in collisions per particle (`granflow animate`; MP4 where ffmpeg is "
+                "installed, GIF otherwise).", ""]  # fmt: skip
     out += ["## The runs", "",
             "| study | sweep file | points | what |", "|---|---|---|---|"]  # fmt: skip
     for name in ctx.data:

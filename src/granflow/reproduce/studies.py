@@ -70,7 +70,7 @@ STUDIES: dict[str, Study] = {
         Study("fig03", "fig03_typeA.toml", "type-A profiles, the three cases of figure 3"),
         Study("fig04", "fig04_typeB.toml", "type-B profiles, the three cases of figure 4"),
         Study("fig05", "fig05_eq3.toml", "type-B profiles under eq. (3), four R/H"),
-        Study("fig09", "fig09_velocity.toml", "velocity distributions, coarse strips"),
+        Study("fig09", "fig09_velocity.toml", "velocity distributions, 300 disks a run"),
         Study("nu_ep06", "nu_sweep_ep06.toml", "type B against nu, e_p = 0.6"),
         Study("nu_ep08", "nu_sweep_ep08.toml", "type B against nu, e_w = e_p = 0.8"),
         Study("fig14", "fig14_elastic_walls.toml", "two low densities with elastic walls"),

@@ -199,6 +199,24 @@ def scorecard(
             f"{_cell(v.value)} | {_MARK.get(v.holds, v.holds)} | {_cell(v.note)} |"
         )
     out.append("")
+    out += [
+        "### Notes on the measurements",
+        "",
+        "- f_xy, f_yy, S and S' use the bulk shear rate, a least-squares fit of u across the "
+        "central 60 % of the gap, not U/H; in dense type-B flow the bulk rate falls below "
+        "U/H (figure 4's data gives the slope).",
+        "- Stresses are granflow's sigma / (rho_p U^2) with rho_p = m / (pi R^2), the unit the "
+        "theories use. If the paper's f_ij were in the unit of its sigma_N (eq. 3 ties the "
+        "two), its values are ours / 2 pi: figures 10 and 11 draw both, and the Jenkins & "
+        "Savage row above gives the ratios in both.",
+        "- The strip temperature <u'^2> (eq. 1, the paper's strip averaging) includes the "
+        "mean shear across a strip of width h, (du/dy h)^2 / 12, a share S'^2 (h/R)^2 / 48 of "
+        "<u'^2> + <v'^2> (up to 6 % for these strips).",
+        "- X (eq. 6) is scaled by each strip's instantaneous mean and fluctuation; with a disk "
+        "or two in a strip at an instant that biases X towards 1, so figure 9 comes from runs "
+        "of 300 disks (`fig09_velocity.toml`).",
+        "",
+    ]
     out += ["## Figures", ""]
     for spec in specs:
         out += _figure_section(spec, paths, verdicts, image_dir)

@@ -1,5 +1,5 @@
 # granflow: two commands on a fresh machine.
-#   make demo   install into .venv and run the flagship demo
+#   make demo   install into .venv and reproduce the paper's figures quickly
 #   make test   install into .venv (with test extras) and run the tests
 PYTHON ?= python3
 VENV   := .venv
@@ -17,7 +17,8 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/granflow demo
+	$(BIN)/granflow reproduce all --quick -o runs/reproduce-quick
+	@echo "figures: runs/reproduce-quick/fig*.png (.pdf, .nc); scorecard: runs/reproduce-quick/reproduction.md"
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -m "not slow"

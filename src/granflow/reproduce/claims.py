@@ -484,8 +484,8 @@ def _check_convergence(ctx: Context) -> Verdict:
     med_a = float(np.median(a[fa])) if fa.any() else math.nan
     ok = fb.mean() >= 0.8 and med_b <= 700.0
     return Verdict(f"type B: median {_f(med_b)} collisions per particle ({fb.sum()} of "
-                   f"{b.size} runs judged converged; the dense ones need more, see figures "
-                   f"6-12's data); type A: median {_f(med_a)} ({fa.sum()} of {a.size})",
+                   f"{b.size} runs judged converged; each point's converged_at is in the "
+                   f"figures' data); type A: median {_f(med_a)} ({fa.sum()} of {a.size})",
                    "yes" if ok else "partly" if fb.mean() >= 0.5 else "no",
                    "holds for a median near 500 (<= 700) with >= 80 % of the type-B runs "
                    "converged; type A takes longer here")  # fmt: skip
@@ -556,7 +556,8 @@ CLAIMS: list[Claim] = [
           "> 60 % of collisions within 15 deg of 0 or +-90 deg, peak > 3/pi", ("nu_ep06",),
           _check_sharp),
     Claim("layers", (16,), "Peaks at 2R, 4R, ... in P(|y - y0|): layers",
-          "at least two peaks, spaced 2R +- 0.3R", ("nu_ep06",), _check_layers_pairs),
+          "peaks within 0.3 R of 2R and 4R at the densest point", ("nu_ep06",),
+          _check_layers_pairs),
     Claim("convergence", (), "Convergence in about 500 collisions per particle (type A "
           "longer here)", "type-B median <= 700 with >= 80 % converged",
           ("nu_ep06", "nu_ep08", "fig04", "fig05", "fig03"), _check_convergence),

@@ -23,7 +23,7 @@ from granflow.reproduce.analysis import average_strain, seed_mean
 __all__ = ["FIGURES", "Context", "FigureSpec", "nu_3d_axis"]
 
 NOT_AT_HAND = "experimental points of the paper (Bagnold 1954, Savage & Sayed) not at hand"
-JS_NOTE = r"Jenkins & Savage (1983), spheres, at $\nu_{3D}$ of eq. (8)"
+JS_NOTE = r"Jenkins & Savage (1983), spheres, at $\nu_{3D}$ of eq. (8) (equal mean spacing)"
 KT_NOTE = "kinetic theory of smooth inelastic disks (Garzó & Dufty 1999, d = 2)"
 
 
@@ -352,7 +352,7 @@ def _both_ep(ctx: Context) -> xr.Dataset:
 
 
 def _scalar_data(both: xr.Dataset, names: Sequence[str]) -> xr.Dataset:
-    data = _keep(both, ["nu_bulk", *names, "H", "averaging_time"])
+    data = _keep(both, ["nu_bulk", *names, "converged_at", "H", "averaging_time"])
     data = data.assign(average_strain=data["averaging_time"] / data["H"])
     data["average_strain"].attrs = {"long_name": "strain U t / H of the averaging phase",
                                     "units": "1"}  # fmt: skip
@@ -409,7 +409,7 @@ def _fig07(ctx: Context):
     ax.set_ylabel("scaled temperature component")
     ax.set_title(r"temperature partition, type B, $\epsilon_w = \epsilon_p$ = 0.8")
     ax.legend(fontsize="small")
-    data = _keep(ds, ("nu_bulk", "uu_scaled", "vv_scaled", "ww_scaled"))
+    data = _keep(ds, ("nu_bulk", "uu_scaled", "vv_scaled", "ww_scaled", "converged_at"))
     return fig, _with_strain(data.merge(ds[["H", "averaging_time"]]))
 
 
@@ -440,7 +440,8 @@ def _stress_figure(ctx: Context, name: str, js_func, label: str):
     nu_3d_axis(ax)
     ax.legend(fontsize="x-small", loc="upper left")
     ax.set_title(f"{label}, type B, " + r"$\epsilon_w$ = 0.8", fontsize="medium", pad=28)
-    data = _keep(ds, ("nu_bulk", name, "kinetic_fraction_xy", "kinetic_fraction_yy"))
+    data = _keep(ds, ("nu_bulk", name, "kinetic_fraction_xy", "kinetic_fraction_yy",
+                      "converged_at"))  # fmt: skip
     data = _with_strain(data.merge(ds[["H", "averaging_time"]]))
     data = data.assign_coords(nu_theory=nu)
     data[f"{name}_jenkins_savage"] = ("nu_theory", js, {"long_name": JS_NOTE})
@@ -485,7 +486,7 @@ def _fig12(ctx: Context):
     ax.set_xlim(0.0, 0.85)
     ax.set_ylim(0.0, 1.2)
     nu_3d_axis(ax)
-    ax.legend(fontsize="x-small", loc="lower left")
+    ax.legend(fontsize="x-small", loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
     ax.set_title(r"friction coefficient $\sigma_{xy}/\sigma_{yy}$, type B, $\epsilon_w$ = 0.8",
                  fontsize="medium", pad=28)  # fmt: skip
     data = _scalar_data(both, ("friction",))

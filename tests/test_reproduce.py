@@ -56,8 +56,12 @@ def test_every_claim_names_known_figures_and_studies():
 def test_every_study_is_a_valid_sweep_full_and_quick(name):
     full = load_sweep(study_sweep(name))
     quick = load_sweep(study_sweep(name, quick=True))
-    assert len(full.points) == len(quick.points)
-    for a, b in zip(full.points, quick.points, strict=True):
+    # quick keeps the first seed of each point
+    first = [p for p in full.points if "run.seed" not in p.values
+             or p.values["run.seed"] == full.seeds[0]]  # fmt: skip
+    assert len(quick.points) == len(first)
+    for a, b in zip(first, quick.points, strict=True):
+        assert a.config.run.seed == b.config.run.seed
         ca, cb = a.config, b.config
         # quick: half L and half N (H and nu kept), a fifth of the settling and averaging
         assert cb.cell.length == pytest.approx(QUICK["size"] * ca.cell.length)
@@ -224,16 +228,16 @@ def test_a_quick_figure_end_to_end_then_reused(tmp_path, time_limit):
     # P(theta) is a density over (-pi/2, pi/2]
     width = float(np.diff(data["theta"]).mean())
     np.testing.assert_allclose(data["P"].sum("theta") * width, 1.0, rtol=1e-9)
-    assert first.timing["runs_done"] == 4 and first.timing["runs_reused"] == 0
+    assert first.timing["runs_done"] == 2 and first.timing["runs_reused"] == 0
     assert first.verdicts["eq10"].holds in ("yes", "partly", "no")
     results = sorted((tmp_path / "runs" / "fig14").glob("*/results.nc"))
-    assert len(results) == 4
+    assert len(results) == 2
     stamps = [p.stat().st_mtime_ns for p in results]
     png_stamp = files[0].stat().st_mtime_ns
 
     with time_limit(300):
         second = reproduce("14", tmp_path, quick=True, workers=1)
-    assert second.timing["runs_done"] == 0 and second.timing["runs_reused"] == 4
+    assert second.timing["runs_done"] == 0 and second.timing["runs_reused"] == 2
     assert [p.stat().st_mtime_ns for p in results] == stamps  # no run touched
     assert files[0].stat().st_mtime_ns > png_stamp  # but the figure is drawn again
     assert second.verdicts["eq10"] == first.verdicts["eq10"]

@@ -152,8 +152,9 @@ def scorecard(
     ]
     if ctx.quick:
         out += [
-            "> Quick mode: small cells and short runs, for a look at the pipeline. The "
-            "numbers below are not the reproduction; `granflow reproduce all` is.",
+            "> Quick mode: small cells, short runs and one seed (so no error bars from the "
+            "spread over seeds), for a look at the pipeline. The numbers below are not the "
+            "reproduction; `granflow reproduce all` is.",
             "",
         ]
     if all(n in ctx.data for n in ("units", "fig03", "fig04", "fig05", "nu_ep06")):

@@ -3,10 +3,10 @@
 Each :class:`Study` names a sweep file of ``configs/campbell_brennen_1985/`` (the paper's
 cases, commented there with their captions and units). :func:`study_sweep` reads it and, for
 ``quick``, shrinks it (:data:`QUICK`): half the period L and half the disks, so H and nu stay
-where they are, and a fifth of the settling and averaging (the sampling and control
-intervals stay), with start lattices re-fitted to the fewer disks. :func:`run_studies` runs
-the studies on one Dask client (an embedded cluster of ``workers`` processes, or the
-scheduler at ``scheduler``),
+where they are, a fifth of the settling and averaging (the sampling and control intervals
+stay) and only the first seed, with start lattices re-fitted to the fewer disks.
+:func:`run_studies` runs the studies on one Dask client (an embedded cluster of ``workers``
+processes, or the scheduler at ``scheduler``),
 most expensive first, each with :func:`granflow.sweep.run_sweep`, which skips every point
 already finished: a second call only reads the results.
 """
@@ -41,9 +41,10 @@ __all__ = [
 #: The paper's configs and sweeps.
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs" / "campbell_brennen_1985"
 
-#: How ``--quick`` shrinks a study: factors on L and N (together, so H and nu stay), and on
-#: the run lengths (settling and averaging, in collisions per particle).
-QUICK = {"size": 0.5, "run": 0.2}
+#: How ``--quick`` shrinks a study: factors on L and N (together, so H and nu stay) and on the
+#: run lengths (settling and averaging, in collisions per particle), and how many of its
+#: seeds it keeps.
+QUICK = {"size": 0.5, "run": 0.2, "seeds": 1}
 
 # the run lengths --quick shrinks, with their defaults (granflow.sections.Run); the intervals
 # (sampling, control, checkpoints) stay, so a quick run takes fewer samples, not more often
@@ -133,6 +134,8 @@ def _shrink(data: dict[str, Any]) -> None:
     base = data["base"]
     vary = data.setdefault("vary", {})
     size, runs = QUICK["size"], QUICK["run"]
+    if data.get("seeds"):
+        data["seeds"] = list(data["seeds"])[: QUICK["seeds"]]
 
     def scale(dotted: str, factor: float, default: float | None, as_int: bool = False):
         table, key = _table(base, dotted)

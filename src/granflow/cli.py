@@ -382,7 +382,7 @@ def reproduce(
         _log(f"{counts['yes']} of {len(report.verdicts)} claims hold, {counts['partly']} partly")
     _log(f"runs {t.get('runs', 0):.1f} s ({t.get('runs_done', 0):.0f} made, "
          f"{t.get('runs_reused', 0):.0f} reused), figures {t.get('draw', 0):.1f} s, "
-         f"total {t.get('total', 0):.1f} s")  # fmt: skip
+         f"total {t.get('total', 0):.1f} s ({t.get('cpu', 0):.0f} s of CPU)")  # fmt: skip
 
 
 def main():  # pragma: no cover

@@ -10,8 +10,10 @@ the paper's claims (:data:`CLAIMS`, :mod:`granflow.reproduce.claims`), writes th
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -89,6 +91,7 @@ def reproduce(
     report = Report(outdir)
 
     t0 = time.perf_counter()
+    cpu0 = _cpu_seconds()
     data, counts = (
         ({}, {"ran": 0, "reused": 0})
         if not names
@@ -100,45 +103,93 @@ def reproduce(
 
     t1 = time.perf_counter()
     ctx = Context(outdir, data, quick=quick)
-    for spec in specs:
-        report.figures[spec.number] = _draw(spec, ctx, outdir)
-        log(f"figure {spec.number}: {report.figures[spec.number][0].name}")
+    jobs = _drawing_jobs(workers, len(specs) + with_film)
+    with _pool(ctx, jobs) as pool:
+        futures = {spec.number: pool.submit(_draw_number, spec.number, outdir) for spec in specs}
+        film = pool.submit(_film_task, outdir, quick) if with_film else None
+        for number, future in futures.items():
+            report.figures[number] = future.result()
+            log(f"figure {number}: {report.figures[number][0].name}")
+        if film is not None:
+            report.film, note = film.result()
+            if note:
+                log(note)
+            log(f"film: {report.film.name}")
     for claim in claims:
         try:
             report.verdicts[claim.key] = claim.check(ctx)
         except (KeyError, ValueError, IndexError, GranflowError) as err:
             report.verdicts[claim.key] = Verdict("n/a", "not tested",
                                                  f"not measurable here: {err}")  # fmt: skip
-    if with_film:
-        report.film = _film(ctx, outdir, quick, log)
     report.timing["draw"] = time.perf_counter() - t1
     report.scorecard = _write_scorecard(report, ctx, specs, outdir, quick, nums, everything)
     if docs is not None:
         _write_docs(report, ctx, specs, Path(docs), quick, nums, everything)
     report.timing["total"] = time.perf_counter() - t0
+    report.timing["cpu"] = _cpu_seconds() - cpu0
     return report
 
 
-def _draw(spec: FigureSpec, ctx: Context, outdir: Path) -> list[Path]:
+def _cpu_seconds() -> float:
+    """User and system time of this process and of its finished children (the workers)."""
+    import resource
+
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+# The figures are drawn in worker processes forked from this one, which hold the studies'
+# data already (a fork copies it; nothing is pickled but the paths drawn).
+_CONTEXT: Context | None = None
+
+
+def _drawing_jobs(workers: int | None, tasks: int) -> int:
+    import os
+
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        cores = os.cpu_count() or 1
+    return max(1, min(tasks, workers or cores))
+
+
+@contextlib.contextmanager
+def _pool(ctx: Context, jobs: int):
+    """An executor drawing with ``_CONTEXT = ctx``: forked processes where the platform forks,
+    else this process."""
+    import multiprocessing
+
+    global _CONTEXT
+    _CONTEXT = ctx
+    try:
+        if jobs > 1 and "fork" in multiprocessing.get_all_start_methods():
+            with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("fork")) as ex:
+                yield ex
+        else:
+            with ThreadPoolExecutor(1) as ex:  # one thread: matplotlib is not thread-safe
+                yield ex
+    finally:
+        _CONTEXT = None
+
+
+def _draw_number(number: int, outdir: Path) -> list[Path]:
     from granflow.reproduce.figures import write_figure
 
-    return write_figure(spec, ctx, outdir)
+    return write_figure(FIGURES[number], _CONTEXT, outdir)
 
 
-def _film(ctx: Context, outdir: Path, quick: bool, log) -> Path | None:
+def _film_task(outdir: Path, quick: bool) -> tuple[Path, str | None]:
+    """The type-B film (redrawn only when its trajectory is newer); ``(path, note)``."""
     from granflow.animate import choose_output, write_film
 
-    run = ctx.run_dir("film", 0, 0)
+    run = _CONTEXT.run_dir("film", 0, 0)
     target, _, _ = choose_output(outdir / FILM_NAME)
     gsd = run / "trajectory.gsd"
     if target.is_file() and gsd.is_file() and target.stat().st_mtime >= gsd.stat().st_mtime:
-        return target  # drawn from this very trajectory before
-    path, frames, note = write_film(run, outdir / FILM_NAME, max_frames=FILM_FRAMES[quick],
-                                    fps=12)  # fmt: skip
-    if note:
-        log(note)
-    log(f"film: {path.name}, {frames} frames")
-    return path
+        return target, None  # drawn from this very trajectory before
+    path, _, note = write_film(run, outdir / FILM_NAME, max_frames=FILM_FRAMES[quick], fps=12)
+    return path, note
 
 
 def _command(nums, everything, quick) -> str:

@@ -363,6 +363,22 @@ def test_a_failing_point_is_reported_and_the_others_finish(cluster, tmp_path, ti
     assert ds.failed.values.tolist() == [0, 0, 0] and np.isfinite(ds.f_xy.values).all()
 
 
+def test_the_command_runs_an_embedded_cluster_and_closes_it(tmp_path, time_limit):
+    sweep_file = tmp_path / "s.toml"
+    sweep_file.write_text(tomli_w.dumps({"base": BASE, "seeds": [1, 2]}))
+    before = {p.pid for p in psutil.Process().children(recursive=True)}
+    with time_limit(TIME_LIMIT):
+        result = CliRunner().invoke(app, ["sweep", str(sweep_file), "-o", str(tmp_path / "out"),
+                                          "--workers", "1", "--no-progress"])  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert "2 points (2 run, 0 finished before, 0 resumed) merged into" in result.output
+    ds = xr.open_dataset(tmp_path / "out" / "sweep.nc", engine="h5netcdf")
+    assert ds.failed.values.tolist() == [0, 0] and np.isfinite(ds.f_xy.values).all()
+    assert (ds.task_seconds.values >= ds.run_seconds.values).all()
+    after = {p.pid for p in psutil.Process().children(recursive=True)}
+    assert after <= before  # the cluster's worker process is gone
+
+
 def test_cli_bad_input_is_one_line_and_exit_2(tmp_path):
     sweep_file = tmp_path / "s.toml"
     sweep_file.write_text(
@@ -441,6 +457,7 @@ def kill_a_worker_mid_sweep(client, tmp_path, time_limit):
     assert sorted(ds.point_dir.values.tolist()) == sorted(p.name for p in points)
     assert started_runs(tmp_path / victim.name) == 2  # killed once, resumed once
     assert "resumed on" in (tmp_path / victim.name / LOG_NAME).read_text()
+    assert not list(tmp_path.glob("*/.*.tmp"))  # no half-written file left behind
     # the resumed point's results equal an uninterrupted run of its config
     fresh = run_config(victim.config, tmp_path / "fresh", log=lambda m: None)
     res = read_netcdf(tmp_path / victim.name / "results.nc")

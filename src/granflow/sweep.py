@@ -552,6 +552,11 @@ def run_point(config: Mapping[str, Any], point_dir: str, index: int = 0,
         if ds is not None:
             return {"status": "skipped", "resumed": False, "seconds": 0.0, "error": None,
                     "results": ds}  # fmt: skip
+        # temporary files of atomic writes cut short by a run that died (none can be in
+        # progress: the lock is held)
+        for stale in out.glob(".*.tmp"):
+            with contextlib.suppress(OSError):
+                stale.unlink()
         resume = _checkpoint_exists(out)
         host = f"{socket.gethostname()} pid {os.getpid()}"
         _log_line(out, f"{'resumed' if resume else 'started'} on {host}")
@@ -645,7 +650,10 @@ def local_cluster(workers: int | None = None, dashboard: bool = False):
 
 
 @contextlib.contextmanager
-def _connect(client, scheduler, workers, dashboard, log) -> Iterator[Any]:
+def _connect(client, scheduler, workers, dashboard, log, closing: list) -> Iterator[Any]:
+    """A client: the one given, one of the scheduler at ``scheduler``, or one of a new
+    embedded cluster. The embedded cluster is closed in a thread appended to ``closing``
+    (its worker processes take a second or two to exit; the results are merged meanwhile)."""
     if client is not None:
         yield client
         return
@@ -671,7 +679,9 @@ def _connect(client, scheduler, workers, dashboard, log) -> Iterator[Any]:
         finally:
             c.close()
     finally:
-        cluster.close()
+        closer = threading.Thread(target=cluster.close, name="granflow-cluster-close")
+        closer.start()
+        closing.append(closer)
 
 
 class _Tally:
@@ -828,7 +838,7 @@ def run_sweep(
     The Dataset has a ``failed`` flag and an ``error`` message per point (NaN values where a
     point failed); ``attrs["failed"]`` counts them.
     """
-    from granflow.io import write_netcdf, write_text
+    from granflow.io import write_text
 
     sw = load_sweep(sweep)
     log = log or (lambda message: None)
@@ -859,16 +869,32 @@ def run_sweep(
 
         bar = _progress_bar(console or Console(stderr=True))
     tally = _Tally(len(sw.points), bar)
-    with contextlib.ExitStack() as stack:
-        if bar is not None:
-            stack.enter_context(bar)
-        cl = stack.enter_context(_connect(client, scheduler, workers, dashboard, log))
-        outcome = _execute(cl, sw, list(sw.points), out, tally, log)
+    closing: list[threading.Thread] = []
+    try:
+        with contextlib.ExitStack() as stack:
+            if bar is not None:
+                stack.enter_context(bar)
+            cl = stack.enter_context(_connect(client, scheduler, workers, dashboard, log,
+                                              closing))  # fmt: skip
+            outcome = _execute(cl, sw, list(sw.points), out, tally, log)
+        return _finish(sw, outcome, out)
+    finally:
+        for thread in closing:
+            thread.join()
+
+
+def _finish(sw: Sweep, outcome: Mapping[int, Mapping[str, Any]], out: Path):
+    """Merge the outcomes into DIR/sweep.nc; the merged Dataset."""
+    from granflow.io import write_netcdf
+
     results: dict[int, Any] = {}
     errors: dict[int, str] = {}
+    seconds: dict[int, float] = {}
     counts = {"skipped": 0, "ran": 0, "resumed": 0}
     for p in sw.points:
         res = outcome.get(p.index, {"status": "failed", "error": "not run"})
+        if res.get("seconds") is not None:
+            seconds[p.index] = float(res["seconds"])
         if res["status"] == "failed":
             errors[p.index] = res["error"]
             continue
@@ -876,7 +902,7 @@ def run_sweep(
         counts["resumed"] += bool(res.get("resumed"))
         counts["skipped"] += res["status"] == "skipped"
         results[p.index] = res["results"]
-    merged = merge_results(sw, results, errors)
+    merged = merge_results(sw, results, errors, seconds)
     merged.attrs.update({f"points_{k}": v for k, v in counts.items()})
     write_netcdf(merged, out / "sweep.nc")
     return merged
@@ -894,13 +920,15 @@ def _same(a: np.ndarray, b: np.ndarray) -> bool:
     return bool(np.array_equal(a, b))
 
 
-def merge_results(sweep: Sweep, results: Mapping[int, Any], errors: Mapping[int, str]):
+def merge_results(sweep: Sweep, results: Mapping[int, Any], errors: Mapping[int, str],
+                  seconds: Mapping[int, float] | None = None):  # fmt: skip
     """One Dataset of every point: each finished point's scalar variables, and its profile
     (and other array) variables where their shapes agree across points, along the sweep's
     dimensions (grid: one per swept setting; zip: ``point``; ``seed`` for seeds). A result
     coordinate that differs between points (``y``, which scales with each point's gap) is
     kept per point, and its dimension indexed by a coordinate that agrees (``y_over_H``).
-    Failed points hold NaN, ``failed = 1`` and their ``error``."""
+    Failed points hold NaN, ``failed = 1`` and their ``error``; ``seconds`` (by point index)
+    are the wall times of the points' tasks."""
     import xarray as xr
 
     shape = sweep.shape
@@ -981,12 +1009,15 @@ def merge_results(sweep: Sweep, results: Mapping[int, Any], errors: Mapping[int,
     failed = np.zeros(shape, dtype=np.int8)
     error = np.full(shape, "", dtype=object)
     point_dir = np.full(shape, "", dtype=object)
-    seconds = np.full(shape, np.nan)
+    run_seconds = np.full(shape, np.nan)
+    task_seconds = np.full(shape, np.nan)
     lines = []
     for p in sweep.points:
         point_dir[p.position] = p.name
+        if seconds is not None and p.index in seconds:
+            task_seconds[p.position] = seconds[p.index]
         if p.index in results:
-            seconds[p.position] = float(results[p.index].attrs.get("run_seconds", np.nan))
+            run_seconds[p.position] = float(results[p.index].attrs.get("run_seconds", np.nan))
         else:
             failed[p.position] = 1
             error[p.position] = errors.get(p.index, "not run")
@@ -996,8 +1027,16 @@ def merge_results(sweep: Sweep, results: Mapping[int, Any], errors: Mapping[int,
     variables["error"] = (pdims, error.astype(str), {"long_name": "why the point failed"})
     variables["point_dir"] = (pdims, point_dir.astype(str),
                               {"long_name": "the point's directory, beside sweep.nc"})  # fmt: skip
-    variables["run_seconds"] = (pdims, seconds, {"long_name": "run time of the point",
-                                                 "units": "s"})  # fmt: skip
+    variables["run_seconds"] = (
+        pdims,
+        run_seconds,
+        {"long_name": "simulation time of the point (its run_seconds)", "units": "s"},
+    )
+    variables["task_seconds"] = (
+        pdims,
+        task_seconds,
+        {"long_name": "wall time of the point's task in its worker", "units": "s"},
+    )
 
     attrs: dict[str, Any] = {
         "title": "granflow sweep",

@@ -15,7 +15,6 @@ import xarray as xr
 
 __all__ = [
     "Estimate",
-    "average_strain",
     "by_point",
     "central_share",
     "estimate",
@@ -116,11 +115,6 @@ def estimate(ds: xr.Dataset, name: str) -> Estimate:
     value = float(ds[name]) if name in ds else math.nan
     err = float(ds[f"{name}_err"]) if f"{name}_err" in ds else math.nan
     return Estimate(value, err)
-
-
-def average_strain(ds: xr.Dataset) -> np.ndarray:
-    """The strain U t / H of each point's averaging phase (U = 1)."""
-    return np.asarray(ds["averaging_time"] / ds["H"], dtype=float)
 
 
 # ---------------------------------------------------------------------------- profiles

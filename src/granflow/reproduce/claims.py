@@ -474,21 +474,38 @@ def _check_layers_pairs(ctx: Context) -> Verdict:
 
 
 def _check_convergence(ctx: Context) -> Verdict:
-    def conv(name):
-        return _series(ctx.raw(name), "converged_at").ravel()
+    def runs(names):
+        cpp, strain, flags = [], [], []
+        for name in names:
+            ds = ctx.raw(name)
+            cpp.append(_series(ds, "converged_at").ravel())
+            strain.append(
+                _series(ds, "converged_at_strain").ravel()
+                if "converged_at_strain" in ds
+                else np.full(cpp[-1].shape, np.nan)
+            )
+            flags.append(_series(ds, "converged").ravel() if "converged" in ds
+                         else np.isfinite(cpp[-1]).astype(float))  # fmt: skip
+        return np.concatenate(cpp), np.concatenate(strain), np.concatenate(flags)
 
-    b = np.concatenate([conv(n) for n in ("nu_ep06", "nu_ep08", "fig04", "fig05")])
-    a = conv("fig03")
-    fb, fa = np.isfinite(b), np.isfinite(a)
-    med_b = float(np.median(b[fb])) if fb.any() else math.nan
-    med_a = float(np.median(a[fa])) if fa.any() else math.nan
-    ok = fb.mean() >= 0.8 and med_b <= 700.0
-    return Verdict(f"type B: median {_f(med_b)} collisions per particle ({fb.sum()} of "
-                   f"{b.size} runs judged converged; each point's converged_at is in the "
-                   f"figures' data); type A: median {_f(med_a)} ({fa.sum()} of {a.size})",
-                   "yes" if ok else "partly" if fb.mean() >= 0.5 else "no",
-                   "holds for a median near 500 (<= 700) with >= 80 % of the type-B runs "
-                   "converged; type A takes longer here")  # fmt: skip
+    def median(x):
+        x = x[np.isfinite(x)]
+        return float(np.median(x)) if x.size else math.nan
+
+    b, b_strain, b_ok = runs(("nu_ep06", "nu_ep08", "fig04", "fig05"))
+    a, a_strain, _ = runs(("fig03",))
+    settled = np.isfinite(b)
+    med_b = median(b)
+    ok = settled.mean() >= 0.8 and med_b <= 700.0
+    return Verdict(f"type B: settled after a median {_f(med_b)} collisions per particle "
+                   f"({_f(median(b_strain))} strains), {int(settled.sum())} of {b.size} runs "
+                   f"settled, {int(np.nansum(b_ok))} also steady while averaging; type A: "
+                   f"median {_f(median(a))} ({_f(median(a_strain))} strains), "
+                   f"{int(np.isfinite(a).sum())} of {a.size} settled",
+                   "yes" if ok else "partly" if settled.mean() >= 0.5 else "no",
+                   "holds for a type-B median near 500 (<= 700) with >= 80 % of the runs "
+                   "settled (the drift test of granflow.flows.convergence); type A takes longer "
+                   "here")  # fmt: skip
 
 
 # --------------------------------------------------------------------------------------------
@@ -559,6 +576,6 @@ CLAIMS: list[Claim] = [
           "peaks within 0.3 R of 2R and 4R at the densest point", ("nu_ep06",),
           _check_layers_pairs),
     Claim("convergence", (), "Convergence in about 500 collisions per particle (type A "
-          "longer here)", "type-B median <= 700 with >= 80 % converged",
+          "longer here)", "type-B median <= 700 with >= 80 % settled",
           ("nu_ep06", "nu_ep08", "fig04", "fig05", "fig03"), _check_convergence),
 ]  # fmt: skip

@@ -18,7 +18,7 @@ import xarray as xr
 
 from granflow.errors import GranflowError
 from granflow.flows.couette_cell import PAPER_STRESS_FACTOR
-from granflow.reproduce.analysis import average_strain, seed_mean
+from granflow.reproduce.analysis import seed_mean
 
 __all__ = ["FIGURES", "Context", "FigureSpec", "nu_3d_axis"]
 
@@ -175,12 +175,14 @@ def _theory_grid(lo=0.05, hi=0.8, n=120) -> np.ndarray:
     return np.linspace(lo, hi, n)
 
 
-def _with_strain(ds: xr.Dataset) -> xr.Dataset:
-    """``ds`` with the strain of each point's averaging phase (``average_strain``)."""
-    strain = average_strain(ds)
-    return ds.assign(average_strain=(ds["H"].dims, strain,
-                                     {"long_name": "strain U t / H of the averaging phase",
-                                      "units": "1"}))  # fmt: skip
+STRAIN_VARS = ("settling_strain", "averaging_strain", "converged_at", "converged_at_strain",
+               "converged")  # fmt: skip
+
+
+def _with_strain(data: xr.Dataset, ds: xr.Dataset) -> xr.Dataset:
+    """``data`` with each point's strains (settling, averaging, when judged converged) and its
+    convergence flag from ``ds``, the study they come from."""
+    return data.merge(ds[[n for n in STRAIN_VARS if n in ds]], compat="override")
 
 
 # --------------------------------------------------------------------------------------------
@@ -268,7 +270,7 @@ def _profile_data(ds: xr.Dataset, caption_rh: Sequence[float], stress: Sequence[
     data = _keep(ds, PROFILE_VARS)
     data = data.assign(caption_R_over_H=("point", list(caption_rh)),
                        sigma_N_paper=("point", list(stress)))  # fmt: skip
-    return _with_strain(data.merge(ds[["averaging_time"]]))
+    return _with_strain(data, ds)
 
 
 def _fig03(ctx: Context):
@@ -352,12 +354,7 @@ def _both_ep(ctx: Context) -> xr.Dataset:
 
 
 def _scalar_data(both: xr.Dataset, names: Sequence[str]) -> xr.Dataset:
-    data = _keep(both, ["nu_bulk", *names, "converged_at", "H", "averaging_time"])
-    data = data.assign(average_strain=data["averaging_time"] / data["H"])
-    data["average_strain"].attrs = {"long_name": "strain U t / H of the averaging phase",
-                                    "units": "1"}  # fmt: skip
-    data = data.drop_vars([v for v in data.data_vars if str(v).startswith("averaging_time")
-                           or str(v).startswith("H")])  # fmt: skip
+    data = _with_strain(_keep(both, ["nu_bulk", *names]), both)
     return data.rename({"material.restitution": "e_p"})
 
 
@@ -410,7 +407,7 @@ def _fig07(ctx: Context):
     ax.set_title(r"temperature partition, type B, $\epsilon_w = \epsilon_p$ = 0.8")
     ax.legend(fontsize="small")
     data = _keep(ds, ("nu_bulk", "uu_scaled", "vv_scaled", "ww_scaled", "converged_at"))
-    return fig, _with_strain(data.merge(ds[["H", "averaging_time"]]))
+    return fig, _with_strain(data, ds)
 
 
 def _stress_figure(ctx: Context, name: str, js_func, label: str):
@@ -442,7 +439,7 @@ def _stress_figure(ctx: Context, name: str, js_func, label: str):
     ax.set_title(f"{label}, type B, " + r"$\epsilon_w$ = 0.8", fontsize="medium", pad=28)
     data = _keep(ds, ("nu_bulk", name, "kinetic_fraction_xy", "kinetic_fraction_yy",
                       "converged_at"))  # fmt: skip
-    data = _with_strain(data.merge(ds[["H", "averaging_time"]]))
+    data = _with_strain(data, ds)
     data = data.assign_coords(nu_theory=nu)
     data[f"{name}_jenkins_savage"] = ("nu_theory", js, {"long_name": JS_NOTE})
     data[f"{name}_kinetic_theory"] = ("nu_theory", kt, {"long_name": KT_NOTE})
@@ -568,7 +565,7 @@ def _fig15(ctx: Context):
     ax.set_title(r"collision angles against $\nu$, type B, $\epsilon_w$ = 0.8, "
                  r"$\epsilon_p$ = 0.6", fontsize="medium")  # fmt: skip
     data = _keep(ds, ("P", "nu_bulk"))
-    return fig, _with_strain(data.merge(ds[["H", "averaging_time"]]))
+    return fig, _with_strain(data, ds)
 
 
 def _pairs(ctx: Context, which: int):
@@ -597,7 +594,7 @@ def _pairs(ctx: Context, which: int):
     ax.set_title(("normal pair correlation", r"parallel pair correlation, $|y - y_0| < 2R$")[which]
                  + r", type B, $\epsilon_p$ = 0.6", fontsize="medium")  # fmt: skip
     data = _keep(ds, ("P_y", "P_x", "pair_n", "nu_bulk"))
-    return fig, _with_strain(data.merge(ds[["H", "averaging_time"]]))
+    return fig, _with_strain(data, ds)
 
 
 def _fig16(ctx: Context):

@@ -250,6 +250,7 @@ def scorecard(
         out.append(f"| {name} | `{study.file}` | {n} | {study.description} |")
     out.append("")
     out += ["Dense points start from a square lattice near their solid fraction and run for "
-            "longer: the strain U t / H of each point's averaging phase is in the figures' "
-            "netCDF data (`average_strain`).", ""]  # fmt: skip
+            "longer: each point's strains U t / H (`settling_strain`, `averaging_strain`, "
+            "`converged_at_strain`) and its `converged` flag are in the figures' netCDF data.",
+            ""]  # fmt: skip
     return "\n".join(out) + "\n"

@@ -42,13 +42,15 @@ __all__ = [
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs" / "campbell_brennen_1985"
 
 #: How ``--quick`` shrinks a study: factors on L and N (together, so H and nu stay) and on the
-#: run lengths (settling and averaging, in collisions per particle), and how many of its
-#: seeds it keeps.
+#: run lengths (settling and averaging, in collisions per particle and in strain), and how many
+#: of its seeds it keeps.
 QUICK = {"size": 0.5, "run": 0.2, "seeds": 1}
 
-# the run lengths --quick shrinks, with their defaults (granflow.sections.Run); the intervals
+# the run lengths --quick shrinks (in collisions per particle and in strain), with their
+# defaults (granflow.sections.Run); the intervals
 # (sampling, control, checkpoints) stay, so a quick run takes fewer samples, not more often
-_CPP_SETTINGS = {"run.settle": 500.0, "run.average": 500.0}
+_CPP_SETTINGS = {"run.settle": 500.0, "run.average": 500.0, "run.settle_strain": 50.0,
+                 "run.average_strain": 100.0}  # fmt: skip
 _START_MARGIN = 1e-9  # the start generator's margin on the lattice spacing
 
 

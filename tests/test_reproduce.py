@@ -68,7 +68,8 @@ def test_every_study_is_a_valid_sweep_full_and_quick(name):
         assert abs(cb.cell.particles - QUICK["size"] * ca.cell.particles) <= 0.5
         assert cb.run.settle == pytest.approx(QUICK["run"] * ca.run.settle)
         assert cb.run.average == pytest.approx(QUICK["run"] * ca.run.average)
-        assert cb.run.sample_every == ca.run.sample_every
+        assert cb.run.sample_every == pytest.approx(QUICK["sampling"] * ca.run.sample_every)
+        assert cb.measure.every == pytest.approx(QUICK["sampling"] * ca.measure.every)
         if cb.cell.gap is None:
             assert cb.cell.start_solid_fraction <= ca.cell.start_solid_fraction
 

@@ -3,8 +3,8 @@
 Each :class:`Study` names a sweep file of ``configs/campbell_brennen_1985/`` (the paper's
 cases, commented there with their captions and units). :func:`study_sweep` reads it and, for
 ``quick``, shrinks it (:data:`QUICK`): half the period L and half the disks, so H and nu stay
-where they are, a fifth of the settling and averaging (the sampling and control intervals
-stay) and only the first seed, with start lattices re-fitted to the fewer disks.
+where they are, a fifth of the settling and averaging, samples five times further apart and
+only the first seed, with start lattices re-fitted to the fewer disks.
 :func:`run_studies` runs the studies on one Dask client (an embedded cluster of ``workers``
 processes, or the scheduler at ``scheduler``),
 most expensive first, each with :func:`granflow.sweep.run_sweep`, which skips every point
@@ -42,15 +42,16 @@ __all__ = [
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs" / "campbell_brennen_1985"
 
 #: How ``--quick`` shrinks a study: factors on L and N (together, so H and nu stay) and on the
-#: run lengths (settling and averaging, in collisions per particle and in strain), and how many
-#: of its seeds it keeps.
-QUICK = {"size": 0.5, "run": 0.2, "seeds": 1}
+#: run lengths (settling and averaging, in collisions per particle and in strain), how many
+#: of its seeds it keeps, and the factor on its sampling intervals (fewer samples).
+QUICK = {"size": 0.5, "run": 0.2, "seeds": 1, "sampling": 5.0}
 
-# the run lengths --quick shrinks (in collisions per particle and in strain), with their
-# defaults (granflow.sections.Run); the intervals
-# (sampling, control, checkpoints) stay, so a quick run takes fewer samples, not more often
+# the run lengths --quick shrinks (in collisions per particle and in strain), and the sampling
+# intervals it widens, with their defaults (granflow.sections.Run, Measure); the control and
+# checkpoint intervals stay
 _CPP_SETTINGS = {"run.settle": 500.0, "run.average": 500.0, "run.settle_strain": 50.0,
                  "run.average_strain": 100.0}  # fmt: skip
+_SAMPLING_SETTINGS = {"run.sample_every": 0.2, "run.sample_strain": 0.01, "measure.every": 1.0}
 _START_MARGIN = 1e-9  # the start generator's margin on the lattice spacing
 
 
@@ -152,6 +153,8 @@ def _shrink(data: dict[str, Any]) -> None:
     scale("cell.particles", size, None, as_int=True)
     for dotted, default in _CPP_SETTINGS.items():
         scale(dotted, runs, default)
+    for dotted, default in _SAMPLING_SETTINGS.items():
+        scale(dotted, QUICK["sampling"], default)
     # the start lattices of fewer disks in a shorter cell: as dense as each can be, at most
     # the full study's start
     cell = base.setdefault("cell", {})

@@ -56,9 +56,17 @@ def test_every_claim_names_known_figures_and_studies():
 def test_every_study_is_a_valid_sweep_full_and_quick(name):
     full = load_sweep(study_sweep(name))
     quick = load_sweep(study_sweep(name, quick=True))
-    # quick keeps the first seed of each point
+    # quick keeps the first seed of each point, and every other point of a long series
     first = [p for p in full.points if "run.seed" not in p.values
              or p.values["run.seed"] == full.seeds[0]]  # fmt: skip
+    if full.mode == "zip" and len(first) > QUICK["thin_above"]:
+        picks = sorted({*range(0, len(first), 2), len(first) - 1})
+        first = [first[i] for i in picks]
+    if full.mode == "grid":
+        assert len(quick.points) <= len(first)
+        first = [min(first, key=lambda a, b=b: abs(a.config.cell.particles / 2
+                                                    - b.config.cell.particles))
+                 for b in quick.points]  # fmt: skip
     assert len(quick.points) == len(first)
     for a, b in zip(first, quick.points, strict=True):
         assert a.config.run.seed == b.config.run.seed

@@ -27,7 +27,7 @@ from granflow.reproduce.analysis import (
     wall_ratios,
     wall_slip,
 )
-from granflow.reproduce.figures import FIG05_RH, Context
+from granflow.reproduce.figures import Context, eq3_rh
 
 __all__ = ["CLAIMS", "Claim", "Verdict", "caption_gaps"]
 
@@ -67,19 +67,19 @@ def _series(ds: xr.Dataset, name: str) -> np.ndarray:
 # units and geometry
 
 
-#: The captions' H/R, by study and point.
+#: The captions' H/R, by study and point (figure 5's from each point's sigma_N, eq. 3).
 CAPTION_H = {
     "fig03": (1 / 0.025, 1 / 0.042, 1 / 0.051),
     "fig04": (1 / 0.025, 1 / 0.034, 1 / 0.048),
-    "fig05": tuple(1 / r for r in FIG05_RH),
 }
 
 
 def caption_gaps(ctx: Context) -> list[tuple[str, int, float, Estimate, Estimate]]:
     """(study, point, caption H/R, measured H/R, bulk nu) for figures 3-5."""
     rows = []
-    for name, targets in CAPTION_H.items():
+    for name in ("fig03", "fig04", "fig05"):
         ds = ctx.study(name)
+        targets = CAPTION_H.get(name) or [1.0 / r for r in eq3_rh(ds)]
         for i, (target, p) in enumerate(zip(targets, by_point(ds), strict=True)):
             rows.append((name, i, target, estimate(p, "H"), estimate(p, "nu_bulk")))
     return rows
@@ -99,7 +99,8 @@ def _check_gaps(ctx: Context) -> Verdict:
 
 def _check_units(ctx: Context) -> Verdict:
     ds = ctx.study("fig05")
-    p = by_point(ds)[FIG05_RH.index(0.042)]
+    rh = eq3_rh(ds)
+    p = by_point(ds)[int(np.argmin(np.abs(np.asarray(rh) - 0.042)))]
     nu = estimate(p, "nu_bulk")
     units = ctx.study("units")
     heights = _series(units, "H")  # (normal_stress, particles)
@@ -215,7 +216,7 @@ def _check_t_scaling(ctx: Context) -> Verdict:
         vals.append(Estimate(float(t) * h2, t.err * h2))
     arr = np.array([float(v) for v in vals])
     spread = float(np.std(arr) / np.mean(arr))
-    return Verdict("T (H/R)^2 / U^2 at R/H = " + ", ".join(f"{r}" for r in FIG05_RH) + ": "
+    return Verdict("T (H/R)^2 / U^2 at R/H = " + ", ".join(f"{r}" for r in eq3_rh(ds)) + ": "
                    + ", ".join(v.text() for v in vals), _yes(spread < 0.1),
                    f"relative spread {100 * spread:.1f} % (holds below 10 %)")  # fmt: skip
 

@@ -305,14 +305,22 @@ def _fig04(ctx: Context):
     return fig, _profile_data(ds, rh, stress)
 
 
-FIG05_RH = (0.025, 0.033, 0.042, 0.05)
+#: Eq. (3): sigma_N = 0.567 (R/H)^2 in the paper's unit.
+EQ3_COEFFICIENT = 0.567
+
+
+def eq3_rh(ds: xr.Dataset) -> list[float]:
+    """The R/H each point of the eq. (3) study was set for, from its sigma_N."""
+    stress = np.atleast_1d(np.asarray(ds["normal_stress_paper"].values, dtype=float))
+    return [round(float(np.sqrt(s / EQ3_COEFFICIENT)), 4) for s in stress]
 
 
 def _fig05(ctx: Context):
     from granflow.plot import profiles
 
     ds = ctx.study("fig05")
-    stress = [0.567 * r**2 for r in FIG05_RH]
+    rh = eq3_rh(ds)
+    stress = [EQ3_COEFFICIENT * r**2 for r in rh]
     plot = cases(ds, **{"R/H": _rh(ds)})
     plt = _plt()
     fig, axes = plt.subplots(1, 3, figsize=(11.0, 4.2))
@@ -320,7 +328,7 @@ def _fig05(ctx: Context):
     legend_below(fig, axes[-1])
     fig.suptitle(r"type B, $\sigma_N$ = 0.567 $(R/H)^2$ (eq. 3, paper's unit); "
                  r"T scaled by $(R/H)^2$", fontsize="medium")  # fmt: skip
-    return fig, _profile_data(ds, FIG05_RH, stress)
+    return fig, _profile_data(ds, rh, stress)
 
 
 def _fig08(ctx: Context):

@@ -15,7 +15,7 @@ import numpy as np
 
 from granflow.reproduce.analysis import by_point
 from granflow.reproduce.claims import CLAIMS, Verdict, caption_gaps
-from granflow.reproduce.figures import Context
+from granflow.reproduce.figures import EQ3_COEFFICIENT, Context
 from granflow.reproduce.studies import STUDIES
 
 __all__ = ["scorecard", "unit_rows"]
@@ -71,7 +71,7 @@ def unit_rows(ctx: Context) -> list[str]:
             "config.cell.particles", 0))  # fmt: skip
         length = float(ds.attrs.get("config.cell.length", 40.0))
         per_length = n / length
-        sig = stress.get(name, [0.567 / t**2 for t in (40.0, 1 / 0.033, 1 / 0.042, 20.0)])[i]
+        sig = stress[name][i] if name in stress else EQ3_COEFFICIENT / target**2
         implied = float(nu) * target / math.pi
         lines.append(f"| {int(name[3:])}.{i + 1} | {sig:.4g} | {target:.1f} | "
                      f"{h.text(3)} | {nu.text(3)} | {per_length:.2f} | "

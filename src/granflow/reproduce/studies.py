@@ -3,8 +3,9 @@
 Each :class:`Study` names a sweep file of ``configs/campbell_brennen_1985/`` (the paper's
 cases, commented there with their captions and units). :func:`study_sweep` reads it and, for
 ``quick``, shrinks it (:data:`QUICK`): half the period L and half the disks, so H and nu stay
-where they are, a fifth of the settling and averaging, samples five times further apart and
-only the first seed, with start lattices re-fitted to the fewer disks.
+where they are, a fifth of the settling and averaging, samples five times further apart, only
+the first seed and every other point of a long series, with start lattices re-fitted to the
+fewer disks.
 :func:`run_studies` runs the studies on one Dask client (an embedded cluster of ``workers``
 processes, or the scheduler at ``scheduler``),
 most expensive first, each with :func:`granflow.sweep.run_sweep`, which skips every point
@@ -43,8 +44,9 @@ CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs" / "campbell_brennen
 
 #: How ``--quick`` shrinks a study: factors on L and N (together, so H and nu stay) and on the
 #: run lengths (settling and averaging, in collisions per particle and in strain), how many
-#: of its seeds it keeps, and the factor on its sampling intervals (fewer samples).
-QUICK = {"size": 0.5, "run": 0.2, "seeds": 1, "sampling": 5.0}
+#: of its seeds it keeps, the factor on its sampling intervals (fewer samples), and above how
+#: many points a series is thinned to every other point.
+QUICK = {"size": 0.5, "run": 0.2, "seeds": 1, "sampling": 5.0, "thin_above": 3}
 
 # the run lengths --quick shrinks (in collisions per particle and in strain), and the sampling
 # intervals it widens, with their defaults (granflow.sections.Run, Measure); the control and
@@ -132,6 +134,27 @@ def study_sweep(name: str, quick: bool = False) -> dict[str, Any]:
     return data
 
 
+def _thin(data: dict[str, Any], vary: dict[str, list[Any]]) -> None:
+    """Every other point of a long series (the first and the last kept): a zip sweep of more
+    than :data:`QUICK` ``"thin_above"`` points, or each such list of a grid."""
+    above = QUICK["thin_above"]
+
+    def keep(n: int) -> list[int]:
+        idx = list(range(0, n, 2))
+        return idx if idx[-1] == n - 1 else [*idx, n - 1]
+
+    if data.get("mode", "grid") == "zip":
+        n = max((len(v) for v in vary.values()), default=0)
+        if n > above:
+            picks = keep(n)
+            for key, values in vary.items():
+                vary[key] = [values[i] for i in picks]
+    else:
+        for key, values in vary.items():
+            if len(values) > above:
+                vary[key] = [values[i] for i in keep(len(values))]
+
+
 def _shrink(data: dict[str, Any]) -> None:
     """Apply :data:`QUICK` in place to a sweep dict with an inline base."""
     base = data["base"]
@@ -139,6 +162,7 @@ def _shrink(data: dict[str, Any]) -> None:
     size, runs = QUICK["size"], QUICK["run"]
     if data.get("seeds"):
         data["seeds"] = list(data["seeds"])[: QUICK["seeds"]]
+    _thin(data, vary)
 
     def scale(dotted: str, factor: float, default: float | None, as_int: bool = False):
         table, key = _table(base, dotted)

@@ -148,8 +148,10 @@ def scorecard(
         f"{counts['no']} do not**"
         + (f", {counts['not tested']} not tested." if counts["not tested"] else "."),
         "",
-        "Error bars are standard errors of the mean over independent seeds (the spread "
-        "s / sqrt(n)); the paper gives none. The experimental points the paper plots "
+        "Error bars are standard errors: the larger of each run's own (a jackknife over the "
+        "records of its averaging window, granflow.flows.window) and the spread over "
+        "independent seeds, s / sqrt(n); the paper gives none. The experimental points the "
+        "paper plots "
         "(Bagnold 1954; Savage & Sayed 1980, 1981) are not at hand and are not drawn; the "
         "theory curves are granflow.theory's: Jenkins & Savage (1983) for spheres, taken at "
         "the equivalent nu_3D of eq. (8) read as equal mean spacing, 4/(3 sqrt(pi)) nu^1.5 "
@@ -159,9 +161,10 @@ def scorecard(
     ]
     if ctx.quick:
         out += [
-            "> Quick mode: small cells, short runs and one seed (so no error bars from the "
-            "spread over seeds), for a look at the pipeline. The numbers below are not the "
-            "reproduction; `granflow reproduce all` is.",
+            "> Quick mode: small cells, short runs, one seed and every other point of a series, "
+            "for a look at the pipeline (runs this short seldom pass the drift test of "
+            "settling). The numbers below are not the reproduction; `granflow reproduce all` "
+            "is.",
             "",
         ]
     if all(n in ctx.data for n in ("units", "fig03", "fig04", "fig05", "nu_ep06")):

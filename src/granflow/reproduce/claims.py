@@ -143,7 +143,7 @@ def _check_length(ctx: Context) -> Verdict:
     return Verdict(
         f"L = {lengths[1]} R against L = {lengths[0]} R: {', '.join(parts)}",
         _yes(ok),
-        "change over the shorter cell's value; errors from two seeds each",
+        "change over the shorter cell's value, against the combined standard errors",
     )
 
 

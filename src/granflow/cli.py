@@ -1,4 +1,5 @@
-"""The ``granflow`` command line: runs and sweeps, the demo, benchmarks, figures and films."""
+"""The ``granflow`` command line: runs and sweeps, the demo, benchmarks, figures, films and the
+paper's reproduction."""
 
 from __future__ import annotations
 
@@ -263,7 +264,7 @@ def demo(
     try:
         cfg = load_config(path)
         console().print(f"running {path.name}: {cfg.cell.particles} disks, type-{cfg.cell.wall} "
-                      f"walls, sigma_N = {cfg.cell.normal_stress}")  # fmt: skip
+                      f"walls, sigma_N = {cfg.cell.target_normal_stress:.4g}")  # fmt: skip
         results = _run(cfg, output, False, progress)
     except Interrupted as err:
         _interrupted(err, path, output, [])
@@ -455,6 +456,47 @@ def animate(
         _log(note)
     _log(f"{frames} frames")
     sys.stdout.write(f"{path}\n")
+
+
+@app.command()
+def reproduce(
+    figure: str = typer.Argument(..., help="A figure of the paper, 1-17 (or 3,4,...), or all."),
+    output: Path = typer.Option(None, "-o", "--output",
+                                help="Directory (runs/reproduce, --quick: runs/reproduce-quick)."),
+    quick: bool = typer.Option(False, "--quick",
+                               help="Half the disks, a fifth of the collisions: a quick look."),
+    workers: int = typer.Option(None, "--workers", help="Worker processes (default: one a core)."),
+    scheduler: str = typer.Option(None, "--scheduler", help="Address of a running Dask scheduler."),
+    docs: Path = typer.Option(None, "--docs", help="Also write the scorecard here, small PNGs."),
+):  # fmt: skip
+    """Reproduce the paper: the runs behind each figure (reused when done), the figures as PNG,
+    PDF and netCDF, the scorecard reproduction.md, and the type-B film."""
+    from granflow.reproduce import parse_figures
+    from granflow.reproduce import reproduce as run_reproduction
+
+    if output is None:
+        output = Path("runs/reproduce-quick" if quick else "runs/reproduce")
+    try:
+        nums = parse_figures(figure)
+        if workers is not None and workers < 1:
+            raise GranflowError(f"--workers = {workers} is out of range: must be an integer >= 1")
+        if workers is not None and scheduler is not None:
+            raise GranflowError("--workers is for the embedded cluster; it cannot be combined "
+                                "with --scheduler (start the workers there)")  # fmt: skip
+        _announce_compile()
+        report = run_reproduction(nums, output, quick=quick, workers=workers,
+                                  scheduler=scheduler, docs=docs, log=_log)  # fmt: skip
+    except (GranflowError, ValueError, OSError) as err:
+        _fail(err)
+    counts = {k: sum(v.holds == k for v in report.verdicts.values()) for k in ("yes", "partly")}
+    t = report.timing
+    _log(f"{len(report.figures)} figures in {output}/ (fig*.png, .pdf, .nc); scorecard "
+         f"{report.scorecard}" + (f"; film {report.film}" if report.film else ""))  # fmt: skip
+    if report.verdicts:
+        _log(f"{counts['yes']} of {len(report.verdicts)} claims hold, {counts['partly']} partly")
+    _log(f"runs {t.get('runs', 0):.1f} s ({t.get('runs_done', 0):.0f} made, "
+         f"{t.get('runs_reused', 0):.0f} reused), figures {t.get('draw', 0):.1f} s, "
+         f"total {t.get('total', 0):.1f} s ({t.get('cpu', 0):.0f} s of CPU)")  # fmt: skip
 
 
 def main():  # pragma: no cover

@@ -11,6 +11,7 @@ the dotted setting and its allowed range. :data:`CELL_MODELS` is filled by
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 import types
@@ -409,7 +410,9 @@ def _fmt(value: Any) -> str:
             return "inf" if value > 0 else "-inf"
         return repr(value)
     if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        # a TOML basic string: quotes, backslashes and control characters escaped, so a
+        # message quoting the value stays on one line
+        return json.dumps(value, ensure_ascii=False)
     if isinstance(value, Mapping):
         return "{...}"
     return repr(value)

@@ -312,10 +312,14 @@ def test_every_reported_scalar_and_profile_has_an_error(small):
         err = ds[f"{name}_err"]
         assert err.dims == ("y",) and np.all(np.isfinite(err.values)), name
         assert np.all(err.values >= 0.0), name
-    # the error of a ratio is not the ratio of errors: f_xy's relative error holds the shear
-    # rate's twice over and the wall stress's once (correlated, so not in quadrature exactly)
-    rel = {k: float(ds[f"{k}_err"]) / abs(float(ds[k])) for k in ("f_xy", "sigma_xy")}
-    assert rel["f_xy"] > rel["sigma_xy"]
+    # the error of a ratio is propagated, not copied: f_xy = sigma_xy / shear_rate^2, so to
+    # first order its relative error lies between |r_s - 2 r_g| (fully correlated) and
+    # r_s + 2 r_g (anti-correlated), and it is neither the stress's nor the rate's alone
+    rel = {k: float(ds[f"{k}_err"]) / abs(float(ds[k])) for k in ("f_xy", "sigma_xy", "shear_rate")}
+    low = abs(rel["sigma_xy"] - 2.0 * rel["shear_rate"])
+    high = rel["sigma_xy"] + 2.0 * rel["shear_rate"]
+    assert 0.95 * low <= rel["f_xy"] <= 1.05 * high  # (5 %: the jackknife is not linearised)
+    assert rel["f_xy"] != rel["sigma_xy"] and rel["f_xy"] != 2.0 * rel["shear_rate"]
     # each phase's length in strain, time and collisions per particle
     for phase in ("settling", "averaging"):
         assert float(ds[f"{phase}_strain"]) > 0.0
@@ -359,12 +363,7 @@ def test_summary_prints_value_and_error(small):
 
     ds, out = small
     console = Console(record=True, width=200)
-    original = cli.Console
-    cli.Console = lambda: console
-    try:
-        cli._summary(ds, out)
-    finally:
-        cli.Console = original
+    cli._summary(ds, out, screen=console)
     text = console.export_text()
     assert "f_xy" in text and "+-" in text
     assert "averaged over a strain of" in text

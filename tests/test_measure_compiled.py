@@ -287,7 +287,8 @@ def test_a_couette_run_measures_as_the_array_code_would():
     margin = cfg.measure.bulk_margin
 
     def both():
-        due = run.reached(run.next_distribution)
+        # (called after the sample is counted) distributions every distribution_every samples
+        due = (run.samples - 1) % run.distribution_every == 0
         sim = run.sim
         pos = sim.positions()
         x, y, u, v, w = pos[:, 0], pos[:, 1], sim.u.copy(), sim.v.copy(), sim.w.copy()

@@ -59,12 +59,13 @@ def _sweep(results, with_errors=True):
     are scaled per point (so each line is distinguishable), with ``_err`` variables or not."""
     stresses = [0.001, 0.003, 0.01]
     seeds = [1, 2]
+    bare = _without_errors(results)
     rows = []
     for i, _ in enumerate(stresses):
         cols = []
         for j, _ in enumerate(seeds):
             k = 1.0 + 0.1 * i + 0.01 * j
-            p = results.copy(deep=True)
+            p = bare.copy(deep=True)
             for name in ("nu", "T", "nu_bulk", "f_xy", "f_yy", "friction", "S_prime", "H"):
                 p[name] = p[name] * k
             if with_errors:
@@ -74,6 +75,11 @@ def _sweep(results, with_errors=True):
         rows.append(xr.concat(cols, dim=pd.Index(seeds, name="seed"), combine_attrs="override"))
     return xr.concat(rows, dim=pd.Index(stresses, name="cell.normal_stress"),
                      combine_attrs="override")  # fmt: skip
+
+
+def _without_errors(ds):
+    """``ds`` without its ``<name>_err`` variables."""
+    return ds.drop_vars([name for name in ds.data_vars if name.endswith("_err")])
 
 
 @pytest.fixture(scope="session")
@@ -157,7 +163,17 @@ def test_profiles_of_a_run(results):
     assert axes[0].get_ylabel() == r"$y/H$"
     assert axes[3].get_xlabel() == r"$-\langle\omega\rangle H/U$"
     assert axes[0].get_xlim() == (0.0, 1.0)
-    # results.nc has no per-strip errors yet: no error bars
+    # results.nc holds per-strip errors: horizontal bars of twice the standard error
+    spin_err = results["spin_scaled_err"] if "spin_scaled_err" in results else (
+        results["omega_err"] * float(results.H) / float(results.attrs["config.cell.wall_speed"]))
+    for ax, err in zip(axes, (results.u_err, results.nu_err, results.T_err, spin_err),
+                       strict=True):  # fmt: skip
+        (bars,) = _errorbars(ax)
+        assert bars.has_xerr and not bars.has_yerr
+        widths = np.array([s[1][0] - s[0][0] for s in bars.lines[2][0].get_segments()])
+        np.testing.assert_allclose(widths, 2.0 * err.values[np.isfinite(err.values)])
+    # and none without them
+    axes = plot.profiles(_without_errors(results))
     assert not any(c.has_xerr for ax in axes for c in _errorbars(ax))
 
 
@@ -354,6 +370,9 @@ def test_scalars_vs_by_a_dimension_and_without_errors(results, sweep):
     assert [t.get_text() for t in ax.get_legend().get_texts()] == ["seed = 1", "seed = 2"]
     assert not _errorbars(ax)[0].has_yerr  # friction has no _err
     ax = plot.scalars_vs(results, "nu_bulk", "f_yy")
+    (bars,) = _errorbars(ax)
+    assert bars.has_xerr and bars.has_yerr  # a run's results carry their errors
+    ax = plot.scalars_vs(_without_errors(results), "nu_bulk", "f_yy")
     (bars,) = _errorbars(ax)
     assert not bars.has_xerr and not bars.has_yerr
     assert len(bars.lines[0].get_xdata()) == 1

@@ -221,9 +221,10 @@ def _floor_log10(x):
     return math.floor(math.log10(abs(x)))
 
 
-def _summary(results, output):
+def _summary(results, output, screen=None):
     """The main scalars with their standard errors (all of them are in results.nc), the
-    flags and the warnings of the run."""
+    flags and the warnings of the run (the table on ``screen``, a new stdout console by
+    default; the warnings on stderr)."""
     from rich.console import Console
     from rich.markup import escape
     from rich.table import Table
@@ -246,7 +247,7 @@ def _summary(results, output):
     if "run_seconds" in results.attrs:
         caption.append(f"run time {results.attrs['run_seconds']:.1f} s")
     table.caption = "; ".join(caption)
-    Console().print(table)
+    (Console() if screen is None else screen).print(table)
     for line in filter(None, str(results.attrs.get("warnings", "")).split("; ")):
         console().print(f"[yellow]warning:[/yellow] {escape(line)}", soft_wrap=True,
                       highlight=False)  # fmt: skip

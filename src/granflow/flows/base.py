@@ -89,6 +89,9 @@ class Experiment:
         self.phase = "settle"
         self.complete = False
         self.strain = 0.0
+        # the strain is integrated exactly from the last change of the gap's motion (the gap
+        # moves linearly between changes), so where the engine stops never changes it
+        self.strain_anchor = (sim.now, 0.0, self._gap())
         self.starts = {"settle": self._mark(), "average": None}
         self.settle_end = float(run.settle)  # collisions per particle (the first length)
         self.average_end = float(run.settle + run.average)  # at least this many
@@ -253,13 +256,23 @@ class Experiment:
     # ------------------------------------------------------------------ running
     def _advance(self, collisions, t_stop) -> None:
         sim = self.sim
-        h0, t0 = self._gap(), sim.now
         span = None if t_stop == math.inf else max(t_stop - sim.now, 0.0)
         if collisions is None and span is None:
             raise RuntimeError("nothing scheduled ahead")  # cannot happen: a bug
         sim.run(collisions=collisions, time_span=span, chunk=CHUNK)
         if self.sheared:
-            self.strain += strain_increment(self.wall_speed, sim.now - t0, h0, self._gap())
+            self.strain = self._strain_now()
+
+    def _strain_now(self) -> float:
+        """The strain ``integral of U / H dt`` up to now, from the anchor (the last change of
+        the gap's motion): a function of the time alone, whatever the stops in between."""
+        t_a, strain_a, h_a = self.strain_anchor
+        return strain_a + strain_increment(self.wall_speed, self.sim.now - t_a, h_a, self._gap())
+
+    def _anchor_strain(self) -> None:
+        """Called just before the gap's motion changes: the strain so far becomes the anchor."""
+        self.strain = self._strain_now()
+        self.strain_anchor = (self.sim.now, self.strain, self._gap())
 
     def _gap(self) -> float:
         return 1.0

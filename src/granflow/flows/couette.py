@@ -266,6 +266,7 @@ class CouetteRun(Experiment):
         """Move the upper wall at ``velocity`` for at most twice ``duration`` (about two control
         intervals: the next step normally comes first)."""
         sim = self.sim
+        self._anchor_strain()
         y_now = sim.upper_wall
         horizon = 2.0 * duration
         y_end = y_now + velocity * horizon
@@ -302,6 +303,7 @@ class CouetteRun(Experiment):
 
     def _stop_wall(self):
         sim = self.sim
+        self._anchor_strain()
         y_now = sim.upper_wall
         todo = eg.set_upper_wall_motion(sim.state, sim.now, 0.0, y_now, sim.prm, sim.iprm)
         self.wall_stop = math.inf

@@ -164,8 +164,13 @@ def test_profiles_of_a_run(results):
     assert axes[3].get_xlabel() == r"$-\langle\omega\rangle H/U$"
     assert axes[0].get_xlim() == (0.0, 1.0)
     # results.nc holds per-strip errors: horizontal bars of twice the standard error
-    spin_err = results["spin_scaled_err"] if "spin_scaled_err" in results else (
-        results["omega_err"] * float(results.H) / float(results.attrs["config.cell.wall_speed"]))
+    spin_err = (
+        results["spin_scaled_err"]
+        if "spin_scaled_err" in results
+        else (
+            results["omega_err"] * float(results.H) / float(results.attrs["config.cell.wall_speed"])
+        )
+    )
     for ax, err in zip(axes, (results.u_err, results.nu_err, results.T_err, spin_err),
                        strict=True):  # fmt: skip
         (bars,) = _errorbars(ax)

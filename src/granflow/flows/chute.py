@@ -92,7 +92,6 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass, field
 
 import numpy as np
 import xarray as xr
@@ -161,8 +160,7 @@ def chute_simulation(config) -> Simulation:
     floor = None
     if cell.floor == "bumpy":
         floor = np.arange(cell.floor_count) * cell.floor_pitch
-    top = cell.floor_top + FLOOR_START_GAP + h0
-    capacity = max(2.0 * top, top + 20.0)
+    capacity = cell.height_capacity
     return Simulation(
         x, y, u, v, w, lx=length, ly=capacity, periodic_y=False, material=material,
         wall_type={"A": 1, "B": 2, "bumpy": 1}[cell.floor], y_lo=0.0, y_hi=capacity,
@@ -172,21 +170,16 @@ def chute_simulation(config) -> Simulation:
     )  # fmt: skip
 
 
-@dataclass
-class _History:
-    """What the run records every ``run.control_every`` collisions per particle."""
-
-    cpp: list = field(default_factory=list)
-    time: list = field(default_factory=list)
-    energy: list = field(default_factory=list)  # kinetic energy per disk, m g R
-    flow_rate: list = field(default_factory=list)  # disks per unit time
-    surface: list = field(default_factory=list)  # 99 % area height, R
-    top: list = field(default_factory=list)  # highest disk top, R
-    tc_share: list = field(default_factory=list)  # share of the interval's collisions
-    collision_rate: list = field(default_factory=list)  # per disk per unit time
-
-    def arrays(self, sel=slice(None)):
-        return {k: np.asarray(v, dtype=np.float64)[sel] for k, v in vars(self).items()}
+#: The chute's columns of the history (beside the shared ones: time, collisions per particle,
+#: ...), recorded at every control step of both phases.
+HISTORY = (
+    "energy",  # kinetic energy per disk, m g R
+    "flow_rate",  # disks per unit time
+    "surface",  # 99 % area height, R
+    "top",  # highest disk top, R
+    "tc_share",  # share of the interval's collisions the TC guard made elastic
+    "collision_rate",  # per disk per unit time
+)
 
 
 def _drift(t, values, rel):
@@ -221,24 +214,13 @@ class ChuteRun(Experiment):
         self.config = config
         self.sim = sim if sim is not None else chute_simulation(config)
         cell = config.cell
-        run = config.run
         self.length = cell.length
         self.angle = cell.angle
         self.gx, self.gy = cell.gravity
-        # the phases count from the state given (a state settled elsewhere continues)
-        start = self.sim.collisions_per_particle
-        self.settle_end = start + float(run.settle)
-        self.average_end = start + float(run.settle + run.average)
-        self.phase = "settle"
         self.regime = None
         self.regime_reason = ""
         self.averaging_drift = ""  # what drifted over the averaging window ("" if nothing)
         self.converged_at = math.nan
-        self.history = _History()
-        self.next_check = self.next_mark(run.control_every)
-        self.next_sample = math.inf  # a time, while averaging
-        self.sample_interval = math.nan
-        self.samples_taken = 0
         self.window = None
         self.profiles = None
         self.strip_top = math.nan
@@ -246,6 +228,8 @@ class ChuteRun(Experiment):
         self._last_check = self._totals()
         self._last_sample = None
         self.stats_at_end = None
+        # the phases count from the state given (a state settled elsewhere continues)
+        self._init_schedule()
 
     # ------------------------------------------------------------------ state
     def _totals(self):
@@ -271,44 +255,92 @@ class ChuteRun(Experiment):
         sim.state = tuple(state)
         sim.rebuild()
 
-    def _check(self):
-        """Record the history entry of one control step; regrid if the flow rose high."""
+    def _kinetic_state(self):
+        """The bed's solid fraction (the disks' area over L times the surface height) and
+        T_1 = (<u'^2> + <v'^2>) / 2 about the mean velocity, for Enskog's collision time."""
+        sim = self.sim
+        y = sim.positions()[:, 1]
+        depth = max(mass_height(y, SURFACE_FRACTION, sim.radius), 2.0 * sim.radius)
+        nu = min(sim.n * math.pi * sim.radius**2 / (self.length * depth), 0.8)
+        t1 = 0.5 * (float(np.var(sim.u)) + float(np.var(sim.v)))
+        return nu, max(t1, 1e-300)
+
+    def _history_columns(self):
+        return HISTORY
+
+    def _history_row(self):
+        """The chute's values at a control step (and the bed's nu and T_1)."""
         sim = self.sim
         now = self._totals()
         then = self._last_check
         self._last_check = now
         dt = now[0] - then[0]
         y = sim.positions()[:, 1]
+        nu, t1 = self._kinetic_state()
+        return {
+            "energy": sum(sim.kinetic_energy()),
+            "flow_rate": float(np.sum(sim.u)) / self.length,
+            "surface": mass_height(y, SURFACE_FRACTION, sim.radius),
+            "top": float(y.max()) + sim.radius,
+            "tc_share": (now[3] - then[3]) / max(now[2] - then[2], 1),
+            "collision_rate": (now[1] - then[1]) / (sim.n * dt) if dt > 0 else math.inf,
+            "nu_kin": nu,
+            "t1_kin": t1,
+        }
+
+    def _columns(self, sel=slice(None)) -> dict:
+        """The history's columns (entries ``sel``) as arrays."""
         h = self.history
-        h.cpp.append(self.cpp)
-        h.time.append(now[0])
-        h.energy.append(sum(sim.kinetic_energy()))
-        h.flow_rate.append(float(np.sum(sim.u)) / self.length)
-        surface = mass_height(y, SURFACE_FRACTION, sim.radius)
-        h.surface.append(surface)
-        h.top.append(float(y.max()) + sim.radius)
-        h.tc_share.append((now[3] - then[3]) / max(now[2] - then[2], 1))
-        h.collision_rate.append((now[1] - then[1]) / (sim.n * dt) if dt > 0 else math.inf)
+        return {name: h[name][sel] for name in h.columns}
+
+    def _control(self, duration):
+        """A control step: while averaging the history row is recorded here (while settling
+        the base records it); a runaway is stopped at once; the cells grow with the flow."""
+        sim = self.sim
+        if self.phase == "average":
+            self.history.append(time=sim.now, cpp=self.cpp, strain=self.strain,
+                                increments=sim.increments, **self._history_row())  # fmt: skip
+        energy = self.history["energy"][-1]
+        if energy > RUNAWAY_ENERGY:
+            self._stop("accelerating",
+                       f"kinetic energy {energy:.3g} m g R per disk passed {RUNAWAY_ENERGY:g}: "
+                       "a runaway")  # fmt: skip
+            return
+        surface = self.history["surface"][-1]
         rows = REGRID_MAX_CELLS * sim.n / int(sim.iprm[eg.IP_NX])
         most = max(self.capacity, rows * sim.cell_size * sim.radius)
         if surface > REGRID_FILL * self.capacity and self.capacity < most:
             self._regrid(min(2.0 * surface + 20.0, most))
 
+    def _after_control(self):
+        """While settling: when the flow first passes the drift test, and whether it came to
+        rest (judged as soon as it holds)."""
+        if self.complete:
+            return
+        sel = self._window()
+        if sel is None:
+            return
+        if math.isnan(self.converged_at) and self._steady(sel):
+            self.converged_at = self.cpp
+        why = self._arrested(sel)
+        if why:
+            self._stop("arrested", why)
+
     def _window(self):
         """Indices of the history entries in the last window."""
-        cpp = np.asarray(self.history.cpp)
-        span = max(0.2 * self.settle_end, MIN_WINDOW)
+        cpp = self.history["cpp"]
+        span = max(0.2 * float(self.config.run.settle), MIN_WINDOW)
         if cpp.size == 0 or cpp[-1] - cpp[0] < span:
             return None
         return np.nonzero(cpp >= cpp[-1] - span)[0]
 
     def _steady(self, sel):
-        h = self.history.arrays(sel)
+        h = self._columns(sel)
         return all(_drift(h["time"], h[name], rel)[0] for name, rel in DRIFT_TOLERANCE.items())
 
     def _arrested(self, sel):
         """Why the flow is at rest over the window ``sel`` ("" if it is not)."""
-        h = self.history.arrays(sel)
+        h = self._columns(sel)
         energy = h["energy"]
         if np.ptp(h["time"]) <= 0.0:
             return "time stopped advancing: collisions pile up at one instant"
@@ -317,7 +349,7 @@ class ChuteRun(Experiment):
             return ""  # still speeding up (from the start, or accelerating)
         if energy.mean() < ARREST_ENERGY:
             return f"kinetic energy {energy.mean():.3g} m g R per disk, below {ARREST_ENERGY:g}"
-        peak = max(self.history.energy)
+        peak = float(np.max(self.history["energy"]))
         if energy[-1] < ARREST_DECAY * peak:
             return f"kinetic energy fell to {energy[-1] / peak:.1e} of its peak and still falls"
         share = float(np.mean(h["tc_share"]))
@@ -346,7 +378,7 @@ class ChuteRun(Experiment):
         if self._steady(sel):
             self.regime = "steady"
             return
-        h = self.history.arrays(sel)
+        h = self._columns(sel)
         steady, slope = _drift(h["time"], h["energy"], DRIFT_TOLERANCE["energy"])
         change = slope * np.ptp(h["time"]) / h["energy"].mean()
         span = f"{h['cpp'][-1] - h['cpp'][0]:.0f} collisions per particle"
@@ -376,7 +408,7 @@ class ChuteRun(Experiment):
 
     def _drifting(self, sel):
         """The names of the watched quantities that drift over the entries ``sel``."""
-        h = self.history.arrays(sel)
+        h = self._columns(sel)
         names = {"energy": "K", "flow_rate": "Q", "surface": "h"}
         return [
             names[k] for k, rel in DRIFT_TOLERANCE.items() if not _drift(h["time"], h[k], rel)[0]
@@ -386,7 +418,7 @@ class ChuteRun(Experiment):
         """End the run in a regime that is not averaged."""
         self.regime = regime
         self.regime_reason = why
-        self.average_end = self.cpp
+        self.complete = True
         warnings.warn(
             f"chute at {self.angle:g} degrees is {regime} after {self.cpp:.0f} collisions per "
             f"particle ({why}): not averaged",
@@ -395,52 +427,29 @@ class ChuteRun(Experiment):
         )
 
     # ------------------------------------------------------------------ running
-    def _stops(self):
-        return [self.next_check]
-
-    def _advance(self, step):
+    def _advance(self, collisions, t_stop):
         before = self.sim.increments
-        # while averaging, the samples are taken at fixed intervals of time
-        span = self.next_sample - self.sim.now if self.phase == "average" else None
-        self.sim.run(collisions=step, time_span=span, chunk=step)
-        if self.sim.increments == before and self.regime is None:
+        super()._advance(collisions, t_stop)
+        if self.sim.increments == before and t_stop == math.inf and self.regime is None:
             self._stop("arrested", "no collision is left to happen")
 
     def _after_step(self):
-        if self.regime not in (None, "steady"):
-            return
-        if self.reached(self.next_check):
-            self._check()
-            self.next_check = self.next_mark(self.config.run.control_every)
-            if self.history.energy[-1] > RUNAWAY_ENERGY:
-                self._stop(
-                    "accelerating",
-                    f"kinetic energy {self.history.energy[-1]:.3g} m g R per disk passed "
-                    f"{RUNAWAY_ENERGY:g}: a runaway",
-                )
-                return
-            if self.phase == "settle":
-                sel = self._window()
-                if math.isnan(self.converged_at) and sel is not None and self._steady(sel):
-                    self.converged_at = self.cpp
-                why = self._arrested(sel) if sel is not None else ""
-                if why:
-                    self._stop("arrested", why)
-                    return
-        if self.phase == "settle" and self.regime is None and self.reached(self.settle_end):
-            self._decide_regime()
-        if self.phase == "average" and self.sim.now >= self.next_sample:
-            self._sample()
-            self.samples_taken += 1
-            # multiples of the interval from the window's start: no drift of round-off
-            self.next_sample = self.window["time"] + (self.samples_taken + 1) * self.sample_interval
+        if not self.complete:  # (a regime that is not averaged ends the run at once)
+            super()._after_step()
+
+    def _judging_rate(self):
+        """The collision rate that fixes the sampling interval: over the settling's later half,
+        or, with no settling history (a state settled elsewhere), over the state's past."""
+        if len(self.history) >= 2:
+            return super()._judging_rate()
+        sim = self.sim
+        return sim.increments / (sim.n * sim.now) if sim.now > 0.0 else self.initial_rate()
 
     def run(self, callback=None, checkpoint=None, checkpoint_every=None):
         super().run(callback, checkpoint, checkpoint_every)
         self.stats_at_end = self.sim.stats()
         if self.regime == "steady" and self.window is not None and not self.averaging_drift:
-            cpp = np.asarray(self.history.cpp)
-            sel = np.nonzero(cpp >= self.window["cpp"])[0]
+            sel = np.nonzero(self.history["cpp"] >= self.window["cpp"])[0]
             drifting = self._drifting(sel) if sel.size >= 4 else []
             if drifting:
                 self.averaging_drift = ", ".join(drifting)
@@ -454,18 +463,22 @@ class ChuteRun(Experiment):
         return self
 
     def _start_averaging(self):
+        """Decide the regime; average only a steady flow (the base fixes the intervals)."""
         if self.regime is None:
             self._decide_regime()
         if self.regime != "steady":
-            self.phase = "stopped"
+            self.complete = True
             return
-        self.phase = "average"
+        super()._start_averaging()
+
+    def _open_window(self):
+        """Fix the strips' top and open the averages."""
         sim = self.sim
         run = self.config.run
         top = self.config.cell.strip_height
         if top is None:
             sel = self._window()
-            tops = self.history.top if sel is None else np.asarray(self.history.top)[sel]
+            tops = self.history["top"] if sel is None else self.history["top"][sel]
             seen = max(max(tops, default=0.0), float(sim.positions()[:, 1].max()) + 1.0)
             top = STRIP_TOP_FACTOR * seen + STRIP_TOP_MARGIN
         self.strip_top = float(top)
@@ -494,17 +507,6 @@ class ChuteRun(Experiment):
             "counts": sim.counts.copy(),
         }
         self._last_sample = (sim.now, sim.strip_vir.copy(), sim.acc.copy())
-        # samples at fixed intervals of time (collisions cluster in time: a schedule in
-        # collisions would weight the busy moments), run.sample_every collisions per particle
-        # apart on average, at the collision rate of the end of settling
-        sel = self._window()
-        h = self.history.arrays(slice(None) if sel is None else sel)
-        if h["time"].size >= 2 and np.ptp(h["time"]) > 0.0:
-            rate = np.ptp(h["cpp"]) / np.ptp(h["time"])
-        else:
-            rate = self.cpp / sim.now if sim.now > 0.0 else 1.0
-        self.sample_interval = run.sample_every / rate
-        self.next_sample = sim.now + self.sample_interval
 
     def _sample(self):
         sim = self.sim
@@ -734,7 +736,7 @@ class ChuteRun(Experiment):
             ds[name] = ((), value, _attrs(long_name, units))
 
     def _add_history(self, ds):
-        h = self.history.arrays()
+        h = self._columns()
         for name, units, long_name in (
             ("cpp", "1", "collisions per disk at the control step"),
             ("time", "sqrt(R / g)", "time at the control step"),
@@ -757,14 +759,13 @@ class ChuteRun(Experiment):
 
     def _unsteady_results(self):
         ds = xr.Dataset()
-        h = self.history
+        h = self._columns()
+        end = {name: h[name][-1] if len(h[name]) else math.nan for name in h}
         last = {
-            "energy": (h.energy[-1] if h.energy else math.nan, "m g R",
-                       "kinetic energy per disk at the end"),
-            "flow_rate": (h.flow_rate[-1] if h.flow_rate else math.nan, "1 / sqrt(R / g)",
+            "energy": (end["energy"], "m g R", "kinetic energy per disk at the end"),
+            "flow_rate": (end["flow_rate"], "1 / sqrt(R / g)",
                           "flow rate sum u / L at the end (not an average)"),
-            "surface_height": (h.surface[-1] if h.surface else math.nan, "R",
-                               "surface height at the end (not an average)"),
+            "surface_height": (end["surface"], "R", "surface height at the end (not an average)"),
         }  # fmt: skip
         for name, (value, units, long_name) in last.items():
             ds[f"final_{name}"] = ((), value, _attrs(long_name, units))

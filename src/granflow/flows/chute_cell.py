@@ -18,6 +18,7 @@ from pydantic import Field, field_validator, model_validator
 
 from granflow.flows.couette_cell import Lattice, square_lattice
 from granflow.sections import (
+    MAX_CELLS,
     MAX_PARTICLES,
     MAX_START_FRACTION,
     SQUARE_PACKING,
@@ -25,6 +26,8 @@ from granflow.sections import (
     _custom,
     _fmt,
     _note,
+    cells_along,
+    check_cell_grid,
 )
 
 __all__ = ["FLOOR_START_GAP", "ChuteCell"]
@@ -159,7 +162,24 @@ class ChuteCell(_CellBase):
                 f"spacing {self.start_lattice.spacing:.3g} < 2); a square lattice holds at "
                 f"most pi/4 = {SQUARE_PACKING:.4f}",
             )
+        nx, ny = self.cell_grid
+        if not nx * ny <= MAX_CELLS:
+            check_cell_grid(nx, ny, "cell.length", length,
+                            f"<= {2.0 * MAX_CELLS / max(ny, 1.0):.4g}",
+                            f"a chute of length {_fmt(length)} R")  # fmt: skip
         return self
+
+    @property
+    def height_capacity(self) -> float:
+        """The height, in R, that the engine's cell grid covers at the start: twice the start
+        layer's top, at least 20 R above it (it is regridded when the flow rises higher)."""
+        top = self.floor_top + FLOOR_START_GAP + self.start_height
+        return max(2.0 * top, top + 20.0)
+
+    @property
+    def cell_grid(self) -> tuple[float, float]:
+        """Columns and rows of the engine's cell grid at the start."""
+        return cells_along(self.length), cells_along(self.height_capacity)
 
     @property
     def floor_count(self) -> int:

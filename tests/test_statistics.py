@@ -79,25 +79,28 @@ def test_wall_stress_equals_bulk_stress_in_type_b_flow():
     # momentum balance: in steady flow the flux of x momentum across every plane between the
     # walls equals the walls' shear stress, and that of y momentum their normal stress. The
     # bulk estimate adds the kinetic, collisional and convective fluxes of the strips away
-    # from the walls. Over a finite window the centre of mass drifts a little, so the two
-    # differ by a fluctuation; three independent runs give its scale.
-    diffs_xy, diffs_yy = [], []
+    # from the walls. Over a finite window the momentum above a plane changes a little (the
+    # column breathes under the stress control), so the two differ by a fluctuation whose
+    # size each run estimates itself (momentum_mismatch_xy_err, by blocking): the runs are
+    # judged against their own errors, and combined by inverse variance.
+    mismatch, error = [], []
     for seed in (1, 2, 3):
         ds = _type_b(seed)
-        diffs_xy.append(float(ds.sigma_xy_bulk / ds.sigma_xy) - 1.0)
-        diffs_yy.append(float(ds.sigma_yy_bulk / ds.sigma_yy) - 1.0)
+        mismatch.append(float(ds.momentum_mismatch_xy))
+        error.append(float(ds.momentum_mismatch_xy_err))
+        assert mismatch[-1] == pytest.approx(float(ds.sigma_xy_bulk / ds.sigma_xy) - 1.0)
+        assert int(ds.momentum_balance_ok) == 1
+        # normal stress: the drift barely matters (it enters squared), agreement to 1 %
+        assert abs(float(ds.sigma_yy_bulk / ds.sigma_yy) - 1.0) < 0.01
         # the two walls feel the same stresses (x momentum is conserved exactly)
         assert float(ds.sigma_xy_lower) == pytest.approx(float(ds.sigma_xy_upper), rel=0.05)
         # the collisional part carries most of the stress at this density
         assert 0.0 < float(ds.kinetic_fraction_xy) < 0.5
-    # normal stress: the drift barely matters (it enters squared), agreement to 1 %
-    assert np.all(np.abs(diffs_yy) < 0.01)
-    # shear stress: the mean difference is consistent with zero at three standard errors,
+    w = 1.0 / np.square(error)
+    mean = float(np.sum(w * np.asarray(mismatch)) / np.sum(w))
+    assert abs(mean) < 3.0 / math.sqrt(float(np.sum(w)))
     # and no run is off by more than 10 %
-    mean = np.mean(diffs_xy)
-    sem = np.std(diffs_xy, ddof=1) / math.sqrt(len(diffs_xy))
-    assert abs(mean) < 3 * sem + 0.005
-    assert np.all(np.abs(diffs_xy) < 0.10)
+    assert np.all(np.abs(mismatch) < 0.10)
 
 
 def test_rough_disk_stress_is_symmetric_in_steady_type_b_flow():

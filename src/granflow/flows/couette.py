@@ -88,6 +88,15 @@ CONTACT_TOL = 0.1  # pairs within this gap (in R) count as "in contact" for g(th
 WALL_SPEED = 1.0  # fastest wall speed, in units of the disks' r.m.s. y velocity
 START_PERTURBATION = 0.1  # r.m.s. of the random start velocities about u = U y / H, in U
 BANDS = 4  # coarse bands across the gap for the convergence test of the profiles
+
+
+def _band_cuts(nstrips: int) -> np.ndarray:
+    """The strips where the :data:`BANDS` bands begin, and the end (as ``numpy.array_split``
+    cuts them: sizes differing by at most one, the larger first)."""
+    size, extra = divmod(nstrips, BANDS)
+    return np.concatenate(([0], np.cumsum([size + (k < extra) for k in range(BANDS)])))
+
+
 #: The convergence test is repeated once the history has grown by this fraction (and 16 steps).
 JUDGE_GROWTH = 0.02
 
@@ -209,9 +218,8 @@ class CouetteRun(Experiment):
     def _history_row(self):
         sim = self.sim
         a = sim.acc
-        y = sim.positions()[:, 1]
         h = self.height
-        snap = self.profiles.instantaneous(y, sim.u, sim.v, sim.w, self.length, h)
+        snap = self.profiles.instantaneous_records(sim.state[eg.S_KIN], sim.now, self.length, h)
         bulk = self._bulk_strips()
         mass = snap.n_disks
         m_bulk = mass[bulk].sum()
@@ -225,10 +233,15 @@ class CouetteRun(Experiment):
             "nu_bulk": float(np.mean(snap.nu[bulk])),
             "nu_kin": float(np.mean(snap.nu[bulk])), "t1_kin": t1,
         }  # fmt: skip
-        for k, band in enumerate(np.array_split(np.arange(self.profiles.nstrips), BANDS)):
-            m = mass[band].sum()
-            row[f"u_band{k}"] = float(np.nansum(snap.u[band] * mass[band]) / m) if m > 0 else 0.0
-            row[f"nu_band{k}"] = float(np.mean(snap.nu[band]))
+        # the coarse bands: mass-weighted u and mean nu of consecutive groups of strips
+        cuts = _band_cuts(self.profiles.nstrips)
+        m = np.diff(np.concatenate(([0.0], np.cumsum(mass)))[cuts])
+        mu = np.diff(np.concatenate(([0.0], np.cumsum(np.nan_to_num(snap.u * mass))))[cuts])
+        count = np.diff(cuts)
+        nu = np.diff(np.concatenate(([0.0], np.cumsum(snap.nu)))[cuts])
+        for k in range(BANDS):
+            row[f"u_band{k}"] = float(mu[k] / m[k]) if m[k] > 0 else 0.0
+            row[f"nu_band{k}"] = float(nu[k] / count[k]) if count[k] > 0 else math.nan
         return row
 
     def _control(self, duration):
@@ -454,7 +467,11 @@ class CouetteRun(Experiment):
             self.contacts.accumulate_contact_records(
                 kin, now, self.length, margin * h, (1.0 - margin) * h, CONTACT_TOL
             )
-        self.window.sampled(self._totals())
+        # the running totals are kept at the records' ends and at the window's last sample
+        if self.window.needs_totals() or self.met("average"):
+            self.window.sampled(self._totals())
+        else:
+            self.window.skipped()
 
     # ------------------------------------------------------------------ results
     def results(self):

@@ -96,8 +96,9 @@ class AveragingWindow:
     """Running totals at record boundaries over one averaging window (see the module notes).
 
     ``open(vector)`` at the start of the window, ``sampled(vector)`` at every sample, each
-    with the running totals as :class:`Layout` packs them. The window ends at its last
-    sample: what accumulates after it is not part of it.
+    with the running totals as :class:`Layout` packs them (or ``skipped()`` for a sample
+    whose totals :meth:`needs_totals` says are not kept, never for the last one). The window
+    ends at its last sample: what accumulates after it is not part of it.
     """
 
     def __init__(self, shapes: Mapping[str, tuple[int, ...]], max_records: int = MAX_RECORDS):
@@ -106,20 +107,41 @@ class AveragingWindow:
         self.record_len = 1
         self.pending = 0  # samples since the last mark
         self.samples = 0
-        self.marks = np.empty((0, self.layout.size))
+        # the marks, in a store of fixed size (at most 2 max_records + 1 are ever kept)
+        self.store = np.zeros((0, self.layout.size))
+        self.n_marks = 0
         self.last = np.empty(0)
 
     # ------------------------------------------------------------------ filling
     @property
+    def marks(self) -> np.ndarray:
+        """The running totals at the record boundaries kept so far."""
+        return self.store[: self.n_marks]
+
+    @property
     def is_open(self) -> bool:
-        return self.marks.shape[0] > 0
+        return self.n_marks > 0
 
     def open(self, vector: np.ndarray) -> None:
-        self.marks = np.asarray(vector, dtype=np.float64)[None, :].copy()
-        self.last = self.marks[0].copy()
+        self.store = np.zeros((2 * self.max_records + 1, self.layout.size))
+        self.store[0] = vector
+        self.n_marks = 1
+        self.last = self.store[0].copy()
         self.record_len = 1
         self.pending = 0
         self.samples = 0
+
+    def needs_totals(self) -> bool:
+        """True when the next sample ends a record, so its running totals are kept; the
+        totals of the samples in between are needed only at the window's last sample
+        (:meth:`skipped` counts them without)."""
+        return self.pending + 1 >= self.record_len
+
+    def skipped(self) -> None:
+        """Count one sample inside a record without its running totals (the window's last
+        sample must be given to :meth:`sampled`)."""
+        self.samples += 1
+        self.pending += 1
 
     def sampled(self, vector: np.ndarray) -> None:
         """Count one sample, with the running totals at it."""
@@ -129,9 +151,13 @@ class AveragingWindow:
         if self.pending < self.record_len:
             return
         self.pending = 0
-        self.marks = np.vstack([self.marks, self.last[None, :]])
-        if self.marks.shape[0] - 1 >= 2 * self.max_records:
-            self.marks = self.marks[::2].copy()
+        self.store[self.n_marks] = self.last
+        self.n_marks += 1
+        if self.n_marks - 1 >= 2 * self.max_records:
+            kept = self.store[: self.n_marks : 2].copy()
+            self.store[: kept.shape[0]] = kept
+            self.store[kept.shape[0] :] = 0.0
+            self.n_marks = kept.shape[0]
             self.record_len *= 2
 
     @property

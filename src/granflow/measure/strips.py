@@ -499,6 +499,20 @@ class StripProfiles:
         that the velocity distribution of eq. 6 is scaled with); nothing is accumulated.
         """
         sums, area, height, edges = self._snapshot_sums(y, u, v, w, length, height)
+        return self._snapshot(sums, area, height, edges)
+
+    def instantaneous_records(self, kin, now, length, height):
+        """:meth:`instantaneous` of the engine's disk records ``kin`` at time ``now``, read in
+        one compiled pass (as :meth:`accumulate_records`)."""
+        length = _positive("length", length)
+        height = self._height(height)
+        edges = self.edges_over_H * height
+        period = height if self.periodic else 0.0
+        sums = np.empty((self.nstrips, _NSUMS))
+        _strip_sums(kin, now, 0.0, period, edges, self.radius, period, sums)
+        return self._snapshot(sums, length * np.diff(edges), height, edges)
+
+    def _snapshot(self, sums, area, height, edges):
         mean_u, mean_v, mean_w, uu, vv, oo, uv = _moments(sums)
         ww = self.beta * self.radius**2 * oo
         return StripSnapshot(

@@ -8,7 +8,8 @@ change of the physics or of the schedule regenerates the file (and says so). The
 was regenerated when the schedule moved from collision counts to time (control steps at
 intervals of time, samples on a fixed time grid, the TC duration relative to Enskog's
 collision time) and the TC guard was extended to wall collisions; the box has no walls and
-kept its record.
+kept its record. The Couette case names its TC duration (``run.tc_relative = 1e-4``, the
+default when the record was made), so a change of the default does not touch it.
 """
 
 from __future__ import annotations
@@ -44,7 +45,7 @@ def test_couette_trajectory_bit_for_bit():
         "cell": {"kind": "couette", "particles": 120, "length": 24.0, "wall": "A",
                  "normal_stress": 0.002},
         "run": {"settle": 30, "average": 30, "seed": 5, "progress": False,
-                "settle_strain": 0, "average_strain": 0},
+                "settle_strain": 0, "average_strain": 0, "tc_relative": 1e-4},
     })  # fmt: skip
     run = CouetteRun(cfg)
     with warnings.catch_warnings():

@@ -39,7 +39,7 @@ SQUARE_PACKING = math.pi / 4.0
 #: README's "run lengths"; measured on dense type-B flows, e_p = 0.6, nu up to 0.74).
 DEFAULT_SETTLE_STRAIN = 50.0
 DEFAULT_AVERAGE_STRAIN = 100.0
-DEFAULT_TC_RELATIVE = 1e-4
+DEFAULT_TC_RELATIVE = 1e-6
 
 # What the engine and the schedule can represent (see the checks at the end of the sections)
 #: Positive physical scales (speeds, stresses, temperatures) lie in [SCALE_MIN, SCALE_MAX]:

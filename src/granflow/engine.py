@@ -17,6 +17,26 @@ Events (DESIGN.md section 3; DynamO's split of interactions, locals and globals)
 * cell crossings, which keep the neighbour lists exact; a crossing through a periodic edge wraps
   the stored position by the period.
 
+Lees-Edwards images (uniform simple shear, ``prm[P_SHEAR] = gamma > 0`` in a box periodic in
+y; every term below is skipped for gamma = 0, so other cells run bit for bit as before): the
+image of the box above is shifted by the offset ``off(t) = off_ref + gamma Ly (t - t_ref)`` in
+x (kept in [0, Lx); ``P_LE_OFF``, ``P_LE_T``) and moves at ``+gamma Ly`` in x.
+
+* A crossing through the top edge hands the disk over to its image below: ``y -= Ly``,
+  ``x -= off(now)``, ``u -= gamma Ly`` (the reverse at the bottom edge). Its path is the same,
+  so every prediction involving it stays valid; its time and collision count are kept
+  (:func:`_edge_shift`), and it scans its whole new neighbourhood (merging).
+* A pair across the y edge is the disk and the other's image: separation and relative velocity
+  include the offset and ``+-gamma Ly`` (prediction stays linear; the impulse goes to each
+  disk's own velocity).
+* Cells slide across the edge: a disk in the top row sees the 4 bottom-row cells whose images
+  overlap its 3 columns, ``cx - 2 - m .. cx + 1 - m`` with ``m = floor(off / cw)``
+  (``P_LE_CELL``), a disk in the bottom row the top-row cells ``cx - 1 + m .. cx + 2 + m``
+  (:func:`_scan_image_row`). Each time ``off`` passes a multiple of the cell width an *image
+  shift* (:func:`_image_shift`, a global event checked like the stop time) moves ``m`` on and
+  has every disk of the two rows scan the one cell that entered its window, so the cell lists
+  stay exact without scanning the whole opposite row (DynamO's scheme).
+
 Each disk keeps its next collision (time, partner, partner's collision count at prediction) and
 its next cell crossing in separate slots; its calendar key is the smaller. A collision whose
 partner has collided since it was predicted is stale and is re-predicted when it comes up.
@@ -81,7 +101,11 @@ P_BULK_HI = 17
 P_VWALL = 18  # y velocity of the upper wall (normal-stress control)
 P_TWALL = 19  # reference time of P_YHI
 P_YREACH = 20  # lowest position the upper wall takes before the loop returns
-P_SIZE = 21
+P_SHEAR = 21  # shear rate gamma > 0 of the Lees-Edwards images (0: plain periodic)
+P_LE_OFF = 22  # image offset in x at time P_LE_T, in [0, Lx)
+P_LE_T = 23  # reference time of P_LE_OFF
+P_LE_CELL = 24  # cell widths the offset has passed, modulo the cells in x (m)
+P_SIZE = 25
 
 # --- counters (cnt_stats) ------------------------------------------------------------------
 C_PAIR = 0  # disk-disk collisions
@@ -91,7 +115,8 @@ C_TC = 3  # collisions made elastic by the TC model
 C_CROSS = 4  # cell crossings
 C_STALE = 5  # stale events re-predicted
 C_ANGLE = 6  # collisions counted in the angle histogram
-C_SIZE = 7
+C_SHIFT = 7  # Lees-Edwards image shifts
+C_SIZE = 8
 
 # --- float accumulators (acc) ------------------------------------------------------------
 A_LO_X = 0  # impulse received by the lower wall, x (per unit disk mass)
@@ -105,7 +130,10 @@ A_VIR_YY = 7
 A_DISS = 8  # kinetic energy lost in disk-disk collisions (per unit mass)
 A_WALL_WORK = 9  # kinetic energy change in wall collisions
 A_CONTACT_ERR = 10  # largest | |r_ij| - 2R | (or wall gap) found at a collision
-A_SIZE = 11
+A_LE_MOM = 11  # x momentum given to the disks at Lees-Edwards edge crossings (per unit mass)
+A_LE_WORK = 12  # the shearing boundary's work: lab-frame kinetic energy gained at those
+# crossings and in collisions with images across the edge, beyond the images' own
+A_SIZE = 13
 
 # kernel return codes
 DONE_TIME = 0  # reached the stop time
@@ -203,8 +231,16 @@ def build_events(state, now, prm, iprm, counts, acc, strip_vir, angle_hist):
     lx = prm[P_LX]
     ly = prm[P_LY]
     head[:] = -1
+    lees = iprm[IP_PERIODIC_Y] == 1 and prm[P_SHEAR] > 0.0
     for i in range(n):
         dti = now - kin[i, K_T]
+        if lees:
+            # through the sliding edges first: each passage moves x by the offset, u by gamma Ly
+            ky = math.floor((kin[i, K_Y] + kin[i, K_V] * dti) / ly)
+            if ky != 0.0:
+                kin[i, K_Y] -= ly * ky
+                _edge_shift(kin, i, now, -ky * image_offset(prm, now), -ky * prm[P_SHEAR] * ly,
+                            lx, prm[P_CW], iprm[IP_NX], acc)  # fmt: skip
         kin[i, K_X] -= lx * math.floor((kin[i, K_X] + kin[i, K_U] * dti) / lx)
         if iprm[IP_PERIODIC_Y] == 1:
             kin[i, K_Y] -= ly * math.floor((kin[i, K_Y] + kin[i, K_V] * dti) / ly)
@@ -274,6 +310,11 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
     y_reach = prm[P_YREACH]
     bulk_lo = prm[P_BULK_LO]
     bulk_hi = prm[P_BULK_HI]
+    # Lees-Edwards images (none of their terms is evaluated without shear)
+    gl = prm[P_SHEAR] * ly
+    lees = periodic_y and gl > 0.0
+    t_shift = _next_shift(prm) if lees else math.inf
+    le_m = int(prm[P_LE_CELL])
     overlap_tol = 1e-9 * 2.0 * r
     done = 0
     n_todo = todo.shape[0]
@@ -304,6 +345,12 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
             qi[QI_NEAR] = m
             if m == 0:
                 t_ev, i = queue_top(q, kin, now)
+            if t_ev > t_shift and t_shift <= t_stop:
+                # --- Lees-Edwards image shift: the offset passed a cell width ----------------
+                now = t_shift
+                t_shift = _image_shift(state, now, prm, iprm, counts)
+                le_m = int(prm[P_LE_CELL])
+                continue
             if t_ev > t_stop:
                 return DONE_TIME, t_stop
             if t_ev == math.inf:
@@ -402,12 +449,21 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     if cy == ny:
                         cy = 0
                         kin[i, K_Y] -= ly
+                        if lees:
+                            # the image below takes over; a full scan of its new neighbourhood
+                            cx = _edge_shift(kin, i, now, -image_offset(prm, now), -gl, lx, cw,
+                                             nx, acc)  # fmt: skip
+                            dcy = 0
                 else:
                     dcy = -1
                     cy -= 1
                     if cy < 0:
                         cy = ny - 1
                         kin[i, K_Y] += ly
+                        if lees:
+                            cx = _edge_shift(kin, i, now, image_offset(prm, now), gl, lx, cw, nx,
+                                             acc)  # fmt: skip
+                            dcy = 0
                 # move i from cell c to its new cell (unlink, then _cell_link written out: a
                 # call passing the three arrays costs more than the pointer updates, measured)
                 pa = link[i, L_PRV]
@@ -455,11 +511,22 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                         rx -= lx
                     elif rx < -0.5 * lx:
                         rx += lx
+                    du_img = 0.0
                     if periodic_y:
                         if ry > 0.5 * ly:
                             ry -= ly
+                            if lees:
+                                # j's image below: shifted back by the offset, slower by gamma Ly
+                                du_img = -gl
+                                rx -= image_offset(prm, now)
                         elif ry < -0.5 * ly:
                             ry += ly
+                            if lees:
+                                du_img = gl
+                                rx += image_offset(prm, now)
+                        if du_img != 0.0:
+                            rx -= lx * math.floor(rx / lx + 0.5)
+                            uj += du_img
                     dist = math.sqrt(rx * rx + ry * ry)
                     if dist < 2.0 * r - overlap_tol:
                         return ERR_OVERLAP, now
@@ -485,6 +552,11 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     kin[i, K_U] = ui
                     kin[i, K_V] = vi
                     kin[i, K_W] = wi
+                    if du_img != 0.0:
+                        # back from the image's velocity to j's own; the energy the pair gains
+                        # in the lab frame beyond the image's is work of the shearing boundary
+                        acc[A_LE_WORK] -= du_img * (uj - du_img - kin[j, K_U])
+                        uj -= du_img
                     kin[j, K_U] = uj
                     kin[j, K_V] = vj
                     kin[j, K_W] = wj
@@ -502,6 +574,15 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     if nstrip > 0:
                         yhi = yhi0 + v_wall * (now - t_wall)
                         _strip_virial(strip_vir, nstrip, ylo, yhi, yi, ry, rx, jx, jy)
+                        if periodic_y:
+                            # the part of the line of centres beyond an edge falls in the
+                            # strips at the other side
+                            if min(yi, yi + ry) < ylo:
+                                _strip_virial(strip_vir, nstrip, ylo, yhi, yi + (yhi - ylo), ry,
+                                              rx, jx, jy)  # fmt: skip
+                            if max(yi, yi + ry) > yhi:
+                                _strip_virial(strip_vir, nstrip, ylo, yhi, yi - (yhi - ylo), ry,
+                                              rx, jx, jy)  # fmt: skip
                     if nangle > 0:
                         ymid = yi + 0.5 * ry
                         if bulk_lo <= ymid <= bulk_hi:
@@ -596,6 +677,12 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                         continue
                     ccy -= ny
                     sy = ly
+                if lees and sy != 0.0:
+                    # the row across the sliding edge: its own window of cells
+                    best, who = _scan_image_row(kin, link, head, now, xp, yp, up, vp, cx, ccy, sy,
+                                                ilo, ihi, le_m, image_offset(prm, now), gl, nx,
+                                                lx, sigma2, best, who)  # fmt: skip
+                    continue
                 for jx in range(ilo, ihi + 1):
                     ccx = cx + jx
                     sx = 0.0
@@ -755,3 +842,140 @@ def set_upper_wall_motion(state, now, velocity, y_reach, prm, iprm):
             todo[count] = i
             count += 1
     return todo
+
+
+# --- Lees-Edwards images ---------------------------------------------------------------------
+
+
+@njit
+def image_offset(prm, now):
+    """The Lees-Edwards offset ``off(now)`` in [0, Lx): how far the image of the box above is
+    shifted in x (it grows at ``gamma Ly`` from ``P_LE_OFF`` at ``P_LE_T``)."""
+    lx = prm[P_LX]
+    off = prm[P_LE_OFF] + prm[P_SHEAR] * prm[P_LY] * (now - prm[P_LE_T])
+    if off >= lx:
+        off -= lx
+    elif off < 0.0:
+        off += lx
+    return off
+
+
+@njit
+def _next_shift(prm):
+    """When the offset next passes a multiple of the cell width (the next image shift);
+    ``inf`` without shear. One formula for the loop and the shift itself, so that a run cut
+    into chunks or restarted from a saved state shifts at the same instants, bit for bit."""
+    gl = prm[P_SHEAR] * prm[P_LY]
+    if gl <= 0.0:
+        return math.inf
+    return prm[P_LE_T] + ((prm[P_LE_CELL] + 1.0) * prm[P_CW] - prm[P_LE_OFF]) / gl
+
+
+@njit
+def _edge_shift(kin, i, now, off, du, lx, cw, nx, acc):
+    """Hand disk ``i`` over to its Lees-Edwards image across a y edge (its y already moved by
+    the period): x moved by ``off``, u by ``du`` (``-off(now)``, ``-gamma Ly`` through the top
+    edge). The stored time stays (it is the disk's last collision, which the TC guard reads):
+    the stored x is chosen so that the lazy position at ``now`` is the image's. Returns the
+    disk's new cell in x; the momentum and energy it gains are the boundary's."""
+    dt = now - kin[i, K_T]
+    u0 = kin[i, K_U]
+    u1 = u0 + du
+    xn = kin[i, K_X] + u0 * dt + off
+    xn -= lx * math.floor(xn / lx)
+    kin[i, K_U] = u1
+    kin[i, K_X] = xn - u1 * dt
+    acc[A_LE_MOM] += du
+    acc[A_LE_WORK] += 0.5 * (u1 * u1 - u0 * u0)
+    return min(max(int(math.floor(xn / cw)), 0), nx - 1)
+
+
+@njit
+def _scan_image_row(kin, link, head, now, xp, yp, up, vp, cx, ccy, sy, ilo, ihi, m, off, gl, nx,
+                    lx, sigma2, best, who):  # fmt: skip
+    """Predict a disk at ``(xp, yp)`` moving at ``(up, vp)`` in column ``cx`` against the
+    images of row ``ccy`` across the sliding edge (``sy = +Ly``: the bottom row seen from the
+    top, shifted by ``+off`` and moving at ``+gamma Ly``; ``sy = -Ly`` the reverse). The window
+    is the 4 cells ``lo .. lo + 3`` whose images overlap columns ``cx - 1 .. cx + 1``;
+    ``ilo, ihi = -1, 1`` scans all 4, ``1, 1`` the last (the one a crossing in +x brings
+    next to it), ``-1, -1`` the first. Returns the earlier of ``(best, who)`` and what it
+    finds."""
+    if sy > 0.0:
+        lo = cx - 2 - m
+        sx0 = off
+        su = gl
+    else:
+        lo = cx - 1 + m
+        sx0 = -off
+        su = -gl
+    a0 = 0 if ilo < 0 else 3
+    a1 = 3 if ihi > 0 else 0
+    for a in range(a0, a1 + 1):
+        kx = lo + a
+        qx = kx // nx
+        ccx = kx - qx * nx
+        sx = qx * lx + sx0
+        k = head[ccy * nx + ccx]
+        while k >= 0:
+            dtk = now - kin[k, K_T]
+            tk = now + pair_contact_time(
+                kin[k, K_X] + kin[k, K_U] * dtk + sx - xp,
+                kin[k, K_Y] + kin[k, K_V] * dtk + sy - yp,
+                kin[k, K_U] + su - up,
+                kin[k, K_V] - vp,
+                sigma2,
+            )
+            if tk < best:
+                best = tk
+                who = k
+            k = link[k, L_NXT]
+    return best, who
+
+
+@njit
+def _image_shift(state, now, prm, iprm, counts):
+    """The image shift at ``now``, when the offset reaches ``(m + 1) cw``: ``m`` moves on (the
+    offset's reference is re-set to ``m cw`` at ``now``, so it never loses precision), and each
+    disk of the top row scans the bottom-row cell that entered its window, each disk of the
+    bottom row the top-row cell, merging what they find into their collision slots (like a
+    crossing's one-sided scan). Returns the time of the next shift."""
+    kin, link, head = state[S_KIN], state[S_LINK], state[S_HEAD]
+    q = state[S_QUEUE:]
+    nx = iprm[IP_NX]
+    ny = iprm[IP_NY]
+    lx = prm[P_LX]
+    ly = prm[P_LY]
+    gl = prm[P_SHEAR] * ly
+    m = (int(prm[P_LE_CELL]) + 1) % nx
+    off = m * prm[P_CW]
+    prm[P_LE_CELL] = m
+    prm[P_LE_OFF] = off
+    prm[P_LE_T] = now
+    counts[C_SHIFT] += 1
+    sigma2 = 4.0 * prm[P_R] * prm[P_R]
+    for side in range(2):
+        row = ny - 1 if side == 0 else 0
+        other = 0 if side == 0 else ny - 1
+        sy = ly if side == 0 else -ly
+        # the entering cell: the first of a top-row disk's window, the last of a bottom-row's
+        a = -1 if side == 0 else 1
+        for cx in range(nx):
+            p = head[row * nx + cx]
+            while p >= 0:
+                tp = kin[p, K_T]
+                up = kin[p, K_U]
+                vp = kin[p, K_V]
+                old = kin[p, K_TCOLL]
+                best, who = _scan_image_row(kin, link, head, now, kin[p, K_X] + up * (now - tp),
+                                            kin[p, K_Y] + vp * (now - tp), up, vp, cx, other, sy,
+                                            a, a, m, off, gl, nx, lx, sigma2, old,
+                                            NO_PARTNER)  # fmt: skip
+                if who >= 0:
+                    kin[p, K_TCOLL] = best
+                    link[p, L_PARTNER] = who
+                    link[p, L_PNCOL] = link[who, L_NCOL]
+                    key = min(best, kin[p, K_TCROSS])
+                    if key < min(old, kin[p, K_TCROSS]):
+                        queue_push(q, p, key, now, kin)
+                p = link[p, L_NXT]
+    return _next_shift(prm)

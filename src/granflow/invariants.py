@@ -16,7 +16,7 @@ import numpy as np
 
 from granflow import engine as eg
 from granflow._jit import njit
-from granflow.measure._cells import pairs_within
+from granflow.measure._cells import lees_edwards_images, pairs_within
 
 __all__ = ["cells_consistent", "min_gap"]
 
@@ -37,8 +37,14 @@ def min_gap(sim):
     and a wall (``inf`` without walls), at the current time. Negative means overlap."""
     pos = sim.positions()
     ly = float(sim.prm[eg.P_LY])
-    gap = _min_pair_gap(pos[:, 0].copy(), pos[:, 1].copy(), sim.lx, ly, sim.periodic_y,
-                        sim.radius) if sim.n > 1 else math.inf  # fmt: skip
+    if sim.shear_rate > 0.0 and sim.n > 1:
+        # Lees-Edwards: the neighbours across the y edge are shifted images
+        x, y, _ = lees_edwards_images(pos[:, 0], pos[:, 1], sim.lx, ly, sim.image_offset,
+                                      3.0 * sim.radius)  # fmt: skip
+        gap = _min_pair_gap(x, y, sim.lx, ly, False, sim.radius)
+    else:
+        gap = _min_pair_gap(pos[:, 0].copy(), pos[:, 1].copy(), sim.lx, ly, sim.periodic_y,
+                            sim.radius) if sim.n > 1 else math.inf  # fmt: skip
     wall_gap = math.inf
     if not sim.periodic_y:
         ylo = float(sim.prm[eg.P_YLO])

@@ -22,7 +22,7 @@ import numpy as np
 from granflow import engine as eg
 from granflow import invariants
 from granflow.calendar import new_queue, queue_rebuild
-from granflow.errors import StateError
+from granflow.errors import ConfigError, StateError
 from granflow.io import load_npz, save_npz
 from granflow.memory import packed
 from granflow.sections import Material
@@ -43,6 +43,8 @@ OVERLAP_TOL = 1e-9  # relative to the diameter: what round-off may leave, never 
 FORMAT_VERSION = 2  # 1: one array a field (read, and converted, by load)
 NOTHING_TO_DO = np.empty(0, dtype=np.int64)
 MATERIAL_FIELDS = tuple(Material.model_fields)
+#: the settings the engine moves on as it runs: the Lees-Edwards offset's reference
+LE_STATE = [eg.P_LE_OFF, eg.P_LE_T, eg.P_LE_CELL]
 
 
 class Simulation:
@@ -50,6 +52,11 @@ class Simulation:
 
     Build one with :meth:`box` (fully periodic), :meth:`from_config`, or
     :func:`granflow.flows.couette.couette_simulation`; then :meth:`run`.
+
+    ``shear_rate = gamma > 0`` (a box periodic in y, at least 3 cells high) gives it
+    Lees-Edwards images: uniform simple shear with the streaming velocity
+    ``gamma (y - Ly / 2)`` (:mod:`granflow.engine`, "Lees-Edwards images";
+    :func:`granflow.flows.shear.shear_simulation`).
     """
 
     radius = 1.0
@@ -57,7 +64,7 @@ class Simulation:
 
     def __init__(self, x, y, u, v, w, *, lx, ly, periodic_y, material, wall_type=0,
                  y_lo=0.0, y_hi=None, wall_speed=0.0, tc=0.0, strips=0, angle_bins=0,
-                 bulk=(0.0, 0.0), height_capacity=None, check=True):  # fmt: skip
+                 bulk=(0.0, 0.0), height_capacity=None, shear_rate=0.0, check=True):  # fmt: skip
         n = len(x)
         if n < 1:
             raise StateError("cell.particles must be at least 1")
@@ -97,6 +104,7 @@ class Simulation:
         self.prm[eg.P_UWALL] = wall_speed
         self.prm[eg.P_TC] = tc
         self.prm[eg.P_BULK_LO], self.prm[eg.P_BULK_HI] = bulk
+        self._set_shear(shear_rate)
 
         ncell = int(self.iprm[eg.IP_NX] * self.iprm[eg.IP_NY])
         f8 = np.float64
@@ -121,6 +129,25 @@ class Simulation:
             self._check_no_overlap()
 
     # ------------------------------------------------------------------------------ building
+    def _set_shear(self, shear_rate):
+        gamma = float(shear_rate)
+        if not (math.isfinite(gamma) and gamma >= 0.0):
+            raise ConfigError(f"shear_rate = {shear_rate!r} is out of range: must be finite, >= 0")
+        if gamma > 0.0:
+            if not self.periodic_y:
+                raise ConfigError("shear_rate > 0 (Lees-Edwards images) needs a box periodic in y")
+            for axis, cells, side in (("y", eg.IP_NY, eg.P_LY), ("x", eg.IP_NX, eg.P_LX)):
+                if self.iprm[cells] < 3:
+                    raise ConfigError(
+                        f"Lees-Edwards shear needs a box at least 3 cells (3 diameters) across in "
+                        f"{axis}: L{axis} = {self.prm[side]:.4g} R holds {int(self.iprm[cells])}"
+                    )
+        # the image offset starts at 0 now; the engine moves its reference on (image shifts)
+        self.prm[eg.P_SHEAR] = gamma
+        self.prm[eg.P_LE_OFF] = 0.0
+        self.prm[eg.P_LE_T] = 0.0
+        self.prm[eg.P_LE_CELL] = 0.0
+
     def _set_wall_grid(self, capacity):
         r = self.radius
         nyc = max(int(math.floor(capacity / (self.cell_size * r))), 1)
@@ -268,9 +295,48 @@ class Simulation:
     # ------------------------------------------------------------------------------ reading
     def positions(self):
         """Disk centres ``(N, 2)`` at the current time, wrapped into the cell."""
+        if self.shear_rate > 0.0:
+            return self._sheared_positions()
         xs, ys = eg.synchronized(self.state, self.now, self.lx, self.prm[eg.P_LY],
                                  self.periodic_y)  # fmt: skip
         return np.column_stack((xs, ys))
+
+    # ------------------------------------------------------------------------------ shear
+    @property
+    def shear_rate(self) -> float:
+        """The Lees-Edwards shear rate gamma (0: none)."""
+        return float(self.prm[eg.P_SHEAR])
+
+    @property
+    def image_offset(self) -> float:
+        """How far the image of the box above is shifted in x now, in [0, Lx)."""
+        return float(eg.image_offset(self.prm, self.now))
+
+    def _sheared_positions(self):
+        # a centre rounded across a y edge is its image's: shifted by the offset in x
+        c = self.column
+        dt = self.now - c("t")
+        x = c("x") + c("u") * dt
+        y = c("y") + c("v") * dt
+        ly = float(self.prm[eg.P_LY])
+        ky = np.floor(y / ly)
+        y = y - ky * ly
+        x = x - ky * self.image_offset
+        x = x - self.lx * np.floor(x / self.lx)
+        return np.column_stack((x, y))
+
+    def streaming_velocity(self, y):
+        """The imposed mean flow ``gamma (y - Ly / 2)`` in x at heights ``y`` (0 without
+        shear)."""
+        return self.shear_rate * (np.asarray(y, dtype=np.float64) - 0.5 * float(self.prm[eg.P_LY]))
+
+    def peculiar_velocities(self):
+        """``(N, 2)`` velocities relative to the imposed flow, ``(u - gamma (y - Ly/2), v)``:
+        the same for a disk and its Lees-Edwards images (the lab frame's without shear)."""
+        u = self.u
+        if self.shear_rate > 0.0:
+            u = u - self.streaming_velocity(self.positions()[:, 1])
+        return np.column_stack((u, self.v))
 
     def velocities(self):
         """Translational velocities ``(N, 2)``."""
@@ -302,8 +368,11 @@ class Simulation:
 
     def temperatures(self):
         """``(T_u, T_v, T_w)``: ``<u'^2>``, ``<v'^2>``, ``beta R^2 <w'^2>`` over all disks
-        (eq. 1 and 2 of the paper with one strip); their sum is T."""
+        (eq. 1 and 2 of the paper with one strip; under shear ``u'`` is the peculiar
+        velocity); their sum is T."""
         u, v, w = self.u, self.v, self.w
+        if self.shear_rate > 0.0:
+            u = self.peculiar_velocities()[:, 0]
         beta = self.material.inertia
         return float(np.var(u)), float(np.var(v)), beta * float(np.var(w))
 
@@ -318,8 +387,11 @@ class Simulation:
         return float(eg.upper_wall_position(self.prm, self.now))
 
     def kinetic_pressure(self):
-        """Kinetic (streaming) pressure tensor ``sum m C C / A`` now, 2 x 2."""
+        """Kinetic (streaming) pressure tensor ``sum m C C / A`` now, 2 x 2 (under shear ``C``
+        is the peculiar velocity, :meth:`peculiar_velocities`, less its mean)."""
         u, v = self.u, self.v
+        if self.shear_rate > 0.0:
+            u = self.peculiar_velocities()[:, 0]
         cu = u - u.mean()
         cv = v - v.mean()
         return np.array([[cu @ cu, cu @ cv], [cv @ cu, cv @ cv]]) / self.area()
@@ -339,6 +411,7 @@ class Simulation:
             "tc_elastic_collisions": int(c[eg.C_TC]),
             "cell_crossings": int(c[eg.C_CROSS]),
             "stale_events": int(c[eg.C_STALE]),
+            "image_shifts": int(c[eg.C_SHIFT]),
             "collisions_per_particle": self.collisions_per_particle,
             "time": self.now,
             "engine_seconds": self.wall_seconds,
@@ -361,16 +434,18 @@ class Simulation:
 
     def snapshot(self):
         """A copy of the engine state in memory, for :meth:`restore`: to run again from one
-        state (benchmarks, ensembles). The counters and accumulators are not part of it."""
+        state (benchmarks, ensembles). The counters and accumulators are not part of it; the
+        Lees-Edwards offset's reference is (the settings are not)."""
         self._sync_ncol()
-        return [a.copy() for a in self.state], self.now, self._ncol.copy()
+        return [a.copy() for a in self.state], self.now, self._ncol.copy(), self.prm[LE_STATE]
 
     def restore(self, snap):
         """Go back to a state taken by :meth:`snapshot` of this system; the counters and
         accumulators keep running."""
-        arrays, now, ncol = snap
+        arrays, now, ncol, image_offset = snap
         for dst, src in zip(self.state, arrays, strict=True):
             dst[...] = src
+        self.prm[LE_STATE] = image_offset
         self.now = now
         self._ncol[...] = ncol
         self._ncol_synced = self.increments

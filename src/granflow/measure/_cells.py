@@ -119,3 +119,18 @@ def pairs_within(x, y, lx, ly, periodic_y, cutoff):
     out_dy = np.empty(m)
     _visit_pairs(x, y, lx, ly, periodic_y, cutoff, out_i, out_j, out_dx, out_dy, True)
     return out_i, out_j, out_dx, out_dy
+
+
+def lees_edwards_images(x, y, lx, ly, offset, reach):
+    """Centres in a Lees-Edwards box (periodic in y with the image above shifted by ``offset``
+    in x) with the images, above the top edge, of the disks within ``reach`` of the bottom
+    edge: ``(x, y, source)``, the originals first, ``source`` the disk of each entry. Pairs
+    across the sliding edge are then found once each by a search that is periodic in x only;
+    a pair of two images is a pair of originals found again."""
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    low = np.flatnonzero(y < reach)
+    xi = x[low] + offset
+    xi -= lx * np.floor(xi / lx)
+    source = np.concatenate([np.arange(x.shape[0]), low])
+    return np.concatenate([x, xi]), np.concatenate([y, y[low] + ly]), source

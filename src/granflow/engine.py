@@ -25,17 +25,22 @@ x (kept in [0, Lx); ``P_LE_OFF``, ``P_LE_T``) and moves at ``+gamma Ly`` in x.
 * A crossing through the top edge hands the disk over to its image below: ``y -= Ly``,
   ``x -= off(now)``, ``u -= gamma Ly`` (the reverse at the bottom edge). Its path is the same,
   so every prediction involving it stays valid; its time and collision count are kept
-  (:func:`_edge_shift`), and it scans its whole new neighbourhood (merging).
-* A pair across the y edge is the disk and the other's image: separation and relative velocity
+  (:func:`_edge_shift`).
+* A pair across the y edge is a disk and the other's image: separation and relative velocity
   include the offset and ``+-gamma Ly`` (prediction stays linear; the impulse goes to each
-  disk's own velocity).
-* Cells slide across the edge: a disk in the top row sees the 4 bottom-row cells whose images
-  overlap its 3 columns, ``cx - 2 - m .. cx + 1 - m`` with ``m = floor(off / cw)``
-  (``P_LE_CELL``), a disk in the bottom row the top-row cells ``cx - 1 + m .. cx + 2 + m``
-  (:func:`_scan_image_row`). Each time ``off`` passes a multiple of the cell width an *image
-  shift* (:func:`_image_shift`, a global event checked like the stop time) moves ``m`` on and
-  has every disk of the two rows scan the one cell that entered its window, so the cell lists
-  stay exact without scanning the whole opposite row (DynamO's scheme).
+  disk's own velocity, and the lab-frame energy the pair gains beyond the image's is the
+  boundary's work, ``A_LE_WORK``).
+* The cells slide with the flow: each row of cells moves at the streaming velocity of its
+  centre (:func:`row_offset`), so a disk crosses cells in x at its speed relative to the flow,
+  not at ``gamma |y - Ly / 2|`` (with fixed cells the streaming motion multiplied the
+  crossings, measured: 9 a collision instead of 1.3 at nu = 0.3, N = 10^3). Neighbouring rows,
+  and the top row and the bottom row's image, all slide past each other by the same
+  ``delta(t)``: a disk sees its own row's 3 cells and, in each neighbouring row, the 4 cells
+  whose extent overlaps those 3 (:func:`_le_scan`). Each time ``delta`` passes a multiple of
+  the cell width an *image shift* (:func:`_image_shift`, a global event the loop checks like
+  the stop time) has every disk scan the cell that entered each of its windows, so the cell
+  lists stay exact without scanning whole rows (DynamO's sliding cells scan the whole
+  opposite row at each crossing of the edge).
 
 Each disk keeps its next collision (time, partner, partner's collision count at prediction) and
 its next cell crossing in separate slots; its calendar key is the smaller. A collision whose
@@ -104,8 +109,9 @@ P_YREACH = 20  # lowest position the upper wall takes before the loop returns
 P_SHEAR = 21  # shear rate gamma > 0 of the Lees-Edwards images (0: plain periodic)
 P_LE_OFF = 22  # image offset in x at time P_LE_T, in [0, Lx)
 P_LE_T = 23  # reference time of P_LE_OFF
-P_LE_CELL = 24  # cell widths the offset has passed, modulo the cells in x (m)
-P_SIZE = 25
+P_LE_CELL = 24  # cell widths the cell rows have slid past each other, modulo the cells in x
+P_LE_ROW0 = 25  # where the cells of the bottom row begin in x at time P_LE_T
+P_SIZE = 26
 
 # --- counters (cnt_stats) ------------------------------------------------------------------
 C_PAIR = 0  # disk-disk collisions
@@ -240,11 +246,14 @@ def build_events(state, now, prm, iprm, counts, acc, strip_vir, angle_hist):
             if ky != 0.0:
                 kin[i, K_Y] -= ly * ky
                 _edge_shift(kin, i, now, -ky * image_offset(prm, now), -ky * prm[P_SHEAR] * ly,
-                            lx, prm[P_CW], iprm[IP_NX], acc)  # fmt: skip
+                            lx, acc)  # fmt: skip
         kin[i, K_X] -= lx * math.floor((kin[i, K_X] + kin[i, K_U] * dti) / lx)
         if iprm[IP_PERIODIC_Y] == 1:
             kin[i, K_Y] -= ly * math.floor((kin[i, K_Y] + kin[i, K_V] * dti) / ly)
         c = cell_of(kin[i, K_X] + kin[i, K_U] * dti, kin[i, K_Y] + kin[i, K_V] * dti, prm, iprm)
+        if lees:
+            cyi = c // iprm[IP_NX]
+            c = cyi * iprm[IP_NX] + _le_cell_x(kin[i, K_X] + kin[i, K_U] * dti, cyi, now, prm, iprm)
         link[i, L_CX] = c % iprm[IP_NX]
         link[i, L_CY] = c // iprm[IP_NX]
         _cell_link(i, c, head, link)
@@ -314,7 +323,6 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
     gl = prm[P_SHEAR] * ly
     lees = periodic_y and gl > 0.0
     t_shift = _next_shift(prm) if lees else math.inf
-    le_m = int(prm[P_LE_CELL])
     overlap_tol = 1e-9 * 2.0 * r
     done = 0
     n_todo = todo.shape[0]
@@ -345,11 +353,12 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
             qi[QI_NEAR] = m
             if m == 0:
                 t_ev, i = queue_top(q, kin, now)
-            if t_ev > t_shift and t_shift <= t_stop:
-                # --- Lees-Edwards image shift: the offset passed a cell width ----------------
+            if t_ev > t_shift and t_shift <= t_stop and (done < max_collisions or t_ev > t_stop):
+                # --- shear: the cell rows have slid a cell width past each other --------------
+                # (before time passes it; a run that has used its budget stops at its last
+                # collision instead, unless it would stop beyond the shift)
                 now = t_shift
                 t_shift = _image_shift(state, now, prm, iprm, counts)
-                le_m = int(prm[P_LE_CELL])
                 continue
             if t_ev > t_stop:
                 return DONE_TIME, t_stop
@@ -431,7 +440,11 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                 cy = link[i, L_CY]
                 c = cy * nx + cx
                 d = link[i, L_DIR]
-                if d == X_PLUS:
+                if lees:
+                    # cells that slide with the flow (under shear): the next cell, and which
+                    # cells to scan
+                    cx, cy, dcx, dcy = _le_crossing(kin, i, now, d, cx, cy, prm, iprm, acc)
+                elif d == X_PLUS:
                     dcx = 1
                     cx += 1
                     if cx == nx:
@@ -449,21 +462,12 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     if cy == ny:
                         cy = 0
                         kin[i, K_Y] -= ly
-                        if lees:
-                            # the image below takes over; a full scan of its new neighbourhood
-                            cx = _edge_shift(kin, i, now, -image_offset(prm, now), -gl, lx, cw,
-                                             nx, acc)  # fmt: skip
-                            dcy = 0
                 else:
                     dcy = -1
                     cy -= 1
                     if cy < 0:
                         cy = ny - 1
                         kin[i, K_Y] += ly
-                        if lees:
-                            cx = _edge_shift(kin, i, now, image_offset(prm, now), gl, lx, cw, nx,
-                                             acc)  # fmt: skip
-                            dcy = 0
                 # move i from cell c to its new cell (unlink, then _cell_link written out: a
                 # call passing the three arrays costs more than the pointer updates, measured)
                 pa = link[i, L_PRV]
@@ -524,9 +528,13 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                             if lees:
                                 du_img = gl
                                 rx += image_offset(prm, now)
-                        if du_img != 0.0:
+                        if lees:
+                            # a disk may ride along with its cell row for long: the nearest image
+                            # at any distance, and positions kept within a period
                             rx -= lx * math.floor(rx / lx + 0.5)
                             uj += du_img
+                            kin[i, K_X] -= lx * math.floor(xi / lx)
+                            kin[j, K_X] -= lx * math.floor(kin[j, K_X] / lx)
                     dist = math.sqrt(rx * rx + ry * ry)
                     if dist < 2.0 * r - overlap_tol:
                         return ERR_OVERLAP, now
@@ -664,6 +672,11 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                 jlo, jhi, ilo, ihi = -1, 1, dcx, dcx
             else:
                 jlo, jhi, ilo, ihi = dcy, dcy, -1, 1
+            if lees:
+                # the rows slide past each other: scanned in their own frames, not below
+                best, who = _le_scan(kin, link, head, now, xp, yp, up, vp, cx, cy, dcx, dcy, prm,
+                                     iprm, best, who)  # fmt: skip
+                jhi = jlo - 1
             for jy in range(jlo, jhi + 1):
                 ccy = cy + jy
                 sy = 0.0
@@ -677,12 +690,6 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                         continue
                     ccy -= ny
                     sy = ly
-                if lees and sy != 0.0:
-                    # the row across the sliding edge: its own window of cells
-                    best, who = _scan_image_row(kin, link, head, now, xp, yp, up, vp, cx, ccy, sy,
-                                                ilo, ihi, le_m, image_offset(prm, now), gl, nx,
-                                                lx, sigma2, best, who)  # fmt: skip
-                    continue
                 for jx in range(ilo, ihi + 1):
                     ccx = cx + jx
                     sx = 0.0
@@ -730,6 +737,9 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                 edge_x = (cx + 1) * cw if up > 0.0 else cx * cw
                 tx = tp + (edge_x - kin[p, K_X]) / up if up != 0.0 else math.inf
                 dx = X_PLUS if up > 0.0 else X_MINUS
+                if lees:
+                    tx, dx = _le_x_crossing(kin[p, K_X] + up * (now - tp), up, now, cx, cy, prm,
+                                            iprm)  # fmt: skip
                 up_y = vp > 0.0
                 edge_y = (cy + 1) * ch if up_y else cy * ch
                 open_y = periodic_y or (cy + 1 < ny if up_y else cy > 0)  # no crossing a wall
@@ -844,7 +854,7 @@ def set_upper_wall_motion(state, now, velocity, y_reach, prm, iprm):
     return todo
 
 
-# --- Lees-Edwards images ---------------------------------------------------------------------
+# --- shear: Lees-Edwards images and cell rows that slide with the flow ----------------------
 
 
 @njit
@@ -853,31 +863,48 @@ def image_offset(prm, now):
     shifted in x (it grows at ``gamma Ly`` from ``P_LE_OFF`` at ``P_LE_T``)."""
     lx = prm[P_LX]
     off = prm[P_LE_OFF] + prm[P_SHEAR] * prm[P_LY] * (now - prm[P_LE_T])
-    if off >= lx:
-        off -= lx
-    elif off < 0.0:
-        off += lx
-    return off
+    return off - lx * math.floor(off / lx)
+
+
+@njit
+def row_offset(prm, iprm, row, now):
+    """Where the cells of row ``row`` begin in x at ``now``, in [0, Lx). Under shear each row
+    of cells moves with the flow at its centre, ``gamma (y_row - Ly / 2)``; neighbouring rows
+    slide past each other by ``delta = m cw + gamma ch (t - t_ref)``, ``m = P_LE_CELL``, and
+    so do the top row and the image of the bottom one (``off`` is ``ny`` times ``delta``)."""
+    lx = prm[P_LX]
+    v_row = prm[P_SHEAR] * ((row + 0.5) * prm[P_CH] - 0.5 * prm[P_LY])
+    m = int(prm[P_LE_CELL])
+    d = prm[P_LE_ROW0] + ((row * m) % iprm[IP_NX]) * prm[P_CW] + v_row * (now - prm[P_LE_T])
+    return d - lx * math.floor(d / lx)
+
+
+@njit
+def _le_cell_x(x, row, now, prm, iprm):
+    """The column of the sliding cell of row ``row`` that holds ``x`` at ``now``."""
+    lx = prm[P_LX]
+    xi = x - row_offset(prm, iprm, row, now)
+    xi -= lx * math.floor(xi / lx)
+    return min(max(int(math.floor(xi / prm[P_CW])), 0), iprm[IP_NX] - 1)
 
 
 @njit
 def _next_shift(prm):
-    """When the offset next passes a multiple of the cell width (the next image shift);
-    ``inf`` without shear. One formula for the loop and the shift itself, so that a run cut
-    into chunks or restarted from a saved state shifts at the same instants, bit for bit."""
-    gl = prm[P_SHEAR] * prm[P_LY]
-    if gl <= 0.0:
+    """When the rows have next slid a cell width further (the next image shift); ``inf``
+    without shear. One formula for the loop and the shift itself, so that a run cut into
+    chunks or restarted from a saved state shifts at the same instants, bit for bit."""
+    if prm[P_SHEAR] <= 0.0:
         return math.inf
-    return prm[P_LE_T] + ((prm[P_LE_CELL] + 1.0) * prm[P_CW] - prm[P_LE_OFF]) / gl
+    return prm[P_LE_T] + prm[P_CW] / (prm[P_SHEAR] * prm[P_CH])
 
 
 @njit
-def _edge_shift(kin, i, now, off, du, lx, cw, nx, acc):
+def _edge_shift(kin, i, now, off, du, lx, acc):
     """Hand disk ``i`` over to its Lees-Edwards image across a y edge (its y already moved by
     the period): x moved by ``off``, u by ``du`` (``-off(now)``, ``-gamma Ly`` through the top
     edge). The stored time stays (it is the disk's last collision, which the TC guard reads):
-    the stored x is chosen so that the lazy position at ``now`` is the image's. Returns the
-    disk's new cell in x; the momentum and energy it gains are the boundary's."""
+    the stored x is chosen so that the lazy position at ``now`` is the image's. The momentum
+    and energy the disk gains are the boundary's."""
     dt = now - kin[i, K_T]
     u0 = kin[i, K_U]
     u1 = u0 + du
@@ -887,95 +914,179 @@ def _edge_shift(kin, i, now, off, du, lx, cw, nx, acc):
     kin[i, K_X] = xn - u1 * dt
     acc[A_LE_MOM] += du
     acc[A_LE_WORK] += 0.5 * (u1 * u1 - u0 * u0)
-    return min(max(int(math.floor(xn / cw)), 0), nx - 1)
 
 
 @njit
-def _scan_image_row(kin, link, head, now, xp, yp, up, vp, cx, ccy, sy, ilo, ihi, m, off, gl, nx,
-                    lx, sigma2, best, who):  # fmt: skip
-    """Predict a disk at ``(xp, yp)`` moving at ``(up, vp)`` in column ``cx`` against the
-    images of row ``ccy`` across the sliding edge (``sy = +Ly``: the bottom row seen from the
-    top, shifted by ``+off`` and moving at ``+gamma Ly``; ``sy = -Ly`` the reverse). The window
-    is the 4 cells ``lo .. lo + 3`` whose images overlap columns ``cx - 1 .. cx + 1``;
-    ``ilo, ihi = -1, 1`` scans all 4, ``1, 1`` the last (the one a crossing in +x brings
-    next to it), ``-1, -1`` the first. Returns the earlier of ``(best, who)`` and what it
-    finds."""
-    if sy > 0.0:
-        lo = cx - 2 - m
-        sx0 = off
-        su = gl
+def _le_x_crossing(xp, up, now, cx, cy, prm, iprm):
+    """The next crossing of an x edge of a disk's sliding cell (column ``cx`` of row ``cy``)
+    by a disk at ``xp`` now moving at ``up``: ``(time, direction)``, from its speed relative
+    to the row."""
+    lx = prm[P_LX]
+    cw = prm[P_CW]
+    w = up - prm[P_SHEAR] * ((cy + 0.5) * prm[P_CH] - 0.5 * prm[P_LY])
+    xi = xp - row_offset(prm, iprm, cy, now)
+    xi -= lx * math.floor((xi - (cx + 0.5) * cw) / lx + 0.5)  # the period of its own cell
+    if w > 0.0:
+        return now + ((cx + 1) * cw - xi) / w, X_PLUS
+    if w < 0.0:
+        return now + (cx * cw - xi) / w, X_MINUS
+    return math.inf, X_PLUS
+
+
+@njit
+def _le_crossing(kin, i, now, d, cx, cy, prm, iprm, acc):
+    """Disk ``i`` leaves sliding cell ``(cx, cy)`` in direction ``d``: returns its new cell and
+    what its re-prediction scans, ``(cx, cy, dcx, dcy)`` as :func:`_le_scan` reads them. A
+    crossing through the top or bottom edge hands it over to its Lees-Edwards image. Its
+    stored x is kept within a period."""
+    nx = iprm[IP_NX]
+    ny = iprm[IP_NY]
+    lx = prm[P_LX]
+    ly = prm[P_LY]
+    dt = now - kin[i, K_T]
+    if d == X_PLUS or d == X_MINUS:
+        step = 1 if d == X_PLUS else -1
+        kin[i, K_X] -= lx * math.floor((kin[i, K_X] + kin[i, K_U] * dt) / lx)
+        return (cx + step) % nx, cy, step, 0
+    m = int(prm[P_LE_CELL])
+    up = d == Y_PLUS
+    cy += 1 if up else -1
+    if cy == ny or cy < 0:
+        cy = 0 if up else ny - 1
+        kin[i, K_Y] += -ly if up else ly
+        off = image_offset(prm, now)
+        gl = prm[P_SHEAR] * ly
+        _edge_shift(kin, i, now, -off if up else off, -gl if up else gl, lx, acc)
+    new = _le_cell_x(kin[i, K_X] + kin[i, K_U] * dt, cy, now, prm, iprm)
+    # its own new row's three cells were in its old window; the old row's window, seen from
+    # the new row, has gained one cell at an end (which, the new column tells)
+    if up:
+        k = (new - (cx - m)) % nx  # the new column is cx - m - 1 or cx - m
+        if k == nx - 1:
+            return new, cy, 0, 1
+        if k == 0:
+            return new, cy, 0, 2
     else:
-        lo = cx - 1 + m
-        sx0 = -off
-        su = -gl
-    a0 = 0 if ilo < 0 else 3
-    a1 = 3 if ihi > 0 else 0
-    for a in range(a0, a1 + 1):
-        kx = lo + a
-        qx = kx // nx
-        ccx = kx - qx * nx
-        sx = qx * lx + sx0
-        k = head[ccy * nx + ccx]
-        while k >= 0:
-            dtk = now - kin[k, K_T]
-            tk = now + pair_contact_time(
-                kin[k, K_X] + kin[k, K_U] * dtk + sx - xp,
-                kin[k, K_Y] + kin[k, K_V] * dtk + sy - yp,
-                kin[k, K_U] + su - up,
-                kin[k, K_V] - vp,
-                sigma2,
-            )
-            if tk < best:
-                best = tk
-                who = k
-            k = link[k, L_NXT]
+        k = (new - (cx + m)) % nx  # cx + m or cx + m + 1
+        if k == 0:
+            return new, cy, 0, -1
+        if k == 1:
+            return new, cy, 0, -2
+    return new, cy, 0, 0  # round-off at an edge: scan it all
+
+
+@njit
+def _le_scan(kin, link, head, now, xp, yp, up, vp, cx, cy, dcx, dcy, prm, iprm, best, who):
+    """Predict a disk at ``(xp, yp)`` moving at ``(up, vp)`` in sliding cell ``(cx, cy)``
+    against its neighbours; returns the earlier of ``(best, who)`` and what it finds.
+
+    Its neighbourhood: columns ``cx - 1 .. cx + 1`` of its own row, and in each of the rows
+    above and below the window of the 4 cells whose (images') extent overlaps those three,
+    ``cx - 2 - m .. cx + 1 - m`` above and ``cx - 1 + m .. cx + 2 + m`` below (4: the rows are
+    not aligned). Across the y edges the rows are the Lees-Edwards images: shifted by
+    ``+-off`` in x, moving at ``+-gamma Ly``. What is scanned:
+
+    * ``dcx = dcy = 0``: all of it (after a collision);
+    * ``dcx = +-1`` (an x crossing): the column that came next to it in its own row and the
+      cell at that end of each window;
+    * ``dcy = +1, +2`` (a crossing up into this row): the whole window above, and the first
+      (1) or last (2) cell of the window below, the one the move brought into it;
+      ``dcy = -1, -2`` the same downwards;
+    * ``dcy = 3`` (an image shift: the rows slid a cell further): the first cell of the window
+      above and the last of the window below, the cells that have just entered them.
+    """
+    nx = iprm[IP_NX]
+    ny = iprm[IP_NY]
+    lx = prm[P_LX]
+    ly = prm[P_LY]
+    m = int(prm[P_LE_CELL])
+    gl = prm[P_SHEAR] * ly
+    off = image_offset(prm, now)
+    sigma2 = 4.0 * prm[P_R] * prm[P_R]
+    s0, s1, a0, a1, b0, b1 = -1, 1, 0, 3, 0, 3  # own row, window above, window below
+    if dcx != 0:
+        s0 = s1 = dcx
+        a0 = a1 = b0 = b1 = 0 if dcx < 0 else 3
+    elif dcy == 3:
+        s0, s1, a0, a1, b0, b1 = 0, -1, 0, 0, 3, 3
+    elif dcy > 0:
+        s0, s1 = 0, -1
+        b0 = b1 = 0 if dcy == 1 else 3
+    elif dcy < 0:
+        s0, s1 = 0, -1
+        a0 = a1 = 0 if dcy == -1 else 3
+    for side in range(-1, 2):
+        ccy = cy + side
+        sx = 0.0
+        su = 0.0
+        sy = 0.0
+        if side == 0:
+            lo, c0, c1 = cx, s0, s1
+        elif side > 0:
+            lo, c0, c1 = cx - 2 - m, a0, a1
+            if ccy == ny:
+                ccy, sx, su, sy = 0, off, gl, ly
+        else:
+            lo, c0, c1 = cx - 1 + m, b0, b1
+            if ccy < 0:
+                ccy, sx, su, sy = ny - 1, -off, -gl, -ly
+        for a in range(c0, c1 + 1):
+            k = head[ccy * nx + (lo + a) % nx]
+            while k >= 0:
+                # p itself moves with p: never predicted
+                dtk = now - kin[k, K_T]
+                rx = kin[k, K_X] + kin[k, K_U] * dtk + sx - xp
+                rx -= lx * math.floor(rx / lx + 0.5)
+                tk = now + pair_contact_time(
+                    rx,
+                    kin[k, K_Y] + kin[k, K_V] * dtk + sy - yp,
+                    kin[k, K_U] + su - up,
+                    kin[k, K_V] - vp,
+                    sigma2,
+                )
+                if tk < best:
+                    best = tk
+                    who = k
+                k = link[k, L_NXT]
     return best, who
 
 
 @njit
 def _image_shift(state, now, prm, iprm, counts):
-    """The image shift at ``now``, when the offset reaches ``(m + 1) cw``: ``m`` moves on (the
-    offset's reference is re-set to ``m cw`` at ``now``, so it never loses precision), and each
-    disk of the top row scans the bottom-row cell that entered its window, each disk of the
-    bottom row the top-row cell, merging what they find into their collision slots (like a
-    crossing's one-sided scan). Returns the time of the next shift."""
+    """The rows have slid a cell width further past each other (and the top row past the
+    bottom row's image): ``m`` moves on and the references are re-set at ``now`` (the row
+    offsets and the image offset then start from multiples of the cell width, so they never
+    lose precision), and every disk scans the cell that has just entered each of its two
+    windows, merging what it finds into its collision slot (like a crossing's one-sided
+    scan). Returns the time of the next shift."""
     kin, link, head = state[S_KIN], state[S_LINK], state[S_HEAD]
     q = state[S_QUEUE:]
     nx = iprm[IP_NX]
     ny = iprm[IP_NY]
     lx = prm[P_LX]
-    ly = prm[P_LY]
-    gl = prm[P_SHEAR] * ly
+    d0 = prm[P_LE_ROW0] + prm[P_SHEAR] * (0.5 * prm[P_CH] - 0.5 * prm[P_LY]) * (now - prm[P_LE_T])
     m = (int(prm[P_LE_CELL]) + 1) % nx
-    off = m * prm[P_CW]
+    prm[P_LE_ROW0] = d0 - lx * math.floor(d0 / lx)
     prm[P_LE_CELL] = m
-    prm[P_LE_OFF] = off
+    prm[P_LE_OFF] = ((ny * m) % nx) * prm[P_CW]
     prm[P_LE_T] = now
     counts[C_SHIFT] += 1
-    sigma2 = 4.0 * prm[P_R] * prm[P_R]
-    for side in range(2):
-        row = ny - 1 if side == 0 else 0
-        other = 0 if side == 0 else ny - 1
-        sy = ly if side == 0 else -ly
-        # the entering cell: the first of a top-row disk's window, the last of a bottom-row's
-        a = -1 if side == 0 else 1
-        for cx in range(nx):
-            p = head[row * nx + cx]
-            while p >= 0:
-                tp = kin[p, K_T]
-                up = kin[p, K_U]
-                vp = kin[p, K_V]
-                old = kin[p, K_TCOLL]
-                best, who = _scan_image_row(kin, link, head, now, kin[p, K_X] + up * (now - tp),
-                                            kin[p, K_Y] + vp * (now - tp), up, vp, cx, other, sy,
-                                            a, a, m, off, gl, nx, lx, sigma2, old,
-                                            NO_PARTNER)  # fmt: skip
-                if who >= 0:
-                    kin[p, K_TCOLL] = best
-                    link[p, L_PARTNER] = who
-                    link[p, L_PNCOL] = link[who, L_NCOL]
-                    key = min(best, kin[p, K_TCROSS])
-                    if key < min(old, kin[p, K_TCROSS]):
-                        queue_push(q, p, key, now, kin)
-                p = link[p, L_NXT]
+    for c in range(nx * ny):
+        p = head[c]
+        while p >= 0:
+            tp = kin[p, K_T]
+            up = kin[p, K_U]
+            vp = kin[p, K_V]
+            old = kin[p, K_TCOLL]
+            best, who = _le_scan(kin, link, head, now, kin[p, K_X] + up * (now - tp),
+                                 kin[p, K_Y] + vp * (now - tp), up, vp, c % nx, c // nx, 0, 3,
+                                 prm, iprm, old, NO_PARTNER)  # fmt: skip
+            if who >= 0:
+                kin[p, K_TCOLL] = best
+                link[p, L_PARTNER] = who
+                link[p, L_PNCOL] = link[who, L_NCOL]
+                key = min(best, kin[p, K_TCROSS])
+                if key < min(old, kin[p, K_TCROSS]):
+                    queue_push(q, p, key, now, kin)
+            p = link[p, L_NXT]
     return _next_shift(prm)

@@ -44,7 +44,7 @@ FORMAT_VERSION = 2  # 1: one array a field (read, and converted, by load)
 NOTHING_TO_DO = np.empty(0, dtype=np.int64)
 MATERIAL_FIELDS = tuple(Material.model_fields)
 #: the settings the engine moves on as it runs: the Lees-Edwards offset's reference
-LE_STATE = [eg.P_LE_OFF, eg.P_LE_T, eg.P_LE_CELL]
+LE_STATE = [eg.P_LE_OFF, eg.P_LE_T, eg.P_LE_CELL, eg.P_LE_ROW0]
 
 
 class Simulation:
@@ -142,11 +142,11 @@ class Simulation:
                         f"Lees-Edwards shear needs a box at least 3 cells (3 diameters) across in "
                         f"{axis}: L{axis} = {self.prm[side]:.4g} R holds {int(self.iprm[cells])}"
                     )
-        # the image offset starts at 0 now; the engine moves its reference on (image shifts)
+        # the image offset and the sliding cell rows start aligned at t = 0; the engine moves
+        # their references on (image shifts)
         self.prm[eg.P_SHEAR] = gamma
-        self.prm[eg.P_LE_OFF] = 0.0
-        self.prm[eg.P_LE_T] = 0.0
-        self.prm[eg.P_LE_CELL] = 0.0
+        for k in LE_STATE:
+            self.prm[k] = 0.0
 
     def _set_wall_grid(self, capacity):
         r = self.radius

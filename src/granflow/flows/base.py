@@ -13,10 +13,12 @@ from __future__ import annotations
 import math
 import pickle
 
+import xarray as xr
+
 from granflow.io import atomic_write
 from granflow.simulation import next_multiple
 
-__all__ = ["Experiment", "load_checkpoint"]
+__all__ = ["Experiment", "add_scalars", "load_checkpoint", "merge_measurements"]
 
 
 class Experiment:
@@ -86,3 +88,33 @@ def load_checkpoint(path):
         raise ValueError(f"{path} is not a granflow checkpoint")
     run.sim._check_no_overlap()
     return run
+
+
+# --------------------------------------------------------------------------------------------
+# results assembly shared by the flows
+
+
+def add_scalars(ds, scalars):
+    """``ds`` with the scalars ``{name: (value, units, long_name)}`` added as 0-d variables."""
+    for name, (val, units, long_name) in scalars.items():
+        ds[name] = ((), val, {"units": units, "long_name": long_name})
+    return ds
+
+
+def merge_measurements(ds, velocity=None, angles=None, contacts=None, pairs=None):
+    """``ds`` merged with the measurements of sections 4 and 6 that are given and hold data:
+    the velocity distributions, P(theta) (its counts as ``P_counts``), g(theta) (as
+    ``g_counts``; only beside P(theta)) and the pair correlations (``pair_n``,
+    ``pair_n_test``)."""
+    if velocity is not None:
+        ds = xr.merge([ds, velocity.to_dataset().drop_attrs(deep=False)], compat="override")
+    if angles is not None and angles.counts.sum() > 0:
+        ang = angles.to_dataset().rename(counts="P_counts")
+        ds = xr.merge([ds, ang.drop_attrs(deep=False)], compat="override")
+        if contacts is not None and contacts.counts.sum() > 0:
+            con = contacts.to_dataset().rename(counts="g_counts")
+            ds = xr.merge([ds, con.drop_attrs(deep=False)], compat="override")
+    if pairs is not None and pairs.n_samples > 0:
+        pairs_ds = pairs.to_dataset().rename(n="pair_n", n_test="pair_n_test")
+        ds = xr.merge([ds, pairs_ds.drop_attrs(deep=False)], compat="override")
+    return ds

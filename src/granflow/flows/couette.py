@@ -47,7 +47,7 @@ import numpy as np
 import xarray as xr
 
 from granflow import engine as eg
-from granflow.flows.base import Experiment
+from granflow.flows.base import Experiment, add_scalars, merge_measurements
 from granflow.measure.distributions import (
     CollisionAngleHistogram,
     VelocityDistribution,
@@ -436,9 +436,7 @@ class CouetteRun(Experiment):
                 "collisions made elastic by the TC model (whole run)",
             ),
         }
-        ds = prof.swap_dims({"strip": "y"})
-        for name, (val, units, long_name) in scalars.items():
-            ds[name] = ((), val, {"units": units, "long_name": long_name})
+        ds = add_scalars(prof.swap_dims({"strip": "y"}), scalars)
         # collisional stress per strip from the event loop (virial shared along the line of
         # centres), as a pressure tensor in paper units: P^c_ab = sum (r_i - r_j)_a J_b / (A t).
         # For rough disks it is not symmetric (the spins take up the couple, section 3);
@@ -535,17 +533,8 @@ class CouetteRun(Experiment):
             {"units": "1", "long_name": "bulk -omega H / U"},
         )
         # section 4, 6: distributions, collision angles, pair correlations
-        ds = xr.merge([ds, self.velocity.to_dataset().drop_attrs(deep=False)], compat="override")
         self.angles.reset().accumulate(sim.angle_hist)
-        if self.angles.counts.sum() > 0:
-            ang = self.angles.to_dataset().rename(counts="P_counts")
-            ds = xr.merge([ds, ang.drop_attrs(deep=False)], compat="override")
-            if self.contacts.counts.sum() > 0:
-                con = self.contacts.to_dataset().rename(counts="g_counts")
-                ds = xr.merge([ds, con.drop_attrs(deep=False)], compat="override")
-        if self.pairs.n_samples > 0:
-            pairs = self.pairs.to_dataset().rename(n="pair_n", n_test="pair_n_test")
-            ds = xr.merge([ds, pairs.drop_attrs(deep=False)], compat="override")
+        ds = merge_measurements(ds, self.velocity, self.angles, self.contacts, self.pairs)
         h = self.history
         for name, values, units, long_name in (
             ("settle_cpp", h.cpp, "1", "collisions per disk at control step"),

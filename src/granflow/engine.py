@@ -19,28 +19,34 @@ Events (DESIGN.md section 3; DynamO's split of interactions, locals and globals)
 
 Lees-Edwards images (uniform simple shear, ``prm[P_SHEAR] = gamma > 0`` in a box periodic in
 y; every term below is skipped for gamma = 0, so other cells run bit for bit as before): the
-image of the box above is shifted by the offset ``off(t) = off_ref + gamma Ly (t - t_ref)`` in
-x (kept in [0, Lx); ``P_LE_OFF``, ``P_LE_T``) and moves at ``+gamma Ly`` in x.
+image of the box above is shifted by ``gamma Ly t`` in x and moves at ``gamma Ly``
+(:func:`image_offset`).
 
-* A crossing through the top edge hands the disk over to its image below: ``y -= Ly``,
-  ``x -= off(now)``, ``u -= gamma Ly`` (the reverse at the bottom edge). Its path is the same,
-  so every prediction involving it stays valid; its time and collision count are kept
-  (:func:`_edge_shift`).
-* A pair across the y edge is a disk and the other's image: separation and relative velocity
-  include the offset and ``+-gamma Ly`` (prediction stays linear; the impulse goes to each
-  disk's own velocity, and the lab-frame energy the pair gains beyond the image's is the
-  boundary's work, ``A_LE_WORK``).
-* The cells slide with the flow: each row of cells moves at the streaming velocity of its
-  centre (:func:`row_offset`), so a disk crosses cells in x at its speed relative to the flow,
-  not at ``gamma |y - Ly / 2|`` (with fixed cells the streaming motion multiplied the
-  crossings, measured: 9 a collision instead of 1.3 at nu = 0.3, N = 10^3). Neighbouring rows,
-  and the top row and the bottom row's image, all slide past each other by the same
-  ``delta(t)``: a disk sees its own row's 3 cells and, in each neighbouring row, the 4 cells
-  whose extent overlaps those 3 (:func:`_le_scan`). Each time ``delta`` passes a multiple of
-  the cell width an *image shift* (:func:`_image_shift`, a global event the loop checks like
-  the stop time) has every disk scan the cell that entered each of its windows, so the cell
-  lists stay exact without scanning whole rows (DynamO's sliding cells scan the whole
-  opposite row at each crossing of the edge).
+* The cell rows slide with the flow: each row's frame moves at the streaming velocity of the
+  row's centre, ``gamma (y_row - Ly / 2)`` (:func:`row_offset`), and a disk's stored x and u
+  are relative to its own row's frame. It crosses cells in x at its speed relative to the
+  flow (fixed cells multiplied the crossings by the streaming motion, measured: 9 a collision
+  instead of 1.3 at nu = 0.3, N = 10^3), x in the frame stays within a period as in the box
+  (no per-pair search for the nearest image), and x crossings are the box's own code.
+* Neighbouring rows, and the top row and the image of the bottom one, all slide past each
+  other alike: by ``delta(t)`` (:func:`shear_delta`) at ``gamma ch``. So the Lees-Edwards
+  edge is a row boundary like any other, but for the image's +-Ly in y: a crossing into the
+  next row (through the top edge: into the image below) moves x by ``-+delta`` and u by
+  ``-+gamma ch`` (its path is the same: every prediction involving it stays valid; its time
+  and collision count are kept, the time being its last collision's, which the TC guard
+  reads); a pair in neighbouring rows collides in one frame; passing the edge changes the
+  lab-frame u by ``-+gamma Ly``, the boundary's momentum and work (``A_LE_MOM``,
+  ``A_LE_WORK``, also for the lab-frame energy a pair across the edge gains beyond the
+  image's).
+* A disk sees its own row's cells ``cx - 1 .. cx + 1`` and, in each neighbouring row, the
+  window of the 4 cells whose extent overlaps those (one more, the rows not being aligned: 11
+  cells against the box's 9; ``LE_REACH``). Each time ``delta``
+  passes a multiple of the cell width an *image shift* (:func:`_image_shift`, a global event
+  the loop checks like the stop time) has every disk scan the cell that entered each of its
+  windows, so the cell lists stay exact without scanning whole rows (DynamO's sliding cells
+  scan the whole opposite row at each crossing of the edge). The shear's code is written into
+  the loop like the rest: calls passing arrays cost reference counts (measured: 13 % of the
+  time).
 
 Each disk keeps its next collision (time, partner, partner's collision count at prediction) and
 its next cell crossing in separate slots; its calendar key is the smaller. A collision whose
@@ -107,11 +113,10 @@ P_VWALL = 18  # y velocity of the upper wall (normal-stress control)
 P_TWALL = 19  # reference time of P_YHI
 P_YREACH = 20  # lowest position the upper wall takes before the loop returns
 P_SHEAR = 21  # shear rate gamma > 0 of the Lees-Edwards images (0: plain periodic)
-P_LE_OFF = 22  # image offset in x at time P_LE_T, in [0, Lx)
-P_LE_T = 23  # reference time of P_LE_OFF
-P_LE_CELL = 24  # cell widths the cell rows have slid past each other, modulo the cells in x
-P_LE_ROW0 = 25  # where the cells of the bottom row begin in x at time P_LE_T
-P_SIZE = 26
+P_LE_T = 22  # reference time of the sliding rows (the last image shift)
+P_LE_CELL = 23  # m: whole cell widths neighbouring rows had slid past each other at P_LE_T
+P_LE_ROW0 = 24  # where the bottom row's frame begins in x at P_LE_T, in [0, Lx)
+P_SIZE = 25
 
 # --- counters (cnt_stats) ------------------------------------------------------------------
 C_PAIR = 0  # disk-disk collisions
@@ -179,6 +184,12 @@ L_SIZE = 8
 # positions in the state tuple (kin, link, head, *queue)
 S_KIN, S_LINK, S_HEAD, S_QUEUE = range(4)
 
+# under shear a disk sees the cells cx - LE_REACH .. cx + LE_REACH of its own row, of width
+# 2 R / LE_REACH in x (see run_events); 2 (cells R wide: 17 cells of R x 2R scanned, against
+# 11 of 2R x 2R with 1) scans fewer pairs, but was slower (measured at N = 10^3, nu = 0.3,
+# 0.5, 0.7: 0.73, 0.76, 0.79 of the box's collision rate against 0.80, 0.83, 0.81)
+LE_REACH = 1
+
 # crossing directions
 X_MINUS = 0
 X_PLUS = 1
@@ -241,19 +252,14 @@ def build_events(state, now, prm, iprm, counts, acc, strip_vir, angle_hist):
     for i in range(n):
         dti = now - kin[i, K_T]
         if lees:
-            # through the sliding edges first: each passage moves x by the offset, u by gamma Ly
-            ky = math.floor((kin[i, K_Y] + kin[i, K_V] * dti) / ly)
-            if ky != 0.0:
-                kin[i, K_Y] -= ly * ky
-                _edge_shift(kin, i, now, -ky * image_offset(prm, now), -ky * prm[P_SHEAR] * ly,
-                            lx, acc)  # fmt: skip
+            # under shear x and u are in the frame of the disk's row (link's cell row): into
+            # the frame of the row its y lies in now
+            rows = int(math.floor((kin[i, K_Y] + kin[i, K_V] * dti) / prm[P_CH])) - link[i, L_CY]
+            _change_rows(kin, i, now, rows, link[i, L_CY], prm, iprm, acc)
         kin[i, K_X] -= lx * math.floor((kin[i, K_X] + kin[i, K_U] * dti) / lx)
         if iprm[IP_PERIODIC_Y] == 1:
             kin[i, K_Y] -= ly * math.floor((kin[i, K_Y] + kin[i, K_V] * dti) / ly)
         c = cell_of(kin[i, K_X] + kin[i, K_U] * dti, kin[i, K_Y] + kin[i, K_V] * dti, prm, iprm)
-        if lees:
-            cyi = c // iprm[IP_NX]
-            c = cyi * iprm[IP_NX] + _le_cell_x(kin[i, K_X] + kin[i, K_U] * dti, cyi, now, prm, iprm)
         link[i, L_CX] = c % iprm[IP_NX]
         link[i, L_CY] = c // iprm[IP_NX]
         _cell_link(i, c, head, link)
@@ -319,10 +325,16 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
     y_reach = prm[P_YREACH]
     bulk_lo = prm[P_BULK_LO]
     bulk_hi = prm[P_BULK_HI]
-    # Lees-Edwards images (none of their terms is evaluated without shear)
+    # shear: Lees-Edwards images and sliding cell rows (none of their terms is evaluated
+    # without shear); the offsets' references as locals, re-read after each image shift
     gl = prm[P_SHEAR] * ly
     lees = periodic_y and gl > 0.0
     t_shift = _next_shift(prm) if lees else math.inf
+    inv_lx = 1.0 / lx
+    le_t, le_m = prm[P_LE_T], int(prm[P_LE_CELL])
+    dv_row = prm[P_SHEAR] * ch  # how much faster each row's frame moves than the row below's
+    v_top = prm[P_SHEAR] * (0.5 * ly - 0.5 * ch)  # the top row's streaming velocity
+    reach = LE_REACH
     overlap_tol = 1e-9 * 2.0 * r
     done = 0
     n_todo = todo.shape[0]
@@ -359,6 +371,7 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                 # collision instead, unless it would stop beyond the shift)
                 now = t_shift
                 t_shift = _image_shift(state, now, prm, iprm, counts)
+                le_t, le_m = prm[P_LE_T], int(prm[P_LE_CELL])
                 continue
             if t_ev > t_stop:
                 return DONE_TIME, t_stop
@@ -440,11 +453,7 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                 cy = link[i, L_CY]
                 c = cy * nx + cx
                 d = link[i, L_DIR]
-                if lees:
-                    # cells that slide with the flow (under shear): the next cell, and which
-                    # cells to scan
-                    cx, cy, dcx, dcy = _le_crossing(kin, i, now, d, cx, cy, prm, iprm, acc)
-                elif d == X_PLUS:
+                if d == X_PLUS:
                     dcx = 1
                     cx += 1
                     if cx == nx:
@@ -468,6 +477,39 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     if cy < 0:
                         cy = ny - 1
                         kin[i, K_Y] += ly
+                if lees and dcy != 0:
+                    # --- sliding rows (shear): into the next row's frame, x less (up) the rows'
+                    # offset delta, u less gamma ch (through a y edge the Lees-Edwards image's
+                    # frame: the same); its new column, and which end of its window below (up)
+                    # or above (down) the move brought a cell into: the first (dcy = +-1) or the
+                    # last (+-2), as the new column tells (up cx - m - 1 or cx - m, down cx + m
+                    # or cx + m + 1; dcy = 0 for round-off at an edge: a full scan)
+                    dti = now - kin[i, K_T]
+                    delta = le_m * cw + dv_row * (now - le_t)
+                    u0 = kin[i, K_U]
+                    u1 = u0 - dcy * dv_row
+                    xn = kin[i, K_X] + u0 * dti - dcy * delta
+                    xn -= lx * math.floor(xn * inv_lx)
+                    kin[i, K_U] = u1
+                    kin[i, K_X] = xn - u1 * dti
+                    if cy == (0 if dcy > 0 else ny - 1):
+                        # through the sliding edge: the lab frame's u changes by -+gamma Ly, the
+                        # shearing boundary's momentum and work
+                        ul0 = u0 + (v_top if dcy > 0 else -v_top)
+                        ul1 = ul0 - dcy * gl
+                        acc[A_LE_MOM] += ul1 - ul0
+                        acc[A_LE_WORK] += 0.5 * (ul1 * ul1 - ul0 * ul0)
+                    new = min(int(xn / cw), nx - 1)
+                    k = new - cx + (le_m if dcy > 0 else -le_m)
+                    if k < -1:
+                        k += nx
+                    elif k > 1:
+                        k -= nx
+                    if dcy > 0:
+                        dcy = 1 if k == -1 else (2 if k == 0 else 0)
+                    else:
+                        dcy = -1 if k == 0 else (-2 if k == 1 else 0)
+                    cx = new
                 # move i from cell c to its new cell (unlink, then _cell_link written out: a
                 # call passing the three arrays costs more than the pointer updates, measured)
                 pa = link[i, L_PRV]
@@ -515,26 +557,24 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                         rx -= lx
                     elif rx < -0.5 * lx:
                         rx += lx
-                    du_img = 0.0
                     if periodic_y:
                         if ry > 0.5 * ly:
                             ry -= ly
-                            if lees:
-                                # j's image below: shifted back by the offset, slower by gamma Ly
-                                du_img = -gl
-                                rx -= image_offset(prm, now)
                         elif ry < -0.5 * ly:
                             ry += ly
-                            if lees:
-                                du_img = gl
-                                rx += image_offset(prm, now)
-                        if lees:
-                            # a disk may ride along with its cell row for long: the nearest image
-                            # at any distance, and positions kept within a period
-                            rx -= lx * math.floor(rx / lx + 0.5)
-                            uj += du_img
-                            kin[i, K_X] -= lx * math.floor(xi / lx)
-                            kin[j, K_X] -= lx * math.floor(kin[j, K_X] / lx)
+                    rows = 0
+                    if lees:
+                        # j in the row above (+1) or below (-1; across a y edge the image's):
+                        # into i's frame, shifted by the rows' offset and faster by gamma ch
+                        rows = link[j, L_CY] - link[i, L_CY]
+                        if rows > 1:
+                            rows -= ny
+                        elif rows < -1:
+                            rows += ny
+                        if rows != 0:
+                            rx = kin[j, K_X] - xi + rows * (le_m * cw + dv_row * (now - le_t))
+                            rx -= lx * math.floor(rx * inv_lx + 0.5)
+                            uj += rows * dv_row
                     dist = math.sqrt(rx * rx + ry * ry)
                     if dist < 2.0 * r - overlap_tol:
                         return ERR_OVERLAP, now
@@ -560,11 +600,12 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     kin[i, K_U] = ui
                     kin[i, K_V] = vi
                     kin[i, K_W] = wi
-                    if du_img != 0.0:
-                        # back from the image's velocity to j's own; the energy the pair gains
-                        # in the lab frame beyond the image's is work of the shearing boundary
-                        acc[A_LE_WORK] -= du_img * (uj - du_img - kin[j, K_U])
-                        uj -= du_img
+                    if rows != 0:
+                        if link[j, L_CY] - link[i, L_CY] == -rows * (ny - 1):
+                            # across the sliding edge: the energy the pair gains in the lab
+                            # frame beyond the image's is work of the shearing boundary
+                            acc[A_LE_WORK] -= rows * gl * (uj - rows * dv_row - kin[j, K_U])
+                        uj -= rows * dv_row  # back to j's own frame
                     kin[j, K_U] = uj
                     kin[j, K_V] = vj
                     kin[j, K_W] = wj
@@ -673,9 +714,75 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
             else:
                 jlo, jhi, ilo, ihi = dcy, dcy, -1, 1
             if lees:
-                # the rows slide past each other: scanned in their own frames, not below
-                best, who = _le_scan(kin, link, head, now, xp, yp, up, vp, cx, cy, dcx, dcy, prm,
-                                     iprm, best, who)  # fmt: skip
+                # --- sliding rows (shear): its own row's columns cx - h .. cx + h (h = LE_REACH)
+                # and, in the rows above and below, the window of the 2 h + 2 cells whose extent
+                # overlaps those: cx - h - 1 - m .. cx + h - m above, cx - h + m .. cx + h + 1 + m
+                # below (the rows are not aligned); each neighbour row in p's frame, shifted by
+                # +-delta and faster by +-gamma ch (across a y edge the Lees-Edwards images: the
+                # same, and +-Ly in y). Scanned: all of it (dcx = dcy = 0); after an x crossing
+                # the column that came next to it and the cell at that end of each window;
+                # after a crossing up into this row (dcy = 1, 2) the whole window above and the
+                # first (1) or last (2) cell of the one below, the one the move brought in (down:
+                # dcy = -1, -2). (The fixed grid's loop below is then skipped.)
+                delta = le_m * cw + dv_row * (now - le_t)
+                last = 2 * reach + 1
+                s0, s1, a0, a1, b0, b1 = -reach, reach, 0, last, 0, last  # own, above, below
+                if dcx != 0:
+                    s0 = s1 = reach * dcx
+                    a0 = a1 = b0 = b1 = 0 if dcx < 0 else last
+                elif dcy > 0:
+                    s0, s1 = 0, -1
+                    b0 = b1 = 0 if dcy == 1 else last
+                elif dcy < 0:
+                    s0, s1 = 0, -1
+                    a0 = a1 = 0 if dcy == -1 else last
+                for side in range(-1, 2):
+                    ccy = cy + side
+                    sx0 = 0.0
+                    su = 0.0
+                    sy = 0.0
+                    if side == 0:
+                        kx, cells = cx + s0, s1 - s0 + 1
+                    elif side > 0:
+                        kx, cells = cx - reach - 1 - le_m + a0, a1 - a0 + 1
+                        sx0, su = delta, dv_row
+                        if ccy == ny:
+                            ccy, sy = 0, ly
+                    else:
+                        kx, cells = cx - reach + le_m + b0, b1 - b0 + 1
+                        sx0, su = -delta, -dv_row
+                        if ccy < 0:
+                            ccy, sy = ny - 1, -ly
+                    # the first cell's column and period (no division)
+                    period = 0
+                    while kx < 0:
+                        kx += nx
+                        period -= 1
+                    while kx >= nx:
+                        kx -= nx
+                        period += 1
+                    sx_first = period * lx + sx0
+                    for a in range(cells):
+                        ccx = kx + a
+                        sx = sx_first
+                        if ccx >= nx:
+                            ccx -= nx
+                            sx += lx
+                        k = head[ccy * nx + ccx]
+                        while k >= 0:
+                            # p itself moves with p: never predicted
+                            dtk = now - kin[k, K_T]
+                            tk = now + pair_contact_time(
+                                kin[k, K_X] + kin[k, K_U] * dtk + sx - xp,
+                                kin[k, K_Y] + kin[k, K_V] * dtk + sy - yp,
+                                kin[k, K_U] + su - up,
+                                kin[k, K_V] - vp,
+                                sigma2,
+                            )
+                            if tk < best:
+                                best = tk
+                                who = k
+                            k = link[k, L_NXT]
                 jhi = jlo - 1
             for jy in range(jlo, jhi + 1):
                 ccy = cy + jy
@@ -737,9 +844,6 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                 edge_x = (cx + 1) * cw if up > 0.0 else cx * cw
                 tx = tp + (edge_x - kin[p, K_X]) / up if up != 0.0 else math.inf
                 dx = X_PLUS if up > 0.0 else X_MINUS
-                if lees:
-                    tx, dx = _le_x_crossing(kin[p, K_X] + up * (now - tp), up, now, cx, cy, prm,
-                                            iprm)  # fmt: skip
                 up_y = vp > 0.0
                 edge_y = (cy + 1) * ch if up_y else cy * ch
                 open_y = periodic_y or (cy + 1 < ny if up_y else cy > 0)  # no crossing a wall
@@ -858,34 +962,33 @@ def set_upper_wall_motion(state, now, velocity, y_reach, prm, iprm):
 
 
 @njit
-def image_offset(prm, now):
-    """The Lees-Edwards offset ``off(now)`` in [0, Lx): how far the image of the box above is
-    shifted in x (it grows at ``gamma Ly`` from ``P_LE_OFF`` at ``P_LE_T``)."""
-    lx = prm[P_LX]
-    off = prm[P_LE_OFF] + prm[P_SHEAR] * prm[P_LY] * (now - prm[P_LE_T])
-    return off - lx * math.floor(off / lx)
+def shear_delta(prm, now):
+    """How far each row of cells has slid past the row below at ``now`` (``delta``; the top
+    row past the image of the bottom row alike): ``m cw + gamma ch (now - t_ref)``, in
+    [m cw, (m + 1) cw) between image shifts."""
+    return prm[P_LE_CELL] * prm[P_CW] + prm[P_SHEAR] * prm[P_CH] * (now - prm[P_LE_T])
 
 
 @njit
 def row_offset(prm, iprm, row, now):
-    """Where the cells of row ``row`` begin in x at ``now``, in [0, Lx). Under shear each row
-    of cells moves with the flow at its centre, ``gamma (y_row - Ly / 2)``; neighbouring rows
-    slide past each other by ``delta = m cw + gamma ch (t - t_ref)``, ``m = P_LE_CELL``, and
-    so do the top row and the image of the bottom one (``off`` is ``ny`` times ``delta``)."""
+    """Where the frame of cell row ``row`` begins in x at ``now``, in [0, Lx): under shear a
+    disk's stored x and u are relative to its row's frame, which moves at the streaming
+    velocity of the row's centre, ``gamma (y_row - Ly / 2)``; lab x = x + row_offset,
+    lab u = u + that velocity."""
     lx = prm[P_LX]
-    v_row = prm[P_SHEAR] * ((row + 0.5) * prm[P_CH] - 0.5 * prm[P_LY])
-    m = int(prm[P_LE_CELL])
-    d = prm[P_LE_ROW0] + ((row * m) % iprm[IP_NX]) * prm[P_CW] + v_row * (now - prm[P_LE_T])
+    v_row0 = prm[P_SHEAR] * (0.5 * prm[P_CH] - 0.5 * prm[P_LY])
+    d = prm[P_LE_ROW0] + v_row0 * (now - prm[P_LE_T]) + row * shear_delta(prm, now)
     return d - lx * math.floor(d / lx)
 
 
 @njit
-def _le_cell_x(x, row, now, prm, iprm):
-    """The column of the sliding cell of row ``row`` that holds ``x`` at ``now``."""
+def image_offset(prm, iprm, now):
+    """The Lees-Edwards offset in [0, Lx): how far the image of the box above is shifted in x
+    now (``gamma Ly t`` modulo Lx; the top row then slides past the bottom row's image by
+    ``delta``, as every row past the one below)."""
     lx = prm[P_LX]
-    xi = x - row_offset(prm, iprm, row, now)
-    xi -= lx * math.floor(xi / lx)
-    return min(max(int(math.floor(xi / prm[P_CW])), 0), iprm[IP_NX] - 1)
+    off = iprm[IP_NY] * shear_delta(prm, now)
+    return off - lx * math.floor(off / lx)
 
 
 @njit
@@ -899,194 +1002,121 @@ def _next_shift(prm):
 
 
 @njit
-def _edge_shift(kin, i, now, off, du, lx, acc):
-    """Hand disk ``i`` over to its Lees-Edwards image across a y edge (its y already moved by
-    the period): x moved by ``off``, u by ``du`` (``-off(now)``, ``-gamma Ly`` through the top
-    edge). The stored time stays (it is the disk's last collision, which the TC guard reads):
-    the stored x is chosen so that the lazy position at ``now`` is the image's. The momentum
-    and energy the disk gains are the boundary's."""
-    dt = now - kin[i, K_T]
-    u0 = kin[i, K_U]
-    u1 = u0 + du
-    xn = kin[i, K_X] + u0 * dt + off
-    xn -= lx * math.floor(xn / lx)
-    kin[i, K_U] = u1
-    kin[i, K_X] = xn - u1 * dt
-    acc[A_LE_MOM] += du
-    acc[A_LE_WORK] += 0.5 * (u1 * u1 - u0 * u0)
-
-
-@njit
-def _le_x_crossing(xp, up, now, cx, cy, prm, iprm):
-    """The next crossing of an x edge of a disk's sliding cell (column ``cx`` of row ``cy``)
-    by a disk at ``xp`` now moving at ``up``: ``(time, direction)``, from its speed relative
-    to the row."""
-    lx = prm[P_LX]
-    cw = prm[P_CW]
-    w = up - prm[P_SHEAR] * ((cy + 0.5) * prm[P_CH] - 0.5 * prm[P_LY])
-    xi = xp - row_offset(prm, iprm, cy, now)
-    xi -= lx * math.floor((xi - (cx + 0.5) * cw) / lx + 0.5)  # the period of its own cell
-    if w > 0.0:
-        return now + ((cx + 1) * cw - xi) / w, X_PLUS
-    if w < 0.0:
-        return now + (cx * cw - xi) / w, X_MINUS
-    return math.inf, X_PLUS
-
-
-@njit
-def _le_crossing(kin, i, now, d, cx, cy, prm, iprm, acc):
-    """Disk ``i`` leaves sliding cell ``(cx, cy)`` in direction ``d``: returns its new cell and
-    what its re-prediction scans, ``(cx, cy, dcx, dcy)`` as :func:`_le_scan` reads them. A
-    crossing through the top or bottom edge hands it over to its Lees-Edwards image. Its
-    stored x is kept within a period."""
-    nx = iprm[IP_NX]
-    ny = iprm[IP_NY]
-    lx = prm[P_LX]
-    ly = prm[P_LY]
-    dt = now - kin[i, K_T]
-    if d == X_PLUS or d == X_MINUS:
-        step = 1 if d == X_PLUS else -1
-        kin[i, K_X] -= lx * math.floor((kin[i, K_X] + kin[i, K_U] * dt) / lx)
-        return (cx + step) % nx, cy, step, 0
-    m = int(prm[P_LE_CELL])
-    up = d == Y_PLUS
-    cy += 1 if up else -1
-    if cy == ny or cy < 0:
-        cy = 0 if up else ny - 1
-        kin[i, K_Y] += -ly if up else ly
-        off = image_offset(prm, now)
-        gl = prm[P_SHEAR] * ly
-        _edge_shift(kin, i, now, -off if up else off, -gl if up else gl, lx, acc)
-    new = _le_cell_x(kin[i, K_X] + kin[i, K_U] * dt, cy, now, prm, iprm)
-    # its own new row's three cells were in its old window; the old row's window, seen from
-    # the new row, has gained one cell at an end (which, the new column tells)
-    if up:
-        k = (new - (cx - m)) % nx  # the new column is cx - m - 1 or cx - m
-        if k == nx - 1:
-            return new, cy, 0, 1
-        if k == 0:
-            return new, cy, 0, 2
-    else:
-        k = (new - (cx + m)) % nx  # cx + m or cx + m + 1
-        if k == 0:
-            return new, cy, 0, -1
-        if k == 1:
-            return new, cy, 0, -2
-    return new, cy, 0, 0  # round-off at an edge: scan it all
-
-
-@njit
-def _le_scan(kin, link, head, now, xp, yp, up, vp, cx, cy, dcx, dcy, prm, iprm, best, who):
-    """Predict a disk at ``(xp, yp)`` moving at ``(up, vp)`` in sliding cell ``(cx, cy)``
-    against its neighbours; returns the earlier of ``(best, who)`` and what it finds.
-
-    Its neighbourhood: columns ``cx - 1 .. cx + 1`` of its own row, and in each of the rows
-    above and below the window of the 4 cells whose (images') extent overlaps those three,
-    ``cx - 2 - m .. cx + 1 - m`` above and ``cx - 1 + m .. cx + 2 + m`` below (4: the rows are
-    not aligned). Across the y edges the rows are the Lees-Edwards images: shifted by
-    ``+-off`` in x, moving at ``+-gamma Ly``. What is scanned:
-
-    * ``dcx = dcy = 0``: all of it (after a collision);
-    * ``dcx = +-1`` (an x crossing): the column that came next to it in its own row and the
-      cell at that end of each window;
-    * ``dcy = +1, +2`` (a crossing up into this row): the whole window above, and the first
-      (1) or last (2) cell of the window below, the one the move brought into it;
-      ``dcy = -1, -2`` the same downwards;
-    * ``dcy = 3`` (an image shift: the rows slid a cell further): the first cell of the window
-      above and the last of the window below, the cells that have just entered them.
-    """
-    nx = iprm[IP_NX]
-    ny = iprm[IP_NY]
-    lx = prm[P_LX]
-    ly = prm[P_LY]
-    m = int(prm[P_LE_CELL])
-    gl = prm[P_SHEAR] * ly
-    off = image_offset(prm, now)
-    sigma2 = 4.0 * prm[P_R] * prm[P_R]
-    s0, s1, a0, a1, b0, b1 = -1, 1, 0, 3, 0, 3  # own row, window above, window below
-    if dcx != 0:
-        s0 = s1 = dcx
-        a0 = a1 = b0 = b1 = 0 if dcx < 0 else 3
-    elif dcy == 3:
-        s0, s1, a0, a1, b0, b1 = 0, -1, 0, 0, 3, 3
-    elif dcy > 0:
-        s0, s1 = 0, -1
-        b0 = b1 = 0 if dcy == 1 else 3
-    elif dcy < 0:
-        s0, s1 = 0, -1
-        a0 = a1 = 0 if dcy == -1 else 3
-    for side in range(-1, 2):
-        ccy = cy + side
-        sx = 0.0
-        su = 0.0
-        sy = 0.0
-        if side == 0:
-            lo, c0, c1 = cx, s0, s1
-        elif side > 0:
-            lo, c0, c1 = cx - 2 - m, a0, a1
-            if ccy == ny:
-                ccy, sx, su, sy = 0, off, gl, ly
-        else:
-            lo, c0, c1 = cx - 1 + m, b0, b1
-            if ccy < 0:
-                ccy, sx, su, sy = ny - 1, -off, -gl, -ly
-        for a in range(c0, c1 + 1):
-            k = head[ccy * nx + (lo + a) % nx]
-            while k >= 0:
-                # p itself moves with p: never predicted
-                dtk = now - kin[k, K_T]
-                rx = kin[k, K_X] + kin[k, K_U] * dtk + sx - xp
-                rx -= lx * math.floor(rx / lx + 0.5)
-                tk = now + pair_contact_time(
-                    rx,
-                    kin[k, K_Y] + kin[k, K_V] * dtk + sy - yp,
-                    kin[k, K_U] + su - up,
-                    kin[k, K_V] - vp,
-                    sigma2,
-                )
-                if tk < best:
-                    best = tk
-                    who = k
-                k = link[k, L_NXT]
-    return best, who
-
-
-@njit
 def _image_shift(state, now, prm, iprm, counts):
-    """The rows have slid a cell width further past each other (and the top row past the
-    bottom row's image): ``m`` moves on and the references are re-set at ``now`` (the row
-    offsets and the image offset then start from multiples of the cell width, so they never
-    lose precision), and every disk scans the cell that has just entered each of its two
-    windows, merging what it finds into its collision slot (like a crossing's one-sided
-    scan). Returns the time of the next shift."""
+    """The image shift at ``now``: the rows have slid a cell width further past each other
+    (and the top row past the bottom row's image), so ``m`` moves on and the references are
+    re-set at ``now`` (``delta`` then starts from a multiple of the cell width and never
+    loses precision). Every disk then scans the cell that entered each of its windows, the
+    first of the window above and the last of the window below (see :func:`run_events`),
+    merging what it finds into its collision slot like a crossing's one-sided scan. One call
+    a shift, the disks' scans written out in it. Returns the time of the next shift."""
     kin, link, head = state[S_KIN], state[S_LINK], state[S_HEAD]
     q = state[S_QUEUE:]
+    in_t, in_i, qi, qf = q[7], q[8], q[9], q[10]
     nx = iprm[IP_NX]
     ny = iprm[IP_NY]
     lx = prm[P_LX]
-    d0 = prm[P_LE_ROW0] + prm[P_SHEAR] * (0.5 * prm[P_CH] - 0.5 * prm[P_LY]) * (now - prm[P_LE_T])
+    ly = prm[P_LY]
+    cw = prm[P_CW]
+    dv_row = prm[P_SHEAR] * prm[P_CH]
+    sigma2 = 4.0 * prm[P_R] * prm[P_R]
+    v_row0 = prm[P_SHEAR] * (0.5 * prm[P_CH] - 0.5 * ly)
+    d0 = prm[P_LE_ROW0] + v_row0 * (now - prm[P_LE_T])
     m = (int(prm[P_LE_CELL]) + 1) % nx
     prm[P_LE_ROW0] = d0 - lx * math.floor(d0 / lx)
     prm[P_LE_CELL] = m
-    prm[P_LE_OFF] = ((ny * m) % nx) * prm[P_CW]
     prm[P_LE_T] = now
     counts[C_SHIFT] += 1
-    for c in range(nx * ny):
-        p = head[c]
-        while p >= 0:
-            tp = kin[p, K_T]
-            up = kin[p, K_U]
-            vp = kin[p, K_V]
-            old = kin[p, K_TCOLL]
-            best, who = _le_scan(kin, link, head, now, kin[p, K_X] + up * (now - tp),
-                                 kin[p, K_Y] + vp * (now - tp), up, vp, c % nx, c // nx, 0, 3,
-                                 prm, iprm, old, NO_PARTNER)  # fmt: skip
-            if who >= 0:
-                kin[p, K_TCOLL] = best
-                link[p, L_PARTNER] = who
-                link[p, L_PNCOL] = link[who, L_NCOL]
-                key = min(best, kin[p, K_TCROSS])
-                if key < min(old, kin[p, K_TCROSS]):
-                    queue_push(q, p, key, now, kin)
-            p = link[p, L_NXT]
+    delta = m * cw
+    for cy in range(ny):
+        for cx in range(nx):
+            p = head[cy * nx + cx]
+            while p >= 0:
+                tp = kin[p, K_T]
+                up = kin[p, K_U]
+                vp = kin[p, K_V]
+                xp = kin[p, K_X] + up * (now - tp)
+                yp = kin[p, K_Y] + vp * (now - tp)
+                best = kin[p, K_TCOLL]
+                who = NO_PARTNER
+                for side in (1, -1):
+                    if side > 0:
+                        kx = cx - LE_REACH - 1 - m
+                        ccy, sy = (cy + 1, 0.0) if cy + 1 < ny else (0, ly)
+                    else:
+                        kx = cx + LE_REACH + 1 + m
+                        ccy, sy = (cy - 1, 0.0) if cy > 0 else (ny - 1, -ly)
+                    sx = side * delta
+                    while kx < 0:
+                        kx += nx
+                        sx -= lx
+                    while kx >= nx:
+                        kx -= nx
+                        sx += lx
+                    k = head[ccy * nx + kx]
+                    while k >= 0:
+                        dtk = now - kin[k, K_T]
+                        tk = now + pair_contact_time(
+                            kin[k, K_X] + kin[k, K_U] * dtk + sx - xp,
+                            kin[k, K_Y] + kin[k, K_V] * dtk + sy - yp,
+                            kin[k, K_U] + side * dv_row - up,
+                            kin[k, K_V] - vp,
+                            sigma2,
+                        )
+                        if tk < best:
+                            best = tk
+                            who = k
+                        k = link[k, L_NXT]
+                if who >= 0:
+                    key = min(best, kin[p, K_TCROSS])
+                    earlier = key < min(kin[p, K_TCOLL], kin[p, K_TCROSS])
+                    kin[p, K_TCOLL] = best
+                    link[p, L_PARTNER] = who
+                    link[p, L_PNCOL] = link[who, L_NCOL]
+                    if earlier:
+                        # calendar.queue_push's common case written out, as in the loop
+                        mb = qi[QI_INBOX]
+                        z = key / qf[QF_WIDTH]
+                        if (
+                            qi[QI_CUR] + 1 <= z < math.inf
+                            and mb < in_t.shape[0]
+                            and not qi[QI_DEFER]
+                        ):
+                            in_t[mb] = key
+                            in_i[mb] = p
+                            qi[QI_INBOX] = mb + 1
+                        else:
+                            queue_push(q, p, key, now, kin)
+                p = link[p, L_NXT]
     return _next_shift(prm)
+
+
+@njit
+def _change_rows(kin, i, now, rows, row, prm, iprm, acc):
+    """Move disk ``i``'s x and u (lazily stored, in the frame of cell row ``row``) into the
+    frame ``rows`` rows up (down for ``rows < 0``): x less ``rows delta``, u less
+    ``rows gamma ch``; its y is moved into the box, and each pass through the sliding edge
+    counts as the boundary's momentum and work in the lab frame (the event loop does the
+    same for one row at a time)."""
+    if rows == 0:
+        return
+    ny = iprm[IP_NY]
+    lx = prm[P_LX]
+    ly = prm[P_LY]
+    gamma = prm[P_SHEAR]
+    ch = prm[P_CH]
+    dt = now - kin[i, K_T]
+    u0 = kin[i, K_U]
+    u1 = u0 - rows * gamma * ch
+    xn = kin[i, K_X] + u0 * dt - rows * shear_delta(prm, now)
+    xn -= lx * math.floor(xn / lx)
+    kin[i, K_U] = u1
+    kin[i, K_X] = xn - u1 * dt
+    target = row + rows
+    wraps = int(math.floor(target / ny))
+    if wraps != 0:
+        kin[i, K_Y] -= wraps * ly
+        ul0 = u0 + gamma * ((row + 0.5) * ch - 0.5 * ly)
+        ul1 = u1 + gamma * ((target - wraps * ny + 0.5) * ch - 0.5 * ly)
+        acc[A_LE_MOM] += ul1 - ul0
+        acc[A_LE_WORK] += 0.5 * (ul1 * ul1 - ul0 * ul0)

@@ -83,18 +83,8 @@ def _cells_consistent(x, y, u, v, t, cellx, celly, head, nxt, now, cw, ch, nx, t
 def cells_consistent(sim, tol=1e-9):
     """True if the engine's cell lists match the disks' positions."""
     c = sim.column
-    x, u = c("x"), c("u")
-    if sim.shear_rate > 0.0:
-        # the cell rows slide with the flow: x now, from where its row's cells begin, in the
-        # period of its own cell
-        ny = int(sim.iprm[eg.IP_NY])
-        rows = np.array([eg.row_offset(sim.prm, sim.iprm, r, sim.now) for r in range(ny)])
-        x = x + u * (sim.now - c("t")) - rows[c("celly")]
-        cw = float(sim.prm[eg.P_CW])
-        x -= sim.lx * np.round((x - (c("cellx") + 0.5) * cw) / sim.lx)
-        u = np.zeros_like(u)
     return bool(_cells_consistent(
-        x, c("y"), u, c("v"), c("t"), c("cellx"), c("celly"), sim.state[eg.S_HEAD],
+        c("x"), c("y"), c("u"), c("v"), c("t"), c("cellx"), c("celly"), sim.state[eg.S_HEAD],
         c("nxt"), sim.now,
         float(sim.prm[eg.P_CW]), float(sim.prm[eg.P_CH]), int(sim.iprm[eg.IP_NX]), tol,
     ))  # fmt: skip

@@ -44,7 +44,7 @@ FORMAT_VERSION = 2  # 1: one array a field (read, and converted, by load)
 NOTHING_TO_DO = np.empty(0, dtype=np.int64)
 MATERIAL_FIELDS = tuple(Material.model_fields)
 #: the settings the engine moves on as it runs: the Lees-Edwards offset's reference
-LE_STATE = [eg.P_LE_OFF, eg.P_LE_T, eg.P_LE_CELL, eg.P_LE_ROW0]
+LE_STATE = [eg.P_LE_T, eg.P_LE_CELL, eg.P_LE_ROW0]
 
 
 class Simulation:
@@ -112,6 +112,10 @@ class Simulation:
         kin[:, eg.K_TCOLL] = kin[:, eg.K_TCROSS] = np.inf
         for col, values in ((eg.K_X, x), (eg.K_Y, y), (eg.K_U, u), (eg.K_V, v), (eg.K_W, w)):
             kin[:, col] = values
+        if self.shear_rate > 0.0:
+            # in the frame of the bottom row (t = 0: the frames start aligned); the engine then
+            # moves each disk into its own row's frame
+            kin[:, eg.K_U] -= self.streaming_velocity(0.5 * self.prm[eg.P_CH])
         link = np.zeros((n, eg.L_SIZE), dtype=np.int32)
         link[:, eg.L_PARTNER] = eg.NO_PARTNER
         self.state = packed((kin, link, np.full(ncell, -1, dtype=np.int32), *new_queue(n)))
@@ -142,11 +146,15 @@ class Simulation:
                         f"Lees-Edwards shear needs a box at least 3 cells (3 diameters) across in "
                         f"{axis}: L{axis} = {self.prm[side]:.4g} R holds {int(self.iprm[cells])}"
                     )
-        # the image offset and the sliding cell rows start aligned at t = 0; the engine moves
-        # their references on (image shifts)
+        # the sliding cell rows start aligned at t = 0 (the engine moves their references on,
+        # image shifts); cells 2 R / engine.LE_REACH wide in x (the sliding rows' stencil)
         self.prm[eg.P_SHEAR] = gamma
         for k in LE_STATE:
             self.prm[k] = 0.0
+        if gamma > 0.0:
+            nxc = max(int(math.floor(self.lx * eg.LE_REACH / (self.cell_size * self.radius))), 1)
+            self.prm[eg.P_CW] = self.lx / nxc
+            self.iprm[eg.IP_NX] = nxc
 
     def _set_wall_grid(self, capacity):
         r = self.radius
@@ -190,7 +198,10 @@ class Simulation:
     # the disks' columns, as views in engine order
     @property
     def u(self):
-        """x velocities (the engine's own array: do not write)."""
+        """x velocities (without shear the engine's own array: do not write; under shear in
+        the lab frame, a copy)."""
+        if self.prm[eg.P_SHEAR] > 0.0:
+            return self.column("u") + self._row_frames()[1]
         return self.column("u")
 
     @property
@@ -310,14 +321,24 @@ class Simulation:
     @property
     def image_offset(self) -> float:
         """How far the image of the box above is shifted in x now, in [0, Lx)."""
-        return float(eg.image_offset(self.prm, self.now))
+        return float(eg.image_offset(self.prm, self.iprm, self.now))
+
+    def _row_frames(self):
+        """Per disk, where its row's frame begins in x now and the row's streaming velocity
+        (under shear the engine keeps x and u relative to the frame of the disk's cell row)."""
+        ny = int(self.iprm[eg.IP_NY])
+        ch = float(self.prm[eg.P_CH])
+        starts = np.array([eg.row_offset(self.prm, self.iprm, r, self.now) for r in range(ny)])
+        rows = self.column("celly")
+        return starts[rows], self.streaming_velocity((rows + 0.5) * ch)
 
     def _sheared_positions(self):
-        # a centre rounded across a y edge is its image's: shifted by the offset in x
         c = self.column
         dt = self.now - c("t")
-        x = c("x") + c("u") * dt
+        start, _ = self._row_frames()
+        x = c("x") + c("u") * dt + start
         y = c("y") + c("v") * dt
+        # a centre rounded across a y edge is its image's: shifted by the offset in x
         ly = float(self.prm[eg.P_LY])
         ky = np.floor(y / ly)
         y = y - ky * ly
@@ -442,10 +463,10 @@ class Simulation:
     def restore(self, snap):
         """Go back to a state taken by :meth:`snapshot` of this system; the counters and
         accumulators keep running."""
-        arrays, now, ncol, image_offset = snap
+        arrays, now, ncol, sliding_rows = snap
         for dst, src in zip(self.state, arrays, strict=True):
             dst[...] = src
-        self.prm[LE_STATE] = image_offset
+        self.prm[LE_STATE] = sliding_rows
         self.now = now
         self._ncol[...] = ncol
         self._ncol_synced = self.increments

@@ -7,7 +7,8 @@ text's sigma_N* R/(m U) is not dimensionless in 2-D).
 
 A config has five sections::
 
-    [cell]      geometry and disk count; ``kind`` selects the model ("box", "couette")
+    [cell]      geometry and disk count; ``kind`` selects the model ("box", "couette",
+                "shear")
     [material]  collision rule (Walton's e, mu, b; the paper's fully rough rule by default)
     [run]       seed, durations, sampling, inelastic-collapse guard, stress control
     [output]    trajectory, snapshot and checkpoint cadence
@@ -18,7 +19,7 @@ one line naming the dotted setting and its allowed range.
 
 Cell kinds are a discriminated union on ``kind``: each kind is its own model (only its keys are
 accepted, each with its own bounds and checks), kept beside its flow in ``granflow/flows/``
-(``box_cell.py``, ``couette_cell.py``). To add a kind, subclass
+(``box_cell.py``, ``couette_cell.py``, ``shear_cell.py``). To add a kind, subclass
 :class:`granflow.sections._CellBase` there with ``kind: Literal["chute"]``, its fields and its
 checks, and list it in :data:`CELL_MODELS` below: the ``Cell`` union, the error messages, the
 override checks and :func:`docs_table` all follow. The shared sections and the error machinery
@@ -39,6 +40,7 @@ from pydantic.fields import FieldInfo
 from granflow.errors import ConfigError
 from granflow.flows.box_cell import BoxCell
 from granflow.flows.couette_cell import CouetteCell, Lattice, square_lattice
+from granflow.flows.shear_cell import ShearCell
 from granflow.sections import (
     CELL_MODELS,
     CLOSE_PACKING,
@@ -74,13 +76,14 @@ __all__ = [
     "Measure",
     "Output",
     "Run",
+    "ShearCell",
     "docs_table",
     "load_config",
     "parse_override",
     "square_lattice",
 ]
 
-CELL_MODELS.update({"box": BoxCell, "couette": CouetteCell})
+CELL_MODELS.update({"box": BoxCell, "couette": CouetteCell, "shear": ShearCell})
 
 #: The ``[cell]`` section: one of :data:`CELL_MODELS`, chosen by ``kind``.
 Cell = Annotated[Union[tuple(CELL_MODELS.values())], Field(discriminator="kind")]  # noqa: UP007

@@ -4,9 +4,11 @@ section, drives its experiment (phases, control, convergence) and assembles its 
 * :mod:`granflow.flows.base`: what every flow shares (the settling and averaging phases, the
   schedule of stops, checkpoints);
 * :mod:`granflow.flows.box`: the fully periodic box of homogeneous granular gas;
-* :mod:`granflow.flows.couette`: the paper's Couette cell between two walls.
+* :mod:`granflow.flows.couette`: the paper's Couette cell between two walls;
+* :mod:`granflow.flows.shear`: uniform simple shear between Lees-Edwards images.
 
-Each flow's ``[cell]`` settings sit beside it (``box_cell.py``, ``couette_cell.py``), light
+Each flow's ``[cell]`` settings sit beside it (``box_cell.py``, ``couette_cell.py``,
+``shear_cell.py``), light
 modules that :mod:`granflow.config` imports without loading the engine. This package's own
 namespace stays light too: :func:`make_run` and :func:`build_simulation` import a flow only
 when it is asked for.
@@ -24,6 +26,7 @@ __all__ = ["FLOWS", "build_simulation", "make_run"]
 FLOWS: dict[str, tuple[str, str, str]] = {
     "box": ("granflow.flows.box", "BoxRun", "box_simulation_from_config"),
     "couette": ("granflow.flows.couette", "CouetteRun", "couette_simulation"),
+    "shear": ("granflow.flows.shear", "ShearRun", "shear_simulation_from_config"),
 }
 
 

@@ -1318,10 +1318,11 @@ def _image_shift(state, now, prm, iprm, counts):
     """The image shift at ``now``: the rows have slid a cell width further past each other
     (and the top row past the bottom row's image), so ``m`` moves on and the references are
     re-set at ``now`` (``delta`` then starts from a multiple of the cell width and never
-    loses precision). Every disk then scans the cell that entered each of its windows, the
-    first of the window above and the last of the window below (see :func:`run_events`),
-    merging what it finds into its collision slot like a crossing's one-sided scan. One call
-    a shift, the disks' scans written out in it. Returns the time of the next shift."""
+    loses precision). Every disk then scans the cell that entered its window above (the first
+    of it, see :func:`run_events`), merging what it finds into its collision slot like a
+    crossing's one-sided scan: a disk of that cell has just had the disk's cell enter its
+    window below, and one of the two predicting the pair is enough. One call a shift, the
+    disks' scans written out in it. Returns the time of the next shift."""
     kin, link, head = state[S_KIN], state[S_LINK], state[S_HEAD]
     q = state[S_QUEUE:]
     in_t, in_i, qi, qf = q[7], q[8], q[9], q[10]
@@ -1351,34 +1352,29 @@ def _image_shift(state, now, prm, iprm, counts):
                 yp = kin[p, K_Y] + vp * (now - tp)
                 best = kin[p, K_TCOLL]
                 who = NO_PARTNER
-                for side in (1, -1):
-                    if side > 0:
-                        kx = cx - LE_REACH - 1 - m
-                        ccy, sy = (cy + 1, 0.0) if cy + 1 < ny else (0, ly)
-                    else:
-                        kx = cx + LE_REACH + 1 + m
-                        ccy, sy = (cy - 1, 0.0) if cy > 0 else (ny - 1, -ly)
-                    sx = side * delta
-                    while kx < 0:
-                        kx += nx
-                        sx -= lx
-                    while kx >= nx:
-                        kx -= nx
-                        sx += lx
-                    k = head[ccy * nx + kx]
-                    while k >= 0:
-                        dtk = now - kin[k, K_T]
-                        tk = now + pair_contact_time(
-                            kin[k, K_X] + kin[k, K_U] * dtk + sx - xp,
-                            kin[k, K_Y] + kin[k, K_V] * dtk + sy - yp,
-                            kin[k, K_U] + side * dv_row - up,
-                            kin[k, K_V] - vp,
-                            sigma2,
-                        )
-                        if tk < best:
-                            best = tk
-                            who = k
-                        k = link[k, L_NXT]
+                kx = cx - LE_REACH - 1 - m
+                ccy, sy = (cy + 1, 0.0) if cy + 1 < ny else (0, ly)
+                sx = delta
+                while kx < 0:
+                    kx += nx
+                    sx -= lx
+                while kx >= nx:
+                    kx -= nx
+                    sx += lx
+                k = head[ccy * nx + kx]
+                while k >= 0:
+                    dtk = now - kin[k, K_T]
+                    tk = now + pair_contact_time(
+                        kin[k, K_X] + kin[k, K_U] * dtk + sx - xp,
+                        kin[k, K_Y] + kin[k, K_V] * dtk + sy - yp,
+                        kin[k, K_U] + dv_row - up,
+                        kin[k, K_V] - vp,
+                        sigma2,
+                    )
+                    if tk < best:
+                        best = tk
+                        who = k
+                    k = link[k, L_NXT]
                 if who >= 0:
                     key = min(best, kin[p, K_TCROSS])
                     earlier = key < min(kin[p, K_TCOLL], kin[p, K_TCROSS])

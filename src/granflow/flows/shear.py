@@ -325,6 +325,7 @@ class ShearRun(Experiment):
             if name not in ("pk_xy", "pk_yy", "pc_yx", "pc_yy"):
                 ds[name] = ("strip", prof.value[k], _attrs(long_name, units))
             ds[name + "_err"] = ("strip", prof.error[k], _attrs(f"standard error of {name}", units))
+        ds["u_peculiar_err"] = ("strip", prof.error[1], _attrs("standard error of u_peculiar", "U"))
         ds = ds.swap_dims({"strip": "y"})
         scalars = {
             "shear_rate": (self.gamma, "U / R", "imposed shear rate gamma"),

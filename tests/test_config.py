@@ -26,6 +26,7 @@ from granflow.errors import ConfigError, GranflowError
 
 BOX = {"kind": "box", "particles": 400, "solid_fraction": 0.5}
 COUETTE = {"kind": "couette", "particles": 400, "wall": "A", "normal_stress": 0.05}
+SHEAR = {"kind": "shear", "particles": 400, "solid_fraction": 0.5, "shear_rate": 1.0}
 
 
 def box(**cell):
@@ -34,6 +35,10 @@ def box(**cell):
 
 def couette(**cell):
     return {"cell": {**COUETTE, **cell}}
+
+
+def shear(**cell):
+    return {"cell": {**SHEAR, **cell}}
 
 
 def error_of(data, overrides=()) -> ConfigError:
@@ -79,6 +84,10 @@ OUT_OF_RANGE = [
     ("couette", "cell.gap", [2.0, 1.0, -3.0]),
     ("couette", "cell.start_solid_fraction", [0.0, 0.9, 1.5]),
     ("couette", "cell.wall_speed", [0.0, -1.0]),
+    ("shear", "cell.particles", [1, 50_000_001]),
+    ("shear", "cell.solid_fraction", [0.0, 0.86, 0.95]),
+    ("shear", "cell.aspect", [0.0, -1.0, math.inf, 0.01, 100.0]),
+    ("shear", "cell.shear_rate", [0.0, -1.0, math.inf, math.nan]),
     ("box", "material.restitution", [0.0, 1.5, -0.2]),
     ("box", "material.tangential_restitution", [-1.01, 1.01]),
     ("box", "material.friction", [-0.1, -math.inf, math.nan]),
@@ -113,7 +122,7 @@ CASES = [(kind, key, v) for kind, key, values in OUT_OF_RANGE for v in values]
 @pytest.mark.parametrize(("kind", "key", "value"), CASES, ids=[f"{k}={v!r}" for _, k, v in CASES])
 def test_out_of_range_names_the_setting(kind, key, value):
     section, name = key.split(".")
-    data = box() if kind == "box" else couette()
+    data = {"box": box, "couette": couette, "shear": shear}[kind]()
     data.setdefault(section, {})[name] = value
     err = error_of(data)
     assert key in str(err)

@@ -293,9 +293,9 @@ def test_cell_lists_stay_exact_over_a_long_dense_sheared_run():
 @pytest.mark.parametrize(
     ("cell", "match"),
     [
-        ({"particles": 4, "solid_fraction": 0.5}, r"cell\.aspect = 1\.0 .* Ly >= 6 R"),
-        ({"particles": 200, "solid_fraction": 0.5, "aspect": 0.02}, r"needs Ly >= 6 R"),
-        ({"particles": 200, "solid_fraction": 0.5, "aspect": 40.0}, r"needs Lx >= 6 R"),
+        ({"particles": 4, "solid_fraction": 0.5}, r"cell\.aspect = 1\.0 .* Ly must be at least 6"),
+        ({"particles": 200, "solid_fraction": 0.5, "aspect": 0.02}, r"Ly must be at least 6 R"),
+        ({"particles": 200, "solid_fraction": 0.5, "aspect": 40.0}, r"Lx must be at least 6 R"),
         ({"particles": 100, "solid_fraction": 0.5, "shear_rate": math.inf},
          r"cell\.shear_rate = inf is out of range: must be finite"),
         ({"particles": 100, "solid_fraction": 0.5, "shear_rate": math.nan},

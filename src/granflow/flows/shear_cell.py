@@ -83,8 +83,9 @@ class ShearCell(_CellBase):
                     "cell.aspect",
                     f"cell.aspect = {_fmt(self.aspect)} with {self.particles} disks at solid "
                     f"fraction {_fmt(self.solid_fraction)} gives a box {self.lx:.3g} x "
-                    f"{self.ly:.3g}: Lees-Edwards shear needs L{axis} >= {MIN_CELLS * CELL_SIZE:g}"
-                    f" R ({MIN_CELLS} diameters); use more disks or {hint} aspect",
+                    f"{self.ly:.3g}: L{axis} must be at least {MIN_CELLS * CELL_SIZE:g} R "
+                    f"({MIN_CELLS} diameters) for Lees-Edwards shear; use more disks or {hint} "
+                    "aspect",
                 )
         from granflow.initial import max_start_fraction
 

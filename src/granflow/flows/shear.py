@@ -6,8 +6,8 @@ Lees-Edwards images, :mod:`granflow.engine`). The mean flow is ``u = gamma (y - 
 throughout, the flow the paper's type-B walls were meant to approximate (section 2), so every
 measurement is a bulk one: no wall layers, no slip.
 
-Measurements (while averaging, every ``run.sample_every`` collisions per disk)
--------------------------------------------------------------------------------
+Measurements (while averaging, about every ``run.sample_every`` collisions per disk)
+-------------------------------------------------------------------------------------
 * Strip profiles over y, as for the Couette cell (section 2, eq. 1 and 2; the strips of
   :class:`granflow.measure.strips.StripProfiles`, periodic in y), of the *peculiar* velocities
   ``C = (u - gamma (y - Ly/2), v)``: the temperature is never the lab frame's spread, which
@@ -27,6 +27,12 @@ Measurements (while averaging, every ``run.sample_every`` collisions per disk)
 * The bulk temperature ``T_bulk``, the partition ``uu_scaled = <u'^2> / (gamma R)^2`` ... (the
   Couette cell's ``<u'^2> / (U R / H)^2``, figure 7), S and S' (eq. 4, 5), the collision-angle
   distribution P(theta) (section 6) and the velocity distributions (section 4).
+
+The samples are taken at equal intervals of *time* (``run.sample_every`` collisions per disk at
+the collision rate of the settling phase), not at the collision that ends a budget: a state
+seen just after a collision holds a pair with its fresh velocities and weights every flight
+alike whatever its length, which biases the kinetic stress by O(1/N) (measured: the energy
+balance off by 6 of its standard errors, 0.07 %, over strains of 4500 with 300 disks).
 
 Every averaged value ``<name>`` has an error bar ``<name>_err``: the samples are correlated,
 so the errors are blocking estimates (:mod:`granflow.measure.blocking`) propagated by a
@@ -138,7 +144,9 @@ class ShearRun(Experiment):
         self.converged_at = math.nan
         self.window = None
         self.last = None  # the accumulators at the last sample
-        self.next_sample = math.inf
+        self.next_sample = math.inf  # the time of the next sample
+        self.sample_dt = math.nan  # the time between samples
+        self.samples_taken = 0
         self.next_distribution = math.inf
         self.stats_at_end = None
 
@@ -146,16 +154,23 @@ class ShearRun(Experiment):
     def _stops(self):
         if self.phase == "settle":
             return [self.next_record]
-        return [self.next_sample]
+        return []  # the samples are timed: _advance stops at them
+
+    def _advance(self, step):
+        if self.phase == "average":
+            self.sim.run(collisions=step, time_span=self.next_sample - self.sim.now, chunk=step)
+        else:
+            self.sim.run(collisions=step, chunk=step)
 
     def _after_step(self):
         if self.phase == "settle" and self.reached(self.next_record):
             self.history["cpp"].append(self.cpp)
             self.history["T"].append(sum(self.sim.temperatures()))
             self.next_record = self.next_mark(HISTORY_EVERY)
-        if self.phase == "average" and self.reached(self.next_sample):
+        if self.phase == "average" and self.sim.now >= self.next_sample:
             self._sample()
-            self.next_sample = self.next_mark(self.config.run.sample_every)
+            self.samples_taken += 1
+            self.next_sample = self.window["time"] + (self.samples_taken + 1) * self.sample_dt
 
     def run(self, callback=None, checkpoint=None, checkpoint_every=None):
         super().run(callback, checkpoint, checkpoint_every)
@@ -200,8 +215,16 @@ class ShearRun(Experiment):
         self.window = {"time": sim.now, "cpp": self.cpp, "acc": sim.acc.copy(),
                        "counts": sim.counts.copy()}  # fmt: skip
         self.last = self._totals()
-        self.next_sample = self.next_mark(self.config.run.sample_every)
-        self.next_distribution = self.next_sample
+        # samples every run.sample_every collisions a disk at the settling phase's rate (without
+        # settling, at the equilibrium collision rate of the start)
+        if self.cpp > 0.0 and sim.now > 0.0:
+            per_collision = sim.now / self.cpp
+        else:
+            freq = _collision_frequency(sim)
+            per_collision = 1.0 / freq if freq > 0.0 else 1.0
+        self.sample_dt = self.config.run.sample_every * per_collision
+        self.next_sample = sim.now + self.sample_dt
+        self.next_distribution = self.cpp
 
     def _totals(self):
         """What the event loop has accumulated so far, for the increments of an interval."""
@@ -231,7 +254,7 @@ class ShearRun(Experiment):
         self.series["flux"].append(flux - flux0, dt)
         self.series["angles"].append((angle_hist - angle_hist0).astype(np.float64))
         if self.reached(self.next_distribution):
-            self.next_distribution = self.next_mark(self.config.measure.every)
+            self.next_distribution = self.cpp + self.config.measure.every
             snap = self.profiles.instantaneous(y, cu, v, w, self.lx, self.ly)
             self.velocity.accumulate_strips(y, cu, v, w, snap)
 
@@ -416,6 +439,19 @@ _BULK_NAMES = (
     ("energy_balance", "rho_p U^3 / R", "shear_work_rate - dissipation_rate (0 when steady)"),
     ("collision_rate", "U / R", "disk-disk collisions per disk per unit time"),
 )  # fmt: skip
+
+
+def _collision_frequency(sim):
+    """Collisions per disk per unit time of an equilibrium hard-disk gas at the state's solid
+    fraction and translational temperature (Enskog: 2 sigma n g(sigma) sqrt(pi T_1), T_1 per
+    component), a first estimate of the time between samples when there was no settling."""
+    from granflow.theory import hard_disk_compressibility
+
+    nu = sim.n * math.pi / sim.area()
+    z = hard_disk_compressibility(nu)
+    g_contact = (z - 1.0) / (2.0 * nu)  # Z = 1 + 2 nu g(sigma) in 2-D
+    t1 = float(np.mean(sim.peculiar_velocities() ** 2))
+    return 2.0 * 2.0 * (sim.n / sim.area()) * g_contact * math.sqrt(math.pi * t1)
 
 
 def _attrs(long_name, units):

@@ -1,0 +1,236 @@
+"""Type-B Couette flow against uniform simple shear (Lees-Edwards) at the same nu and e_p.
+
+    PYTHONPATH=src python docs/shear_vs_couette.py [--fractions 0.3 0.5 0.6] [--average 2000]
+
+For each solid fraction: a type-B Couette cell at a fixed gap (e_p = 0.6, e_w = 0.8, fully
+rough disks, the paper's figures 4-15) is run first; the shear cell is then run at the bulk
+solid fraction that Couette run measured. Both are measured alike, in the bulk (the Couette
+cell's middle, ``measure.bulk_margin`` from each wall; all of the shear cell):
+
+* the shear rate gamma: the Couette cell's bulk velocity profile (least squares), the shear
+  cell's imposed one;
+* the temperature partition from peculiar velocities, ``u - (a + gamma y)`` with the bulk fit
+  in the Couette cell (not the strip averages of eq. 1, which also count the mean shear
+  across a strip's height, ``gamma^2 (h^2/12 + R^2/4)``; the Couette cell's own ``uu`` of
+  ``results.nc`` is printed beside them);
+* the stresses: the Couette cell's wall stresses (impulse per time), the shear cell's bulk
+  kinetic plus collisional stress; f_ij = sigma_ij / gamma^2 (eq. 7), S and S' (eq. 4, 5);
+* the collision-angle distribution P(theta) of the bulk, with its moments <cos 2 theta>,
+  <sin 2 theta> (0 for an isotropic gas).
+
+Errors: the averaging phase is cut into ``--batches`` consecutive batches; each quantity is
+computed per batch and its error is the standard error of the batch values (the batches are
+hundreds of collisions a disk long, far longer than the correlations). The results are written
+to ``docs/shear_vs_couette.json`` and printed as the Markdown tables of
+``docs/shear_vs_couette.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from granflow import engine as eg
+from granflow.config import load_config
+from granflow.flows.couette import STRESS_TO_PAPER, CouetteRun
+from granflow.flows.shear import ShearRun
+
+MATERIAL = {"restitution": 0.6, "wall_restitution": 0.8, "tangential_restitution": 0.0,
+            "inertia": 0.5}  # fmt: skip
+PARTICLES = 300
+LENGTH = 60.0
+
+
+class Batches:
+    """Per-batch accumulators of a run's averaging phase, filled from the experiment's
+    callback (called after every step): the bulk disks' sums for a linear fit of u(y) and the
+    variances, wall impulses, collision angles."""
+
+    def __init__(self, run, batches, bulk):
+        self.run = run
+        self.batches = batches
+        self.bulk = bulk  # (y_lo, y_hi) of the bulk, or None: all
+        self.start = run.average_end - run.config.run.average
+        self.length = run.config.run.average / batches
+        self.sums = np.zeros((batches, 11))  # 1 y yy u uy uu v vv w ww (samples)
+        self.walls = np.zeros((batches, 5))  # time, lo_x, hi_x, lo_y, hi_y
+        self.angles = np.zeros((batches, run.config.measure.angle_bins))
+        self.last = None
+
+    def _totals(self, sim):
+        a = sim.acc
+        return (sim.now, np.array([a[eg.A_LO_X], a[eg.A_HI_X], a[eg.A_LO_Y], a[eg.A_HI_Y]]),
+                sim.angle_hist.astype(float).copy())  # fmt: skip
+
+    def __call__(self, run):
+        sim = run.sim
+        if run.phase != "average":
+            return
+        now = self._totals(sim)
+        if self.last is None:
+            self.last = now
+            return
+        k = min(int((run.cpp - self.start) / self.length), self.batches - 1)
+        then = self.last
+        self.last = now
+        self.walls[k, 0] += now[0] - then[0]
+        self.walls[k, 1:] += now[1] - then[1]
+        self.angles[k] += now[2] - then[2]
+        pos = sim.positions()
+        y = pos[:, 1]
+        u = sim.u - sim.streaming_velocity(y) if sim.shear_rate > 0.0 else sim.u.copy()
+        v, w = sim.v, sim.w
+        sel = np.ones(sim.n, dtype=bool) if self.bulk is None else (
+            (y >= self.bulk[0](run)) & (y <= self.bulk[1](run)))  # fmt: skip
+        y, u, v, w = y[sel], u[sel], v[sel], w[sel]
+        self.sums[k] += [y.size, y.sum(), y @ y, u.sum(), u @ y, u @ u, v.sum(), v @ v,
+                         w.sum(), w @ w, 1.0]  # fmt: skip
+
+    def values(self, beta, gamma_of=None):
+        """Per batch: gamma, uu, vv, ww (peculiar, about the batch's own linear fit)."""
+        out = []
+        for s in self.sums:
+            n, sy, syy, su, suy, suu, sv, svv, sw, sww, _ = s
+            vy = syy / n - (sy / n) ** 2
+            cov = suy / n - (sy / n) * (su / n)
+            gamma = cov / vy if gamma_of is None else gamma_of
+            a = su / n - gamma * sy / n
+            # <(u - a - gamma y)^2> from the sums
+            uu = (suu - 2 * a * su - 2 * gamma * suy + a * a * n + 2 * a * gamma * sy
+                  + gamma * gamma * syy) / n  # fmt: skip
+            vv = svv / n - (sv / n) ** 2
+            ww = beta * (sww / n - (sw / n) ** 2)
+            out.append((gamma, uu, vv, ww))
+        return np.array(out)
+
+    def angle_moments(self):
+        theta = (
+            -0.5 * math.pi
+            + (np.arange(self.angles.shape[1]) + 0.5) * math.pi / self.angles.shape[1]
+        )
+        p = self.angles / self.angles.sum(axis=1, keepdims=True)
+        return np.column_stack((p @ np.cos(2 * theta), p @ np.sin(2 * theta)))
+
+
+def mean_err(x):
+    x = np.asarray(x, dtype=float)
+    return float(x.mean()), float(x.std(ddof=1) / math.sqrt(x.size))
+
+
+def couette(nu, settle, average, batches, seed):
+    gap = PARTICLES * math.pi / (LENGTH * nu)
+    cfg = load_config({
+        "cell": {"kind": "couette", "particles": PARTICLES, "length": LENGTH, "wall": "B",
+                 "gap": gap},
+        "material": MATERIAL,
+        "run": {"settle": settle, "average": average, "strips": 20, "seed": seed,
+                "progress": False},
+    })  # fmt: skip
+    run = CouetteRun(cfg)
+    margin = cfg.measure.bulk_margin
+    rec = Batches(run, batches, (lambda r: margin * r.height, lambda r: (1 - margin) * r.height))
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        run.run(callback=rec)
+    seconds = time.perf_counter() - t0
+    ds = run.results()
+    vals = rec.values(cfg.material.inertia)
+    gamma = vals[:, 0]
+    w = rec.walls
+    scale = STRESS_TO_PAPER / (LENGTH * w[:, 0])
+    sxy = 0.5 * (w[:, 1] - w[:, 2]) * scale  # the fluid drags the lower wall on, the upper back
+    syy = 0.5 * (np.abs(w[:, 3]) + np.abs(w[:, 4])) * scale
+    res = _derived(gamma, vals, sxy, syy, rec.angle_moments())
+    res.update({
+        "nu_mean": PARTICLES * math.pi / (LENGTH * gap),
+        "nu_bulk": float(ds.nu_bulk), "H": gap, "seconds": seconds,
+        "strain": float(np.mean(gamma)) * (run.sim.now - run.window["time"]),
+        "uu_strips_paper": float(ds.uu_scaled) * (run.wall_speed / gap) ** 2 / np.mean(gamma) ** 2,
+        "f_xy_paper": float(ds.f_xy), "f_yy_paper": float(ds.f_yy), "S_paper": float(ds.S),
+        "S_prime_paper": float(ds.S_prime),
+        "P": (rec.angles.sum(axis=0) / rec.angles.sum() / (math.pi / rec.angles.shape[1])).tolist(),
+    })  # fmt: skip
+    return res
+
+
+def shear(nu, settle, average, batches, seed):
+    cfg = load_config({
+        "cell": {"kind": "shear", "particles": PARTICLES, "solid_fraction": nu, "shear_rate": 1.0},
+        "material": MATERIAL,
+        "run": {"settle": settle, "average": average, "strips": 10, "seed": seed,
+                "progress": False},
+    })  # fmt: skip
+    run = ShearRun(cfg)
+    rec = Batches(run, batches, None)
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        run.run(callback=rec)
+    seconds = time.perf_counter() - t0
+    ds = run.results()
+    vals = rec.values(cfg.material.inertia, gamma_of=0.0)  # velocities already peculiar
+    gamma = np.full(batches, 1.0)
+    vals[:, 0] = gamma
+    res = _derived(gamma, vals, None, None, rec.angle_moments())
+    for name in ("f_xy", "f_yy", "friction", "sigma_xy", "sigma_yy"):
+        res[name] = (float(ds[name]), float(ds[name + "_err"]))
+    res.update({
+        "nu_bulk": float(ds.nu_bulk), "seconds": seconds, "strain": float(ds.strain),
+        "uu_scaled_results": (float(ds.uu_scaled), float(ds.uu_scaled_err)),
+        "S_results": (float(ds.S), float(ds.S_err)),
+        "energy_balance": (float(ds.energy_balance), float(ds.energy_balance_err)),
+        "dissipation_rate": (float(ds.dissipation_rate), float(ds.dissipation_rate_err)),
+        "P": (rec.angles.sum(axis=0) / rec.angles.sum() / (math.pi / rec.angles.shape[1])).tolist(),
+        "errors_reliable": int(ds.errors_reliable),
+    })  # fmt: skip
+    return res
+
+
+def _derived(gamma, vals, sxy, syy, moments):
+    g2 = vals[:, 0] ** 2
+    uu, vv, ww = vals[:, 1], vals[:, 2], vals[:, 3]
+    t = uu + vv + ww
+    res = {
+        "gamma": mean_err(vals[:, 0]),
+        "uu_scaled": mean_err(uu / g2), "vv_scaled": mean_err(vv / g2),
+        "ww_scaled": mean_err(ww / g2), "T_scaled": mean_err(t / g2),
+        "S": mean_err(2 * np.abs(vals[:, 0]) / np.sqrt(t)),
+        "S_prime": mean_err(2 * np.abs(vals[:, 0]) / np.sqrt(uu + vv)),
+        "cos2": mean_err(moments[:, 0]), "sin2": mean_err(moments[:, 1]),
+    }  # fmt: skip
+    if sxy is not None:
+        res.update({
+            "sigma_xy": mean_err(sxy), "sigma_yy": mean_err(syy),
+            "f_xy": mean_err(sxy / g2), "f_yy": mean_err(syy / g2),
+            "friction": mean_err(sxy / syy),
+        })  # fmt: skip
+    return res
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--fractions", type=float, nargs="+", default=[0.3, 0.5, 0.6])
+    parser.add_argument("--settle", type=float, default=500.0)
+    parser.add_argument("--average", type=float, default=2000.0)
+    parser.add_argument("--batches", type=int, default=10)
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--out", type=Path, default=Path(__file__).with_suffix(".json"))
+    args = parser.parse_args(argv)
+    results = []
+    for nu in args.fractions:
+        c = couette(nu, args.settle, args.average, args.batches, args.seed)
+        s = shear(c["nu_bulk"], args.settle, args.average, args.batches, args.seed)
+        results.append({"nu": nu, "couette": c, "shear": s})
+        print(json.dumps(results[-1]), flush=True)
+    args.out.write_text(json.dumps(results, indent=1))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

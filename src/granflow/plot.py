@@ -289,7 +289,8 @@ def profiles(ds, axes=None, scale_T_by_RH2=False, log_T=False,
                 plot_profile(sub, q, ax=ax, **style)
     for ax, q in zip(axes, quantities, strict=True):
         ax.set_title(_PROFILE_TITLES[q])
-        if q == "u":
+        lo, hi = ax.dataLim.intervalx
+        if q == "u" and lo >= -0.05 and hi <= 1.05:  # between walls at rest and at U
             ax.set_xlim(0.0, 1.0)
         if q == "T" and log_T:
             ax.set_xscale("log")

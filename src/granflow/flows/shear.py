@@ -260,9 +260,9 @@ class ShearRun(Experiment):
 
     # ------------------------------------------------------------------ results
     def _profile_values(self, strips, vir):
-        """The profiles (paper units) from the means of the per-sample sums: rows nu, u, T,
-        uu, vv, ww, sxy, syy, pk_xy, pk_yy, pc_yx, pc_yy; works on the jackknife's replicates
-        too (a leading axis of blocks)."""
+        """The profiles (paper units) from the means of the per-sample sums, in the rows of
+        ``_PROFILE_NAMES``; works on the jackknife's replicates too (a leading axis of
+        blocks)."""
         ns = self.nstrips
         s = strips.reshape((*strips.shape[:-1], ns, 8))
         area = self.lx * self.ly * np.diff(self.profiles.edges_over_H)
@@ -281,7 +281,7 @@ class ShearRun(Experiment):
         syy = STRESS_TO_PAPER * (pk_yy + pc_yy)
         rows = (math.pi * w / area, u, uu + vv + ww, uu, vv, ww, sxy, syy,
                 STRESS_TO_PAPER * pk_xy, STRESS_TO_PAPER * pk_yy,
-                STRESS_TO_PAPER * pc_yx, STRESS_TO_PAPER * pc_yy)  # fmt: skip
+                STRESS_TO_PAPER * pc_yx, STRESS_TO_PAPER * pc_yy, co)  # fmt: skip
         return np.stack(rows, axis=-2)
 
     def _bulk_values(self, bulk, flux):
@@ -349,6 +349,11 @@ class ShearRun(Experiment):
                 ds[name] = ("strip", prof.value[k], _attrs(long_name, units))
             ds[name + "_err"] = ("strip", prof.error[k], _attrs(f"standard error of {name}", units))
         ds["u_peculiar_err"] = ("strip", prof.error[1], _attrs("standard error of u_peculiar", "U"))
+        # figure 8's scaled spin, -omega H / U = -omega / gamma (as the Couette cell's)
+        ds["spin_scaled"] = ("strip", -ds["omega"].values / self.gamma,
+                             _attrs("scaled spin -omega / gamma (figure 8)", "1"))  # fmt: skip
+        ds["spin_scaled_err"] = ("strip", ds["omega_err"].values / self.gamma,
+                                 _attrs("standard error of spin_scaled", "1"))  # fmt: skip
         ds = ds.swap_dims({"strip": "y"})
         scalars = {
             "shear_rate": (self.gamma, "U / R", "imposed shear rate gamma"),
@@ -357,6 +362,7 @@ class ShearRun(Experiment):
             "nu_bulk": (sim.n * math.pi / (self.lx * self.ly), "1", "solid fraction N pi R^2 / A"),
             "Lx": (self.lx, "R", "box length"),
             "Ly": (self.ly, "R", "box height"),
+            "H": (self.ly, "R", "height the strips span (the box's, Ly)"),
         }
         for k, (name, units, long_name) in enumerate(_BULK_NAMES):
             scalars[name] = (float(bulk.value[k]), units, long_name)
@@ -413,6 +419,7 @@ _PROFILE_NAMES = (
     ("pk_yy", "rho_p U^2", "kinetic P_yy (peculiar)"),
     ("pc_yx", "rho_p U^2", "collisional P_yx"),
     ("pc_yy", "rho_p U^2", "collisional P_yy"),
+    ("omega", "U/R", "mean spin <w> (positive counter-clockwise)"),
 )
 _BULK_NAMES = (
     ("T_bulk", "U^2", "granular temperature of the whole box (peculiar)"),

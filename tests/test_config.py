@@ -29,6 +29,7 @@ BOX = {"kind": "box", "particles": 400, "solid_fraction": 0.5}
 COUETTE = {"kind": "couette", "particles": 400, "wall": "A", "normal_stress": 0.05}
 CHUTE = {"kind": "chute", "particles": 400, "angle": 25.0, "floor": "bumpy",
          "floor_spacing": 3.0}  # fmt: skip
+SHEAR = {"kind": "shear", "particles": 400, "solid_fraction": 0.5, "shear_rate": 1.0}
 
 
 def box(**cell):
@@ -41,6 +42,10 @@ def couette(**cell):
 
 def chute(**cell):
     return {"cell": {**CHUTE, **cell}}
+
+
+def shear(**cell):
+    return {"cell": {**SHEAR, **cell}}
 
 
 def error_of(data, overrides=()) -> ConfigError:
@@ -100,6 +105,10 @@ OUT_OF_RANGE = [
     ("chute", "cell.floor_restitution", [0.0, 1.01]),
     ("chute", "cell.start_solid_fraction", [0.0, 0.9, 1.5]),
     ("chute", "cell.strip_height", [2.0, -1.0]),
+    ("shear", "cell.particles", [1, 50_000_001]),
+    ("shear", "cell.solid_fraction", [0.0, 0.86, 0.95]),
+    ("shear", "cell.aspect", [0.0, -1.0, math.inf, 0.01, 100.0]),
+    ("shear", "cell.shear_rate", [0.0, -1.0, math.inf, math.nan]),
     ("box", "material.restitution", [0.0, 1.5, -0.2]),
     ("box", "material.tangential_restitution", [-1.01, 1.01]),
     ("box", "material.friction", [-0.1, -math.inf, math.nan]),
@@ -140,7 +149,7 @@ CASES = [(kind, key, v) for kind, key, values in OUT_OF_RANGE for v in values]
 @pytest.mark.parametrize(("kind", "key", "value"), CASES, ids=[f"{k}={v!r}" for _, k, v in CASES])
 def test_out_of_range_names_the_setting(kind, key, value):
     section, name = key.split(".")
-    data = {"box": box, "couette": couette, "chute": chute}[kind]()
+    data = {"box": box, "couette": couette, "chute": chute, "shear": shear}[kind]()
     data.setdefault(section, {})[name] = value
     err = error_of(data)
     assert key in str(err)

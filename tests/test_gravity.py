@@ -110,7 +110,9 @@ def test_zero_gravity_runs_as_before_bit_for_bit(tmp_path, name):
     old = ref[f"{name}/counts"]
     np.testing.assert_array_equal(sim.counts[: old.shape[0]], old)
     assert sim.counts[eg.C_FIXED] == 0
-    np.testing.assert_array_equal(sim.acc, ref[f"{name}/acc"])
+    old = ref[f"{name}/acc"]  # accumulators added since (the shearing boundary's) stay zero
+    np.testing.assert_array_equal(sim.acc[: old.shape[0]], old)
+    assert not sim.acc[old.shape[0] :].any()
     np.testing.assert_array_equal(sim.strip_vir, ref[f"{name}/strip_vir"])
     np.testing.assert_array_equal(sim.angle_hist, ref[f"{name}/angle_hist"])
 

@@ -53,6 +53,38 @@ Gravity and the floor of a chute (the new event sources; a flow builds its cell 
   less than ``tc`` ago collides elastically (smoothly) with a disk, a wall or a fixed disk, and
   the guard's use is counted in ``C_TC``.
 
+Lees-Edwards images (uniform simple shear, ``prm[P_SHEAR] = gamma > 0`` in a box periodic in
+y, the kernels compiled for ``SHEAR``; the other kernels hold none of this code, and a
+sheared kernel with gamma = 0 skips it): the
+image of the box above is shifted by ``gamma Ly t`` in x and moves at ``gamma Ly``
+(:func:`image_offset`).
+
+* The cell rows slide with the flow: each row's frame moves at the streaming velocity of the
+  row's centre, ``gamma (y_row - Ly / 2)`` (:func:`row_offset`), and a disk's stored x and u
+  are relative to its own row's frame. It crosses cells in x at its speed relative to the
+  flow (fixed cells multiplied the crossings by the streaming motion, measured: 9 a collision
+  instead of 1.3 at nu = 0.3, N = 10^3), x in the frame stays within a period as in the box
+  (no per-pair search for the nearest image), and x crossings are the box's own code.
+* Neighbouring rows, and the top row and the image of the bottom one, all slide past each
+  other alike: by ``delta(t)`` (:func:`shear_delta`) at ``gamma ch``. So the Lees-Edwards
+  edge is a row boundary like any other, but for the image's +-Ly in y: a crossing into the
+  next row (through the top edge: into the image below) moves x by ``-+delta`` and u by
+  ``-+gamma ch`` (its path is the same: every prediction involving it stays valid; its time
+  and collision count are kept, the time being its last collision's, which the TC guard
+  reads); a pair in neighbouring rows collides in one frame; passing the edge changes the
+  lab-frame u by ``-+gamma Ly``, the boundary's momentum and work (``A_LE_MOM``,
+  ``A_LE_WORK``, also for the lab-frame energy a pair across the edge gains beyond the
+  image's).
+* A disk sees its own row's cells ``cx - 1 .. cx + 1`` and, in each neighbouring row, the
+  window of the 4 cells whose extent overlaps those (one more, the rows not being aligned: 11
+  cells against the box's 9; ``LE_REACH``). Each time ``delta``
+  passes a multiple of the cell width an *image shift* (:func:`_image_shift`, a global event
+  the loop checks like the stop time) has every disk scan the cell that entered each of its
+  windows, so the cell lists stay exact without scanning whole rows (DynamO's sliding cells
+  scan the whole opposite row at each crossing of the edge). The shear's code is written into
+  the loop like the rest: calls passing arrays cost reference counts (measured: 13 % of the
+  time).
+
 Each disk keeps its next collision (time, partner, partner's collision count at prediction) and
 its next cell crossing in separate slots; its calendar key is the smaller. A collision whose
 partner has collided since it was predicted is stale and is re-predicted when it comes up.
@@ -127,7 +159,11 @@ P_YREACH = 20  # lowest position the upper wall takes before the loop returns
 P_GX = 21  # uniform gravity, x
 P_GY = 22  # uniform gravity, y
 P_EF = 23  # normal restitution of the fixed (floor) disks
-P_SIZE = 24
+P_SHEAR = 24  # shear rate gamma > 0 of the Lees-Edwards images (0: plain periodic)
+P_LE_T = 25  # reference time of the sliding rows (the last image shift)
+P_LE_CELL = 26  # m: whole cell widths neighbouring rows had slid past each other at P_LE_T
+P_LE_ROW0 = 27  # where the bottom row's frame begins in x at P_LE_T, in [0, Lx)
+P_SIZE = 28
 P_SIZE_V2 = 21  # the settings of state files written before gravity (widened with zeros)
 
 # --- counters (cnt_stats) ------------------------------------------------------------------
@@ -139,7 +175,8 @@ C_CROSS = 4  # cell crossings
 C_STALE = 5  # stale events re-predicted
 C_ANGLE = 6  # collisions counted in the angle histogram
 C_FIXED = 7  # collisions with fixed (floor) disks
-C_SIZE = 8
+C_SHIFT = 8  # Lees-Edwards image shifts
+C_SIZE = 9
 
 # --- float accumulators (acc) ------------------------------------------------------------
 A_LO_X = 0  # impulse received by the floor (lower wall and fixed disks), x (per unit mass)
@@ -153,7 +190,10 @@ A_VIR_YY = 7
 A_DISS = 8  # kinetic energy lost in disk-disk collisions (per unit mass)
 A_WALL_WORK = 9  # kinetic energy change in wall and fixed-disk collisions
 A_CONTACT_ERR = 10  # largest | |r_ij| - 2R | (or wall gap) found at a collision
-A_SIZE = 11
+A_LE_MOM = 11  # x momentum given to the disks at Lees-Edwards edge crossings (per unit mass)
+A_LE_WORK = 12  # the shearing boundary's work: lab-frame kinetic energy gained at those
+# crossings and in collisions with images across the edge, beyond the images' own
+A_SIZE = 13
 
 # event sources beyond pairs, walls and crossings: the ``sources`` argument of the kernels, a
 # compile-time switch carried by its type (numba compiles a kernel for each tuple length, and
@@ -161,6 +201,7 @@ A_SIZE = 11
 # others (measured 4-5 % faster than one kernel testing them at run time)
 PLAIN = ()  # no gravity, no fixed disks, no open top
 CHUTE = (1,)  # any of them
+SHEAR = (1, 1)  # Lees-Edwards images and sliding cell rows
 
 # kernel return codes
 DONE_TIME = 0  # reached the stop time
@@ -200,6 +241,12 @@ L_NXT, L_PRV, L_CX, L_CY, L_PARTNER, L_DIR, L_NCOL, L_PNCOL = range(8)
 L_SIZE = 8
 # positions in the state tuple (kin, link, head, *queue)
 S_KIN, S_LINK, S_HEAD, S_QUEUE = range(4)
+
+# under shear a disk sees the cells cx - LE_REACH .. cx + LE_REACH of its own row, of width
+# 2 R / LE_REACH in x (see run_events); 2 (cells R wide: 17 cells of R x 2R scanned, against
+# 11 of 2R x 2R with 1) scans fewer pairs, but was slower (measured at N = 10^3, nu = 0.3,
+# 0.5, 0.7: 0.73, 0.76, 0.79 of the box's collision rate against 0.80, 0.83, 0.81)
+LE_REACH = 1
 
 # crossing directions
 X_MINUS = 0
@@ -309,12 +356,18 @@ def _file_in_cells(state, now, prm, iprm, sources):
     n = kin.shape[0]
     lx = prm[P_LX]
     ly = prm[P_LY]
-    chute = len(sources) > 0
+    chute = len(sources) == 1
     hgx = 0.5 * prm[P_GX] if chute else 0.0
     hgy = 0.5 * prm[P_GY] if chute else 0.0
     head[:] = -1
+    lees = len(sources) == 2 and iprm[IP_PERIODIC_Y] == 1 and prm[P_SHEAR] > 0.0
     for i in range(n):
         dti = now - kin[i, K_T]
+        if lees:
+            # under shear x and u are in the frame of the disk's row (link's cell row): into
+            # the frame of the row its y lies in now
+            rows = int(math.floor((kin[i, K_Y] + kin[i, K_V] * dti) / prm[P_CH])) - link[i, L_CY]
+            _change_rows(kin, i, now, rows, link[i, L_CY], prm, iprm, acc)
         kin[i, K_X] -= lx * math.floor(drift(kin[i, K_X], kin[i, K_U], hgx, dti) / lx)
         if iprm[IP_PERIODIC_Y] == 1:
             kin[i, K_Y] -= ly * math.floor(drift(kin[i, K_Y], kin[i, K_V], hgy, dti) / ly)
@@ -337,8 +390,8 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
     ``strip_vir`` (collisional virial per strip) and ``angle_hist`` (collision angles in the
     bulk). The budget counts collisions per disk involved: 2 for a pair, 1 for a wall or a
     fixed disk. ``fixed`` holds the fixed disks' lists (:func:`fixed_disk_lists`); ``sources``
-    is ``PLAIN`` (gravity, fixed disks and an open top ignored, their code compiled out) or
-    ``CHUTE``.
+    is ``PLAIN`` (gravity, fixed disks, an open top and shear ignored, their code compiled
+    out), ``CHUTE`` or ``SHEAR`` (Lees-Edwards images and sliding cell rows).
 
     The re-prediction block, the cell-list update and the common cases of the calendar
     (``calendar.queue_top`` / ``queue_push``) are written into the loop on purpose: numba
@@ -348,7 +401,7 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
     From ``PREFETCH_MIN_N`` disks on, the loop asks the memory for the data of the events a
     few places down the calendar's sorted near list while it works on the current one.
     """
-    chute = len(sources) > 0
+    chute = len(sources) == 1
     kin, link, head = state[S_KIN], state[S_LINK], state[S_HEAD]
     q = state[S_QUEUE:]
     near_t, near_i, in_t, in_i, qi, qf = q[5:]
@@ -402,6 +455,16 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
         fr = cell_of(fixed_xy[k, 0], fixed_xy[k, 1], prm, iprm) // nx
         frow_lo = min(frow_lo, fr)
         frow_hi = max(frow_hi, fr)
+    # shear: Lees-Edwards images and sliding cell rows (none of their terms is evaluated
+    # without shear); the offsets' references as locals, re-read after each image shift
+    gl = prm[P_SHEAR] * ly
+    lees = len(sources) == 2 and periodic_y and gl > 0.0
+    t_shift = _next_shift(prm) if lees else math.inf
+    inv_lx = 1.0 / lx
+    le_t, le_m = prm[P_LE_T], int(prm[P_LE_CELL])
+    dv_row = prm[P_SHEAR] * ch  # how much faster each row's frame moves than the row below's
+    v_top = prm[P_SHEAR] * (0.5 * ly - 0.5 * ch)  # the top row's streaming velocity
+    reach = LE_REACH
     overlap_tol = 1e-9 * 2.0 * r
     done = 0
     n_todo = todo.shape[0]
@@ -432,6 +495,14 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
             qi[QI_NEAR] = m
             if m == 0:
                 t_ev, i = queue_top(q, kin, now)
+            if t_ev > t_shift and t_shift <= t_stop and (done < max_collisions or t_ev > t_stop):
+                # --- shear: the cell rows have slid a cell width past each other --------------
+                # (before time passes it; a run that has used its budget stops at its last
+                # collision instead, unless it would stop beyond the shift)
+                now = t_shift
+                t_shift = _image_shift(state, now, prm, iprm, counts)
+                le_t, le_m = prm[P_LE_T], int(prm[P_LE_CELL])
+                continue
             if t_ev > t_stop:
                 return DONE_TIME, t_stop
             if t_ev == math.inf:
@@ -536,6 +607,39 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     if cy < 0:
                         cy = ny - 1
                         kin[i, K_Y] += ly
+                if lees and dcy != 0:
+                    # --- sliding rows (shear): into the next row's frame, x less (up) the rows'
+                    # offset delta, u less gamma ch (through a y edge the Lees-Edwards image's
+                    # frame: the same); its new column, and which end of its window below (up)
+                    # or above (down) the move brought a cell into: the first (dcy = +-1) or the
+                    # last (+-2), as the new column tells (up cx - m - 1 or cx - m, down cx + m
+                    # or cx + m + 1; dcy = 0 for round-off at an edge: a full scan)
+                    dti = now - kin[i, K_T]
+                    delta = le_m * cw + dv_row * (now - le_t)
+                    u0 = kin[i, K_U]
+                    u1 = u0 - dcy * dv_row
+                    xn = kin[i, K_X] + u0 * dti - dcy * delta
+                    xn -= lx * math.floor(xn * inv_lx)
+                    kin[i, K_U] = u1
+                    kin[i, K_X] = xn - u1 * dti
+                    if cy == (0 if dcy > 0 else ny - 1):
+                        # through the sliding edge: the lab frame's u changes by -+gamma Ly, the
+                        # shearing boundary's momentum and work
+                        ul0 = u0 + (v_top if dcy > 0 else -v_top)
+                        ul1 = ul0 - dcy * gl
+                        acc[A_LE_MOM] += ul1 - ul0
+                        acc[A_LE_WORK] += 0.5 * (ul1 * ul1 - ul0 * ul0)
+                    new = min(int(xn / cw), nx - 1)
+                    k = new - cx + (le_m if dcy > 0 else -le_m)
+                    if k < -1:
+                        k += nx
+                    elif k > 1:
+                        k -= nx
+                    if dcy > 0:
+                        dcy = 1 if k == -1 else (2 if k == 0 else 0)
+                    else:
+                        dcy = -1 if k == 0 else (-2 if k == 1 else 0)
+                    cx = new
                 # move i from cell c to its new cell (unlink, then _cell_link written out: a
                 # call passing the three arrays costs more than the pointer updates, measured)
                 pa = link[i, L_PRV]
@@ -600,6 +704,19 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                             ry -= ly
                         elif ry < -0.5 * ly:
                             ry += ly
+                    rows = 0
+                    if lees:
+                        # j in the row above (+1) or below (-1; across a y edge the image's):
+                        # into i's frame, shifted by the rows' offset and faster by gamma ch
+                        rows = link[j, L_CY] - link[i, L_CY]
+                        if rows > 1:
+                            rows -= ny
+                        elif rows < -1:
+                            rows += ny
+                        if rows != 0:
+                            rx = kin[j, K_X] - xi + rows * (le_m * cw + dv_row * (now - le_t))
+                            rx -= lx * math.floor(rx * inv_lx + 0.5)
+                            uj += rows * dv_row
                     dist = math.sqrt(rx * rx + ry * ry)
                     if dist < 2.0 * r - overlap_tol:
                         return ERR_OVERLAP, now
@@ -625,6 +742,12 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     kin[i, K_U] = ui
                     kin[i, K_V] = vi
                     kin[i, K_W] = wi
+                    if rows != 0:
+                        if link[j, L_CY] - link[i, L_CY] == -rows * (ny - 1):
+                            # across the sliding edge: the energy the pair gains in the lab
+                            # frame beyond the image's is work of the shearing boundary
+                            acc[A_LE_WORK] -= rows * gl * (uj - rows * dv_row - kin[j, K_U])
+                        uj -= rows * dv_row  # back to j's own frame
                     kin[j, K_U] = uj
                     kin[j, K_V] = vj
                     kin[j, K_W] = wj
@@ -642,6 +765,15 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     if nstrip > 0:
                         yhi = yhi0 + v_wall * (now - t_wall)
                         _strip_virial(strip_vir, nstrip, ylo, yhi, yi, ry, rx, jx, jy)
+                        if periodic_y:
+                            # the part of the line of centres beyond an edge falls in the
+                            # strips at the other side
+                            if min(yi, yi + ry) < ylo:
+                                _strip_virial(strip_vir, nstrip, ylo, yhi, yi + (yhi - ylo), ry,
+                                              rx, jx, jy)  # fmt: skip
+                            if max(yi, yi + ry) > yhi:
+                                _strip_virial(strip_vir, nstrip, ylo, yhi, yi - (yhi - ylo), ry,
+                                              rx, jx, jy)  # fmt: skip
                     if nangle > 0:
                         ymid = yi + 0.5 * ry
                         if bulk_lo <= ymid <= bulk_hi:
@@ -814,6 +946,77 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                 jlo, jhi, ilo, ihi = -1, 1, dcx, dcx
             else:
                 jlo, jhi, ilo, ihi = dcy, dcy, -1, 1
+            if lees:
+                # --- sliding rows (shear): its own row's columns cx - h .. cx + h (h = LE_REACH)
+                # and, in the rows above and below, the window of the 2 h + 2 cells whose extent
+                # overlaps those: cx - h - 1 - m .. cx + h - m above, cx - h + m .. cx + h + 1 + m
+                # below (the rows are not aligned); each neighbour row in p's frame, shifted by
+                # +-delta and faster by +-gamma ch (across a y edge the Lees-Edwards images: the
+                # same, and +-Ly in y). Scanned: all of it (dcx = dcy = 0); after an x crossing
+                # the column that came next to it and the cell at that end of each window;
+                # after a crossing up into this row (dcy = 1, 2) the whole window above and the
+                # first (1) or last (2) cell of the one below, the one the move brought in (down:
+                # dcy = -1, -2). (The fixed grid's loop below is then skipped.)
+                delta = le_m * cw + dv_row * (now - le_t)
+                last = 2 * reach + 1
+                s0, s1, a0, a1, b0, b1 = -reach, reach, 0, last, 0, last  # own, above, below
+                if dcx != 0:
+                    s0 = s1 = reach * dcx
+                    a0 = a1 = b0 = b1 = 0 if dcx < 0 else last
+                elif dcy > 0:
+                    s0, s1 = 0, -1
+                    b0 = b1 = 0 if dcy == 1 else last
+                elif dcy < 0:
+                    s0, s1 = 0, -1
+                    a0 = a1 = 0 if dcy == -1 else last
+                for side in range(-1, 2):
+                    ccy = cy + side
+                    sx0 = 0.0
+                    su = 0.0
+                    sy = 0.0
+                    if side == 0:
+                        kx, cells = cx + s0, s1 - s0 + 1
+                    elif side > 0:
+                        kx, cells = cx - reach - 1 - le_m + a0, a1 - a0 + 1
+                        sx0, su = delta, dv_row
+                        if ccy == ny:
+                            ccy, sy = 0, ly
+                    else:
+                        kx, cells = cx - reach + le_m + b0, b1 - b0 + 1
+                        sx0, su = -delta, -dv_row
+                        if ccy < 0:
+                            ccy, sy = ny - 1, -ly
+                    # the first cell's column and period (no division)
+                    period = 0
+                    while kx < 0:
+                        kx += nx
+                        period -= 1
+                    while kx >= nx:
+                        kx -= nx
+                        period += 1
+                    sx_first = period * lx + sx0
+                    for a in range(cells):
+                        ccx = kx + a
+                        sx = sx_first
+                        if ccx >= nx:
+                            ccx -= nx
+                            sx += lx
+                        k = head[ccy * nx + ccx]
+                        while k >= 0:
+                            # p itself moves with p: never predicted
+                            dtk = now - kin[k, K_T]
+                            tk = now + pair_contact_time(
+                                kin[k, K_X] + kin[k, K_U] * dtk + sx - xp,
+                                kin[k, K_Y] + kin[k, K_V] * dtk + sy - yp,
+                                kin[k, K_U] + su - up,
+                                kin[k, K_V] - vp,
+                                sigma2,
+                            )
+                            if tk < best:
+                                best = tk
+                                who = k
+                            k = link[k, L_NXT]
+                jhi = jlo - 1
             for jy in range(jlo, jhi + 1):
                 ccy = cy + jy
                 sy = 0.0
@@ -1103,3 +1306,163 @@ def set_upper_wall_motion(state, now, velocity, y_reach, prm, iprm):
             todo[count] = i
             count += 1
     return todo
+
+
+# --- shear: Lees-Edwards images and cell rows that slide with the flow ----------------------
+
+
+@njit
+def shear_delta(prm, now):
+    """How far each row of cells has slid past the row below at ``now`` (``delta``; the top
+    row past the image of the bottom row alike): ``m cw + gamma ch (now - t_ref)``, in
+    [m cw, (m + 1) cw) between image shifts."""
+    return prm[P_LE_CELL] * prm[P_CW] + prm[P_SHEAR] * prm[P_CH] * (now - prm[P_LE_T])
+
+
+@njit
+def row_offset(prm, iprm, row, now):
+    """Where the frame of cell row ``row`` begins in x at ``now``, in [0, Lx): under shear a
+    disk's stored x and u are relative to its row's frame, which moves at the streaming
+    velocity of the row's centre, ``gamma (y_row - Ly / 2)``; lab x = x + row_offset,
+    lab u = u + that velocity."""
+    lx = prm[P_LX]
+    v_row0 = prm[P_SHEAR] * (0.5 * prm[P_CH] - 0.5 * prm[P_LY])
+    d = prm[P_LE_ROW0] + v_row0 * (now - prm[P_LE_T]) + row * shear_delta(prm, now)
+    return d - lx * math.floor(d / lx)
+
+
+@njit
+def image_offset(prm, iprm, now):
+    """The Lees-Edwards offset in [0, Lx): how far the image of the box above is shifted in x
+    now (``gamma Ly t`` modulo Lx; the top row then slides past the bottom row's image by
+    ``delta``, as every row past the one below)."""
+    lx = prm[P_LX]
+    off = iprm[IP_NY] * shear_delta(prm, now)
+    return off - lx * math.floor(off / lx)
+
+
+@njit
+def _next_shift(prm):
+    """When the rows have next slid a cell width further (the next image shift); ``inf``
+    without shear. One formula for the loop and the shift itself, so that a run cut into
+    chunks or restarted from a saved state shifts at the same instants, bit for bit."""
+    if prm[P_SHEAR] <= 0.0:
+        return math.inf
+    return prm[P_LE_T] + prm[P_CW] / (prm[P_SHEAR] * prm[P_CH])
+
+
+@njit
+def _image_shift(state, now, prm, iprm, counts):
+    """The image shift at ``now``: the rows have slid a cell width further past each other
+    (and the top row past the bottom row's image), so ``m`` moves on and the references are
+    re-set at ``now`` (``delta`` then starts from a multiple of the cell width and never
+    loses precision). Every disk then scans the cell that entered its window above (the first
+    of it, see :func:`run_events`), merging what it finds into its collision slot like a
+    crossing's one-sided scan: a disk of that cell has just had the disk's cell enter its
+    window below, and one of the two predicting the pair is enough. One call a shift, the
+    disks' scans written out in it. Returns the time of the next shift."""
+    kin, link, head = state[S_KIN], state[S_LINK], state[S_HEAD]
+    q = state[S_QUEUE:]
+    in_t, in_i, qi, qf = q[7], q[8], q[9], q[10]
+    nx = iprm[IP_NX]
+    ny = iprm[IP_NY]
+    lx = prm[P_LX]
+    ly = prm[P_LY]
+    cw = prm[P_CW]
+    dv_row = prm[P_SHEAR] * prm[P_CH]
+    sigma2 = 4.0 * prm[P_R] * prm[P_R]
+    v_row0 = prm[P_SHEAR] * (0.5 * prm[P_CH] - 0.5 * ly)
+    d0 = prm[P_LE_ROW0] + v_row0 * (now - prm[P_LE_T])
+    m = (int(prm[P_LE_CELL]) + 1) % nx
+    prm[P_LE_ROW0] = d0 - lx * math.floor(d0 / lx)
+    prm[P_LE_CELL] = m
+    prm[P_LE_T] = now
+    counts[C_SHIFT] += 1
+    delta = m * cw
+    for cy in range(ny):
+        for cx in range(nx):
+            p = head[cy * nx + cx]
+            while p >= 0:
+                tp = kin[p, K_T]
+                up = kin[p, K_U]
+                vp = kin[p, K_V]
+                xp = kin[p, K_X] + up * (now - tp)
+                yp = kin[p, K_Y] + vp * (now - tp)
+                best = kin[p, K_TCOLL]
+                who = NO_PARTNER
+                kx = cx - LE_REACH - 1 - m
+                ccy, sy = (cy + 1, 0.0) if cy + 1 < ny else (0, ly)
+                sx = delta
+                while kx < 0:
+                    kx += nx
+                    sx -= lx
+                while kx >= nx:
+                    kx -= nx
+                    sx += lx
+                k = head[ccy * nx + kx]
+                while k >= 0:
+                    dtk = now - kin[k, K_T]
+                    tk = now + pair_contact_time(
+                        kin[k, K_X] + kin[k, K_U] * dtk + sx - xp,
+                        kin[k, K_Y] + kin[k, K_V] * dtk + sy - yp,
+                        kin[k, K_U] + dv_row - up,
+                        kin[k, K_V] - vp,
+                        sigma2,
+                    )
+                    if tk < best:
+                        best = tk
+                        who = k
+                    k = link[k, L_NXT]
+                if who >= 0:
+                    key = min(best, kin[p, K_TCROSS])
+                    earlier = key < min(kin[p, K_TCOLL], kin[p, K_TCROSS])
+                    kin[p, K_TCOLL] = best
+                    link[p, L_PARTNER] = who
+                    link[p, L_PNCOL] = link[who, L_NCOL]
+                    if earlier:
+                        # calendar.queue_push's common case written out, as in the loop
+                        mb = qi[QI_INBOX]
+                        z = key / qf[QF_WIDTH]
+                        if (
+                            qi[QI_CUR] + 1 <= z < math.inf
+                            and mb < in_t.shape[0]
+                            and not qi[QI_DEFER]
+                        ):
+                            in_t[mb] = key
+                            in_i[mb] = p
+                            qi[QI_INBOX] = mb + 1
+                        else:
+                            queue_push(q, p, key, now, kin)
+                p = link[p, L_NXT]
+    return _next_shift(prm)
+
+
+@njit
+def _change_rows(kin, i, now, rows, row, prm, iprm, acc):
+    """Move disk ``i``'s x and u (lazily stored, in the frame of cell row ``row``) into the
+    frame ``rows`` rows up (down for ``rows < 0``): x less ``rows delta``, u less
+    ``rows gamma ch``; its y is moved into the box, and each pass through the sliding edge
+    counts as the boundary's momentum and work in the lab frame (the event loop does the
+    same for one row at a time)."""
+    if rows == 0:
+        return
+    ny = iprm[IP_NY]
+    lx = prm[P_LX]
+    ly = prm[P_LY]
+    gamma = prm[P_SHEAR]
+    ch = prm[P_CH]
+    dt = now - kin[i, K_T]
+    u0 = kin[i, K_U]
+    u1 = u0 - rows * gamma * ch
+    xn = kin[i, K_X] + u0 * dt - rows * shear_delta(prm, now)
+    xn -= lx * math.floor(xn / lx)
+    kin[i, K_U] = u1
+    kin[i, K_X] = xn - u1 * dt
+    target = row + rows
+    wraps = int(math.floor(target / ny))
+    if wraps != 0:
+        kin[i, K_Y] -= wraps * ly
+        ul0 = u0 + gamma * ((row + 0.5) * ch - 0.5 * ly)
+        ul1 = u1 + gamma * ((target - wraps * ny + 0.5) * ch - 0.5 * ly)
+        acc[A_LE_MOM] += ul1 - ul0
+        acc[A_LE_WORK] += 0.5 * (ul1 * ul1 - ul0 * ul0)

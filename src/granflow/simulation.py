@@ -55,6 +55,8 @@ CLOCK_ATTRIBUTES = frozenset({"wall_seconds"})
 #: the fixed disks' cell lists)
 DERIVED_ATTRIBUTES = frozenset({"_n", "_increments", "_fixed_lists"})
 MATERIAL_FIELDS = tuple(Material.model_fields)
+#: the settings the engine moves on as it runs: the Lees-Edwards offset's reference
+LE_STATE = [eg.P_LE_T, eg.P_LE_CELL, eg.P_LE_ROW0]
 
 
 class Simulation:
@@ -74,6 +76,11 @@ class Simulation:
       x (centres on the floor line ``y_lo``, half sunk in it) or of centres ``(x, y)``; they
       take the wall's tangential rule and their own normal restitution
       ``floor_restitution`` (the material's ``wall_restitution`` if not given).
+
+    ``shear_rate = gamma > 0`` (a box periodic in y, at least 3 cells high) gives it
+    Lees-Edwards images: uniform simple shear with the streaming velocity
+    ``gamma (y - Ly / 2)`` (:mod:`granflow.engine`, "Lees-Edwards images";
+    :func:`granflow.flows.shear.shear_simulation`).
     """
 
     radius = 1.0
@@ -82,7 +89,7 @@ class Simulation:
     def __init__(self, x, y, u, v, w, *, lx, ly, periodic_y, material, wall_type=0,
                  y_lo=0.0, y_hi=None, wall_speed=0.0, tc=0.0, strips=0, angle_bins=0,
                  bulk=(0.0, 0.0), height_capacity=None, gravity=(0.0, 0.0), floor_disks=None,
-                 floor_restitution=None, open_top=False, check=True):  # fmt: skip
+                 floor_restitution=None, open_top=False, shear_rate=0.0, check=True):  # fmt: skip
         n = len(x)
         if n < 1:
             raise StateError("cell.particles must be at least 1")
@@ -137,6 +144,7 @@ class Simulation:
         self.prm[eg.P_EF] = e_f
         self.iprm[eg.IP_OPEN_TOP] = int(bool(open_top))
         self.fixed = _floor_disks(floor_disks, self.lx, self.prm[eg.P_LY], self.periodic_y, y_lo)
+        self._set_shear(shear_rate)
 
         ncell = int(self.iprm[eg.IP_NX] * self.iprm[eg.IP_NY])
         f8 = np.float64
@@ -144,6 +152,10 @@ class Simulation:
         kin[:, eg.K_TCOLL] = kin[:, eg.K_TCROSS] = np.inf
         for col, values in ((eg.K_X, x), (eg.K_Y, y), (eg.K_U, u), (eg.K_V, v), (eg.K_W, w)):
             kin[:, col] = values
+        if self.shear_rate > 0.0:
+            # in the frame of the bottom row (t = 0: the frames start aligned); the engine then
+            # moves each disk into its own row's frame
+            kin[:, eg.K_U] -= self.streaming_velocity(0.5 * self.prm[eg.P_CH])
         link = np.zeros((n, eg.L_SIZE), dtype=np.int32)
         link[:, eg.L_PARTNER] = eg.NO_PARTNER
         self.state = packed((kin, link, np.full(ncell, -1, dtype=np.int32), *new_queue(n)))
@@ -168,6 +180,32 @@ class Simulation:
         self._count_increments()
 
     # ------------------------------------------------------------------------------ building
+    def _set_shear(self, shear_rate):
+        gamma = float(shear_rate)
+        if not (math.isfinite(gamma) and gamma >= 0.0):
+            raise ConfigError(f"shear_rate = {shear_rate!r} is out of range: must be finite, >= 0")
+        if gamma > 0.0:
+            if not self.periodic_y:
+                raise ConfigError("shear_rate > 0 (Lees-Edwards images) needs a box periodic in y")
+            if self._sources() is not eg.PLAIN:
+                raise ConfigError("shear_rate > 0 (Lees-Edwards images) takes no gravity, "
+                                  "floor disks or open top")  # fmt: skip
+            for axis, cells, side in (("y", eg.IP_NY, eg.P_LY), ("x", eg.IP_NX, eg.P_LX)):
+                if self.iprm[cells] < 3:
+                    raise ConfigError(
+                        f"Lees-Edwards shear needs a box at least 3 cells (3 diameters) across in "
+                        f"{axis}: L{axis} = {self.prm[side]:.4g} R holds {int(self.iprm[cells])}"
+                    )
+        # the sliding cell rows start aligned at t = 0 (the engine moves their references on,
+        # image shifts); cells 2 R / engine.LE_REACH wide in x (the sliding rows' stencil)
+        self.prm[eg.P_SHEAR] = gamma
+        for k in LE_STATE:
+            self.prm[k] = 0.0
+        if gamma > 0.0:
+            nxc = max(int(math.floor(self.lx * eg.LE_REACH / (self.cell_size * self.radius))), 1)
+            self.prm[eg.P_CW] = self.lx / nxc
+            self.iprm[eg.IP_NX] = nxc
+
     def _set_wall_grid(self, capacity):
         r = self.radius
         nyc = max(int(math.floor(capacity / (self.cell_size * r))), 1)
@@ -200,7 +238,10 @@ class Simulation:
         self._count_increments()
 
     def _sources(self):
-        # the kernel for this cell: the plain one unless gravity, fixed disks or an open top
+        # the kernel for this cell: the plain one unless gravity, fixed disks or an open top,
+        # or Lees-Edwards shear
+        if self.prm[eg.P_SHEAR] > 0.0:
+            return eg.SHEAR
         chute = (self.prm[eg.P_GX] != 0.0 or self.prm[eg.P_GY] != 0.0 or len(self.fixed) > 0
                  or self.iprm[eg.IP_OPEN_TOP] == 1)  # fmt: skip
         return eg.CHUTE if chute else eg.PLAIN
@@ -237,7 +278,10 @@ class Simulation:
     # the disks' columns, as views in engine order
     @property
     def u(self):
-        """x velocities now (without gravity the engine's own array: do not write)."""
+        """x velocities now (without gravity or shear the engine's own array: do not write;
+        under shear in the lab frame, the engine keeping them in its cell rows' frames)."""
+        if self.prm[eg.P_SHEAR] > 0.0:
+            return self.column("u") + self._row_frames()[1]
         if self.prm[eg.P_GX] == 0.0:
             return self.column("u")
         return self.column("u") + self.prm[eg.P_GX] * (self.now - self.column("t"))
@@ -361,9 +405,58 @@ class Simulation:
     # ------------------------------------------------------------------------------ reading
     def positions(self):
         """Disk centres ``(N, 2)`` at the current time, wrapped into the cell."""
+        if self.shear_rate > 0.0:
+            return self._sheared_positions()
         xs, ys = eg.synchronized(self.state, self.now, self.lx, self.prm[eg.P_LY],
                                  self.periodic_y, *self.gravity)  # fmt: skip
         return np.column_stack((xs, ys))
+
+    # ------------------------------------------------------------------------------ shear
+    @property
+    def shear_rate(self) -> float:
+        """The Lees-Edwards shear rate gamma (0: none)."""
+        return float(self.prm[eg.P_SHEAR])
+
+    @property
+    def image_offset(self) -> float:
+        """How far the image of the box above is shifted in x now, in [0, Lx)."""
+        return float(eg.image_offset(self.prm, self.iprm, self.now))
+
+    def _row_frames(self):
+        """Per disk, where its row's frame begins in x now and the row's streaming velocity
+        (under shear the engine keeps x and u relative to the frame of the disk's cell row)."""
+        ny = int(self.iprm[eg.IP_NY])
+        ch = float(self.prm[eg.P_CH])
+        starts = np.array([eg.row_offset(self.prm, self.iprm, r, self.now) for r in range(ny)])
+        rows = self.column("celly")
+        return starts[rows], self.streaming_velocity((rows + 0.5) * ch)
+
+    def _sheared_positions(self):
+        c = self.column
+        dt = self.now - c("t")
+        start, _ = self._row_frames()
+        x = c("x") + c("u") * dt + start
+        y = c("y") + c("v") * dt
+        # a centre rounded across a y edge is its image's: shifted by the offset in x
+        ly = float(self.prm[eg.P_LY])
+        ky = np.floor(y / ly)
+        y = y - ky * ly
+        x = x - ky * self.image_offset
+        x = x - self.lx * np.floor(x / self.lx)
+        return np.column_stack((x, y))
+
+    def streaming_velocity(self, y):
+        """The imposed mean flow ``gamma (y - Ly / 2)`` in x at heights ``y`` (0 without
+        shear)."""
+        return self.shear_rate * (np.asarray(y, dtype=np.float64) - 0.5 * float(self.prm[eg.P_LY]))
+
+    def peculiar_velocities(self):
+        """``(N, 2)`` velocities relative to the imposed flow, ``(u - gamma (y - Ly/2), v)``:
+        the same for a disk and its Lees-Edwards images (the lab frame's without shear)."""
+        u = self.u
+        if self.shear_rate > 0.0:
+            u = u - self.streaming_velocity(self.positions()[:, 1])
+        return np.column_stack((u, self.v))
 
     def velocities(self):
         """Translational velocities ``(N, 2)`` now."""
@@ -403,8 +496,11 @@ class Simulation:
 
     def temperatures(self):
         """``(T_u, T_v, T_w)``: ``<u'^2>``, ``<v'^2>``, ``beta R^2 <w'^2>`` over all disks
-        (eq. 1 and 2 of the paper with one strip); their sum is T."""
+        (eq. 1 and 2 of the paper with one strip; under shear ``u'`` is the peculiar
+        velocity); their sum is T."""
         u, v, w = self.u, self.v, self.w
+        if self.shear_rate > 0.0:
+            u = self.peculiar_velocities()[:, 0]
         beta = self.material.inertia
         return float(np.var(u)), float(np.var(v)), beta * float(np.var(w))
 
@@ -423,8 +519,11 @@ class Simulation:
         return float(eg.upper_wall_position(self.prm, self.now))
 
     def kinetic_pressure(self):
-        """Kinetic (streaming) pressure tensor ``sum m C C / A`` now, 2 x 2."""
+        """Kinetic (streaming) pressure tensor ``sum m C C / A`` now, 2 x 2 (under shear ``C``
+        is the peculiar velocity, :meth:`peculiar_velocities`, less its mean)."""
         u, v = self.u, self.v
+        if self.shear_rate > 0.0:
+            u = self.peculiar_velocities()[:, 0]
         cu = u - u.mean()
         cv = v - v.mean()
         return np.array([[cu @ cu, cu @ cv], [cv @ cu, cv @ cv]]) / self.area()
@@ -445,6 +544,7 @@ class Simulation:
             "tc_elastic_collisions": int(c[eg.C_TC]),
             "cell_crossings": int(c[eg.C_CROSS]),
             "stale_events": int(c[eg.C_STALE]),
+            "image_shifts": int(c[eg.C_SHIFT]),
             "collisions_per_particle": self.collisions_per_particle,
             "time": self.now,
             "engine_seconds": self.wall_seconds,
@@ -472,16 +572,18 @@ class Simulation:
 
     def snapshot(self):
         """A copy of the engine state in memory, for :meth:`restore`: to run again from one
-        state (benchmarks, ensembles). The counters and accumulators are not part of it."""
+        state (benchmarks, ensembles). The counters and accumulators are not part of it; the
+        Lees-Edwards offset's reference is (the settings are not)."""
         self._sync_ncol()
-        return [a.copy() for a in self.state], self.now, self._ncol.copy()
+        return [a.copy() for a in self.state], self.now, self._ncol.copy(), self.prm[LE_STATE]
 
     def restore(self, snap):
         """Go back to a state taken by :meth:`snapshot` of this system; the counters and
         accumulators keep running."""
-        arrays, now, ncol = snap
+        arrays, now, ncol, sliding_rows = snap
         for dst, src in zip(self.state, arrays, strict=True):
             dst[...] = src
+        self.prm[LE_STATE] = sliding_rows
         self.now = now
         self._ncol[...] = ncol
         self._ncol_synced = self.increments

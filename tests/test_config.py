@@ -198,8 +198,9 @@ def test_unknown_keys():
 
 
 def test_cell_kind():
-    assert 'cell.kind = "shear" is not valid: must be one of "box", "couette", "chute"' in str(
-        error_of(box(kind="shear"))
+    assert (
+        'cell.kind = "annulus" is not valid: must be one of "box", "couette", "chute", "shear"'
+        in str(error_of(box(kind="annulus")))
     )
     assert "missing setting cell.kind" in str(error_of({"cell": {"particles": 10}}))
     assert "missing section [cell]" in str(error_of({}))

@@ -338,7 +338,7 @@ def build_events(state, now, prm, iprm, counts, acc, strip_vir, angle_hist, fixe
     ``now``; the predictions run through the event loop's own code (``todo`` list). Called
     from Python, so that a process loads the event loop's compiled code once (for
     :func:`run_events`), not a second copy inlined here."""
-    _file_in_cells(state, now, prm, iprm, sources)
+    _file_in_cells(state, now, prm, iprm, acc, sources)
     # predict every disk, then file them all in the calendar at once
     q = state[S_QUEUE:]
     q[-2][QI_DEFER] = 1
@@ -349,9 +349,10 @@ def build_events(state, now, prm, iprm, counts, acc, strip_vir, angle_hist, fixe
 
 
 @njit
-def _file_in_cells(state, now, prm, iprm, sources):
+def _file_in_cells(state, now, prm, iprm, acc, sources):
     """Every disk into the cell it lies in at ``now`` (whole periods taken off its stored
-    position), the cell lists built afresh."""
+    position), the cell lists built afresh; under shear a disk handed through the sliding edge
+    on the way counts in ``acc`` as the boundary's momentum and work."""
     kin, link, head = state[S_KIN], state[S_LINK], state[S_HEAD]
     n = kin.shape[0]
     lx = prm[P_LX]

@@ -22,6 +22,7 @@ import xarray as xr
 
 from granflow import engine as eg
 from granflow.errors import RunError
+from granflow.flows.assembly import merge_measurements
 from granflow.flows.convergence import drift_test
 from granflow.measure.strips import StripProfiles
 
@@ -407,17 +408,8 @@ def couette_results(run) -> xr.Dataset:
 
 def _merge_measurements(ds, run):
     """Section 4, 6: distributions, collision angles, pair correlations."""
-    parts = [ds, run.velocity.to_dataset().drop_attrs(deep=False)]
     run.angles.reset().accumulate(run.sim.angle_hist)
-    if run.angles.counts.sum() > 0:
-        parts.append(run.angles.to_dataset().rename(counts="P_counts").drop_attrs(deep=False))
-        if run.contacts.counts.sum() > 0:
-            con = run.contacts.to_dataset().rename(counts="g_counts")
-            parts.append(con.drop_attrs(deep=False))
-    if run.pairs.n_samples > 0:
-        pairs = run.pairs.to_dataset().rename(n="pair_n", n_test="pair_n_test")
-        parts.append(pairs.drop_attrs(deep=False))
-    return xr.merge(parts, compat="override")
+    return merge_measurements(ds, run.velocity, run.angles, run.contacts, run.pairs)
 
 
 def prof_units(name):

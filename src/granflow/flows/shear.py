@@ -6,13 +6,39 @@ Lees-Edwards images, :mod:`granflow.engine`). The mean flow is ``u = gamma (y - 
 throughout, the flow the paper's type-B walls were meant to approximate (section 2), so every
 measurement is a bulk one: no wall layers, no slip.
 
-Measurements (while averaging, about every ``run.sample_every`` collisions per disk)
--------------------------------------------------------------------------------------
+Phases and schedule (:mod:`granflow.flows.base`)
+------------------------------------------------
+Settling and averaging each have two lengths, in collisions per particle (``run.settle``,
+``run.average``) and in shear strain (``run.settle_strain``, ``run.average_strain``), and end
+when both are reached; the strain is exactly ``gamma t`` (the gap never moves). Control steps
+(every ``run.control_every`` collisions per particle, in time) record the settling history and
+set the TC duration from Enskog's collision time of the measured state (``run.tc_relative``);
+the samples are at fixed intervals of *time* (``run.sample_every`` collisions per particle at
+the collision rate of the settling's judging window, or ``run.sample_strain``, the longer),
+not at the collision that ends a budget: a state seen just after a collision holds a pair with
+its fresh velocities and weights every flight alike whatever its length, which biases the
+kinetic stress by O(1/N) (measured: the energy balance off by 6 of its standard errors,
+0.07 %, over strains of 4500 with 300 disks).
+
+Steady state: over the later half of the settling so far (at least
+:data:`~granflow.flows.convergence.JUDGE_MIN_CPP` collisions per particle,
+:data:`~granflow.flows.convergence.JUDGE_MIN_STRAIN` strain and
+:data:`~granflow.flows.convergence.JUDGE_MIN_STEPS` control steps) the drift tests of
+:mod:`granflow.flows.convergence` on the granular temperature T and the stresses sigma_xy,
+sigma_yy over each control interval; ``converged_at`` is where they first all pass. The same
+tests over the averaging window give ``steady_while_averaging``.
+
+Measurements
+------------
 * Strip profiles over y, as for the Couette cell (section 2, eq. 1 and 2; the strips of
   :class:`granflow.measure.strips.StripProfiles`, periodic in y), of the *peculiar* velocities
   ``C = (u - gamma (y - Ly/2), v)``: the temperature is never the lab frame's spread, which
   would count the mean shear across a strip. ``u`` is the lab-frame mean, the imposed flow at
-  the strip centre plus the measured mean of C_x (``u_peculiar``).
+  the strip centre plus the measured mean of C_x (``u_peculiar``). (The engine keeps x and u
+  of a sheared state in the frame of each disk's cell row, so the compiled measurements that
+  read its records, which take x + u (now - t) and u as they stand, would see row-frame
+  velocities; the samples are taken from :meth:`~granflow.simulation.Simulation.positions`
+  and the peculiar velocities instead.)
 * Stresses, in the Couette cell's units and signs (``rho_p U^2``, ``rho_p = m / (pi R^2)``;
   ``sigma_xy = -P_yx > 0`` for gamma > 0): the kinetic part ``P^k = sum m C C / A`` from the
   samples and the collisional part ``P^c = sum (r_i - r_j) J_i / (A t)`` from the event loop
@@ -26,13 +52,8 @@ Measurements (while averaging, about every ``run.sample_every`` collisions per d
   counted where it enters.
 * The bulk temperature ``T_bulk``, the partition ``uu_scaled = <u'^2> / (gamma R)^2`` ... (the
   Couette cell's ``<u'^2> / (U R / H)^2``, figure 7), S and S' (eq. 4, 5), the collision-angle
-  distribution P(theta) (section 6) and the velocity distributions (section 4).
-
-The samples are taken at equal intervals of *time* (``run.sample_every`` collisions per disk at
-the collision rate of the settling phase), not at the collision that ends a budget: a state
-seen just after a collision holds a pair with its fresh velocities and weights every flight
-alike whatever its length, which biases the kinetic stress by O(1/N) (measured: the energy
-balance off by 6 of its standard errors, 0.07 %, over strains of 4500 with 300 disks).
+  distribution P(theta) (section 6), the velocity distributions (section 4, every
+  ``measure.every`` collisions per particle) and the TC guard's share ``tc_fraction``.
 
 Every averaged value ``<name>`` has an error bar ``<name>_err``: the samples are correlated,
 so the errors are blocking estimates (:mod:`granflow.measure.blocking`) propagated by a
@@ -52,7 +73,15 @@ import numpy as np
 import xarray as xr
 
 from granflow import engine as eg
-from granflow.flows.base import Experiment, add_scalars, merge_measurements
+from granflow.errors import RunError
+from granflow.flows.assembly import add_scalars, merge_measurements
+from granflow.flows.base import Experiment
+from granflow.flows.convergence import (
+    JUDGE_MIN_CPP,
+    JUDGE_MIN_STEPS,
+    JUDGE_MIN_STRAIN,
+    drift_test,
+)
 from granflow.flows.couette import ConvergenceWarning
 from granflow.flows.shear_cell import ShearCell
 from granflow.initial import maxwellian_velocities, random_box_positions, spatial_order
@@ -66,14 +95,24 @@ __all__ = ["ShearRun", "shear_simulation", "shear_simulation_from_config"]
 
 STRESS_TO_PAPER = math.pi  # sigma / (rho_p U^2) per (m U^2 / R^2) with m = R = 1
 START_TEMPERATURE = 1.0  # <u'^2> = <v'^2> of the random start about the mean flow, in (gamma R)^2
-HISTORY_EVERY = 1.0  # collisions per disk between the settling phase's records
+#: The convergence test is repeated once the history has grown by this fraction (and 16 steps).
+JUDGE_GROWTH = 0.02
 # the per-strip sums of the profiles (granflow.measure.strips): w, w u, w v, w omega, w u^2,
 # w v^2, w omega^2, w u v, with w the area fraction and u the peculiar velocity
 _W, _U, _V, _O, _UU, _VV, _OO, _UV = range(8)
 # the whole box's sums at a sample: C_x, v, omega, C_x^2, v^2, omega^2, C_x v
 _BULK = ("cu", "v", "w", "cuu", "vv", "ww", "cuv")
-# what accumulates over an interval: the virial, dissipation, boundary work, pair collisions
-_FLUX = ("vir_xx", "vir_xy", "vir_yx", "vir_yy", "diss", "work", "pairs")
+# what accumulates over an interval: the virial, dissipation, boundary work, pair collisions,
+# collisions the TC guard made elastic
+_FLUX = ("vir_xx", "vir_xy", "vir_yx", "vir_yy", "diss", "work", "pairs", "tc")
+#: The shear cell's columns of the history (beside the shared ones), at every control step
+HISTORY = (
+    ("T", "U^2", "granular temperature of the whole box (peculiar, eq. 2)"),
+    ("vir_yx", "m U R", "collisional virial sum (r_i - r_j)_y J_x so far"),
+    ("vir_yy", "m U R", "collisional virial sum (r_i - r_j)_y J_y so far"),
+    ("pk_xy", "m U^2 / R^2", "kinetic P_xy now (peculiar)"),
+    ("pk_yy", "m U^2 / R^2", "kinetic P_yy now"),
+)
 
 
 def shear_simulation(particles, solid_fraction, shear_rate, *, aspect=1.0, material=None,
@@ -103,19 +142,28 @@ def shear_simulation(particles, solid_fraction, shear_rate, *, aspect=1.0, mater
 
 
 def shear_simulation_from_config(config) -> Simulation:
-    """The sheared box a validated config describes."""
+    """The sheared box a validated config describes (a relative TC duration is set by the
+    run, :class:`ShearRun`)."""
     cell = config.cell
+    tc = 0.0 if config.run.tc is None else config.run.tc
     return shear_simulation(
         cell.particles, cell.solid_fraction, cell.shear_rate, aspect=cell.aspect,
-        material=config.material, seed=config.run.seed, tc=config.run.tc,
+        material=config.material, seed=config.run.seed, tc=tc,
     )  # fmt: skip
 
 
 class ShearRun(Experiment):
-    """A shear experiment from a config: settle for ``run.settle`` collisions per disk, then
-    average for ``run.average`` with a sample every ``run.sample_every`` (the distributions
-    every ``measure.every``). Same interface as :class:`granflow.flows.couette.CouetteRun`
-    (``run``, ``results``, checkpoints)."""
+    """A shear experiment from a config: settle, then average (each phase in collisions per
+    particle and in shear strain, whichever ends later), on the shared time schedule of
+    :class:`granflow.flows.base.Experiment`.
+
+    ``run()`` advances through both phases (and continues exactly after a checkpoint is
+    loaded; :meth:`extend` lengthens the averaging); ``results()`` returns the ``results.nc``
+    Dataset. ``sim`` may be a state run beforehand: the phases then count from its collisions
+    per particle and time.
+    """
+
+    sheared = True
 
     def __init__(self, config, sim: Simulation | None = None):
         self.config = config
@@ -124,14 +172,180 @@ class ShearRun(Experiment):
         self.gamma = self.sim.shear_rate
         self.lx = self.sim.lx
         self.ly = float(self.sim.prm[eg.P_LY])
-        self.settle_end = float(run.settle)
-        self.average_end = float(run.settle + run.average)
-        self.phase = "settle"
+        self.wall_speed = self.gamma * self.ly  # the images' speed, U of the strain U t / H
         beta = config.material.inertia
         self.nstrips = run.strips
         self.profiles = StripProfiles(self.ly, run.strips, beta=beta, periodic=True)
         self.velocity = VelocityDistribution(meas.velocity_bins, meas.velocity_x_max, beta=beta)
         self.angles = CollisionAngleHistogram(meas.angle_bins)
+        self.series = {}
+        self.converged_at = math.nan
+        self.converged_at_strain = math.nan
+        self.verdict = []  # the last convergence test: (name, drift, error, mean, tol, passed)
+        self.next_judge = 0
+        self.window = None  # where averaging began: time, cpp, accumulators, counts
+        self.last = None  # the accumulators at the last sample
+        self.distribution_every = 1
+        self.stats_at_end = None
+        self._init_schedule()
+
+    # ------------------------------------------------------------------ state
+    @property
+    def strain_rate(self) -> float:
+        return self.gamma
+
+    def _gap(self) -> float:
+        return self.ly
+
+    def _strain_now(self) -> float:
+        """The strain gamma t since the anchor (the gap never moves): a function of the time
+        alone, whatever the stops in between."""
+        t_a, strain_a, _ = self.strain_anchor
+        return strain_a + self.gamma * (self.sim.now - t_a)
+
+    def _peculiar(self):
+        """Positions, peculiar velocities ``(C_x, v)`` and spins now."""
+        sim = self.sim
+        pos = sim.positions()
+        cu = sim.u - sim.streaming_velocity(pos[:, 1])
+        return pos, cu, sim.v.copy(), sim.w.copy()
+
+    def _kinetic_state(self):
+        """The box's solid fraction and T_1 = (<C_x^2> + <C_y^2>) / 2 of the peculiar
+        velocities (never the lab frame's spread, which holds the mean shear)."""
+        sim = self.sim
+        _, cu, v, _ = self._peculiar()
+        t1 = 0.5 * (float(np.var(cu)) + float(np.var(v)))
+        return sim.n * math.pi / sim.area(), t1
+
+    def _judging_rate(self):
+        """The collision rate that fixes the averaging intervals: over the settling's later
+        half, or, with no settling history (a state run elsewhere), over the state's past."""
+        if len(self.history) >= 2:
+            return super()._judging_rate()
+        sim = self.sim
+        if sim.now > 0.0 and sim.increments > 0:
+            return sim.increments / (sim.n * sim.now)
+        return self.initial_rate()
+
+    # ------------------------------------------------------------------ control steps
+    def _history_columns(self):
+        return tuple(name for name, _, _ in HISTORY)
+
+    def _history_row(self):
+        sim = self.sim
+        _, cu, v, w = self._peculiar()
+        cu0, v0 = cu - cu.mean(), v - v.mean()
+        t1 = 0.5 * (float(np.var(cu)) + float(np.var(v)))
+        area = sim.area()
+        a = sim.acc
+        return {
+            "T": 2.0 * t1 + self.config.material.inertia * float(np.var(w)),
+            "vir_yx": a[eg.A_VIR_YX], "vir_yy": a[eg.A_VIR_YY],
+            "pk_xy": float(cu0 @ v0) / area, "pk_yy": float(v0 @ v0) / area,
+            "nu_kin": sim.n * math.pi / area, "t1_kin": t1,
+        }  # fmt: skip
+
+    def _control(self, duration):
+        """Nothing to control (the images set the shear); while averaging the history row is
+        recorded here (while settling the base records it), for the steady-state test of the
+        averaging window."""
+        if self.phase == "average":
+            sim = self.sim
+            self.history.append(time=sim.now, cpp=self.cpp, strain=self.strain,
+                                increments=sim.increments, **self._history_row())  # fmt: skip
+
+    def _tests(self, sel, temperature="energy"):
+        """The drift tests (:func:`granflow.flows.convergence.drift_test`) over the history
+        entries ``sel`` (a boolean mask of consecutive entries): T at the control steps (held
+        to the tolerance of ``temperature``: the kinetic energy's while settling, the bulk
+        temperature's, as the Couette cell's, while averaging) and the stresses over each
+        control interval (the collisional virial's increment over it and the kinetic stress
+        at its ends)."""
+        h = self.history
+        t = h["time"]
+        tests = [drift_test("T", t[sel], h["T"][sel], temperature)]
+        k0 = int(np.argmax(sel))
+        rows = slice(max(k0 - 1, 0), k0 + int(sel.sum()))
+        area = self.sim.area()
+        dt = np.diff(t[rows])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            pc_yx = np.diff(h["vir_yx"][rows]) / (area * dt)
+            pc_yy = np.diff(h["vir_yy"][rows]) / (area * dt)
+        pk_xy = 0.5 * (h["pk_xy"][rows][1:] + h["pk_xy"][rows][:-1])
+        pk_yy = 0.5 * (h["pk_yy"][rows][1:] + h["pk_yy"][rows][:-1])
+        ends = t[rows][1:]
+        tests.append(drift_test("sigma_xy", ends, -STRESS_TO_PAPER * (pk_xy + pc_yx)))
+        tests.append(drift_test("sigma_yy", ends, STRESS_TO_PAPER * (pk_yy + pc_yy)))
+        return tests
+
+    def _after_control(self):
+        """Judge the settling until it has converged."""
+        h = self.history
+        if not math.isnan(self.converged_at) or len(h) < self.next_judge:
+            return
+        self.next_judge = max(len(h) + 16, int((1.0 + JUDGE_GROWTH) * len(h)))
+        verdict = self.judge_settling()
+        if verdict is None:
+            return
+        self.verdict = verdict
+        if all(test[-1] for test in verdict):
+            self.converged_at = self.cpp
+            self.converged_at_strain = self.strain
+
+    def judge_settling(self):
+        """The drift tests over the judging window, the later half of the settling so far
+        (None while it is shorter than its least length): a list of
+        ``(name, drift, error, mean, tolerance, passed)``."""
+        h = self.history
+        t = h["time"]
+        start = self.starts["settle"]
+        sel = t >= 0.5 * (start["time"] + t[-1])
+        cpp, strain = h["cpp"][sel], h["strain"][sel]
+        if (sel.sum() < JUDGE_MIN_STEPS or cpp[-1] - cpp[0] < JUDGE_MIN_CPP
+                or strain[-1] - strain[0] < JUDGE_MIN_STRAIN):  # fmt: skip
+            return None
+        return [test.as_tuple() for test in self._tests(sel)]
+
+    def not_converged_reason(self) -> str:
+        """What the last convergence test found (for the warning)."""
+        if not self.verdict:
+            return "the settling was shorter than the judging window needs"
+        failed = [t for t in self.verdict if not t[-1]]
+        return "; ".join(f"{name} drifting by {d:.3g} +- {err:.2g} (mean {mean:.3g})"
+                         for name, d, err, mean, _, _ in failed[:3])  # fmt: skip
+
+    def averaging_tests(self):
+        """The drift tests over the averaging window's control steps (empty before it has
+        the steps the tests need)."""
+        if self.window is None:
+            return []
+        sel = self.history["time"] > self.window["time"]
+        if sel.sum() < 8:
+            return []
+        return self._tests(sel, "T_bulk")
+
+    # ------------------------------------------------------------------ running
+    def run(self, callback=None, checkpoint=None, checkpoint_every=None):
+        super().run(callback, checkpoint, checkpoint_every)
+        self.stats_at_end = self.sim.stats()
+        return self
+
+    def _open_window(self):
+        sim = self.sim
+        if math.isnan(self.converged_at):
+            warnings.warn(
+                f"the shear cell had not converged after {self.cpp:.0f} collisions per "
+                f"particle and a strain of {self.strain:.3g} ({self.not_converged_reason()}); "
+                "the averages may not be steady: raise run.settle or run.settle_strain",
+                ConvergenceWarning,
+                stacklevel=4,
+            )
+        run, meas = self.config.run, self.config.measure
+        sim.iprm[eg.IP_NSTRIP] = self.nstrips
+        sim.strip_vir = np.zeros((self.nstrips, 4))
+        sim.iprm[eg.IP_NANGLE] = meas.angle_bins
+        sim.angle_hist = np.zeros(meas.angle_bins, dtype=np.int64)
         self.series = {
             "strips": TimeSeries(columns=8 * run.strips),
             "strip_vir": TimeSeries(columns=4 * run.strips),
@@ -139,122 +353,39 @@ class ShearRun(Experiment):
             "flux": TimeSeries(columns=len(_FLUX)),
             "angles": TimeSeries(columns=meas.angle_bins),
         }
-        self.history = {"cpp": [], "T": []}
-        self.next_record = HISTORY_EVERY
-        self.converged_at = math.nan
-        self.window = None
-        self.last = None  # the accumulators at the last sample
-        self.next_sample = math.inf  # the time of the next sample
-        self.sample_dt = math.nan  # the time between samples
-        self.samples_taken = 0
-        self.next_distribution = math.inf
-        self.stats_at_end = None
-
-    # ------------------------------------------------------------------ running
-    def _stops(self):
-        if self.phase == "settle":
-            return [self.next_record]
-        return []  # the samples are timed: _advance stops at them
-
-    def _advance(self, step):
-        if self.phase == "average":
-            self.sim.run(collisions=step, time_span=self.next_sample - self.sim.now, chunk=step)
-        else:
-            self.sim.run(collisions=step, chunk=step)
-
-    def _after_step(self):
-        if self.phase == "settle" and self.reached(self.next_record):
-            self.history["cpp"].append(self.cpp)
-            self.history["T"].append(sum(self.sim.temperatures()))
-            self.next_record = self.next_mark(HISTORY_EVERY)
-        if self.phase == "average" and self.sim.now >= self.next_sample:
-            self._sample()
-            self.samples_taken += 1
-            self.next_sample = self.window["time"] + (self.samples_taken + 1) * self.sample_dt
-
-    def run(self, callback=None, checkpoint=None, checkpoint_every=None):
-        super().run(callback, checkpoint, checkpoint_every)
-        self.stats_at_end = self.sim.stats()
-        return self
-
-    def _converged(self):
-        """The temperature steady over the last fifth of the settling phase (at least 20
-        collisions per disk): the drift of a straight-line fit across it is below three of its
-        standard errors or below 2 % (the Couette cell's rule for the kinetic energy)."""
-        cpp = np.asarray(self.history["cpp"])
-        temps = np.asarray(self.history["T"])
-        span = max(0.2 * self.settle_end, 20.0)
-        if cpp.size < 8 or cpp[-1] - cpp[0] < span:
-            return False
-        sel = cpp >= cpp[-1] - span
-        x, t = cpp[sel], temps[sel]
-        if t.size < 4 or x.var() == 0.0:
-            return False
-        slope, intercept = np.polyfit(x, t, 1)
-        resid = t - (slope * x + intercept)
-        se = math.sqrt(resid.var(ddof=2) / (t.size * x.var()))
-        drift = abs(slope) * np.ptp(x)
-        return drift <= max(3.0 * se * np.ptp(x), 0.02 * abs(t.mean()))
-
-    def _start_averaging(self):
-        self.phase = "average"
-        sim = self.sim
-        if self._converged():
-            self.converged_at = self.cpp
-        else:
-            warnings.warn(
-                f"the temperature was still drifting after {self.cpp:.0f} collisions per "
-                "particle; the averages may not be steady: raise run.settle",
-                ConvergenceWarning,
-                stacklevel=3,
-            )
-        sim.iprm[eg.IP_NSTRIP] = self.nstrips
-        sim.strip_vir = np.zeros((self.nstrips, 4))
-        sim.iprm[eg.IP_NANGLE] = self.angles.bins
-        sim.angle_hist = np.zeros(self.angles.bins, dtype=np.int64)
         self.window = {"time": sim.now, "cpp": self.cpp, "acc": sim.acc.copy(),
                        "counts": sim.counts.copy()}  # fmt: skip
         self.last = self._totals()
-        # samples every run.sample_every collisions a disk at the settling phase's rate (without
-        # settling, at the equilibrium collision rate of the start)
-        if self.cpp > 0.0 and sim.now > 0.0:
-            per_collision = sim.now / self.cpp
-        else:
-            freq = _collision_frequency(sim)
-            per_collision = 1.0 / freq if freq > 0.0 else 1.0
-        self.sample_dt = self.config.run.sample_every * per_collision
-        self.next_sample = sim.now + self.sample_dt
-        self.next_distribution = self.cpp
+        # the velocity distributions every measure.every collisions per particle, rounded to
+        # a whole number of sample intervals
+        every = meas.every / self.rate_at_average
+        self.distribution_every = max(1, round(every / self.sample_dt))
 
     def _totals(self):
         """What the event loop has accumulated so far, for the increments of an interval."""
         sim = self.sim
-        a = sim.acc
+        a, c = sim.acc, sim.counts
         flux = np.array([a[eg.A_VIR_XX], a[eg.A_VIR_XY], a[eg.A_VIR_YX], a[eg.A_VIR_YY],
-                         a[eg.A_DISS], a[eg.A_LE_WORK], float(sim.counts[eg.C_PAIR])])  # fmt: skip
+                         a[eg.A_DISS], a[eg.A_LE_WORK], float(c[eg.C_PAIR]),
+                         float(c[eg.C_TC])])  # fmt: skip
         return sim.now, flux, sim.strip_vir.copy(), sim.angle_hist.copy()
 
     def _sample(self):
-        sim = self.sim
-        pos = sim.positions()
+        pos, cu, v, w = self._peculiar()
         x, y = pos[:, 0], pos[:, 1]
-        cu = sim.u - sim.streaming_velocity(y)
-        v, w = sim.v.copy(), sim.w.copy()
         self.profiles.accumulate(x, y, cu, v, w, self.lx, self.ly)
-        sums, area, _, _ = self.profiles._sample(y, cu, v, w, self.lx, self.ly)
+        sums, area, _, _ = self.profiles._snapshot_sums(y, cu, v, w, self.lx, self.ly)
         now, flux, strip_vir, angle_hist = self._totals()
         then, flux0, strip_vir0, angle_hist0 = self.last
         self.last = (now, flux, strip_vir, angle_hist)
         dt = now - then
-        self.series["strips"].append(sums.reshape(-1))
-        self.series["strip_vir"].append(((strip_vir - strip_vir0) / area[:, None]).reshape(-1), dt)
-        self.series["bulk"].append(
-            np.array([cu.sum(), v.sum(), w.sum(), cu @ cu, v @ v, w @ w, cu @ v])
-        )
-        self.series["flux"].append(flux - flux0, dt)
-        self.series["angles"].append((angle_hist - angle_hist0).astype(np.float64))
-        if self.reached(self.next_distribution):
-            self.next_distribution = self.cpp + self.config.measure.every
+        ser = self.series
+        ser["strips"].append(sums.reshape(-1))
+        ser["strip_vir"].append(((strip_vir - strip_vir0) / area[:, None]).reshape(-1), dt)
+        ser["bulk"].append(np.array([cu.sum(), v.sum(), w.sum(), cu @ cu, v @ v, w @ w, cu @ v]))
+        ser["flux"].append(flux - flux0, dt)
+        ser["angles"].append((angle_hist - angle_hist0).astype(np.float64))
+        if (self.samples - 1) % self.distribution_every == 0:
             snap = self.profiles.instantaneous(y, cu, v, w, self.lx, self.ly)
             self.velocity.accumulate_strips(y, cu, v, w, snap)
 
@@ -310,20 +441,21 @@ class ShearRun(Experiment):
             -STRESS_TO_PAPER * pk_xy / sxy, STRESS_TO_PAPER * pk_yy / syy,
             2.0 * g / np.sqrt(temp), 2.0 * g / np.sqrt(uu + vv),
             sxy * g, diss, STRESS_TO_PAPER * f["work"] / area, sxy * g - diss,
-            2.0 * f["pairs"] / n,
+            2.0 * f["pairs"] / n, f["tc"] / f["pairs"],
         ], axis=-1)  # fmt: skip
 
     def results(self) -> xr.Dataset:
         """The ``results.nc`` Dataset: profiles over ``y``, the bulk scalars, P(theta), the
-        velocity distributions, each averaged value with its error ``<name>_err``."""
+        velocity distributions, each averaged value with its error ``<name>_err``; the phases'
+        lengths, the schedule, the steady-state verdicts and the settling history."""
         if self.window is None or self.profiles.n_samples < 2:
             raise RuntimeError("too few averaging samples: run() the averaging phase first")
         sim = self.sim
-        tau = sim.now - self.window["time"]
+        tau = self.last[0] - self.window["time"]  # the window ends at its last sample
         if tau <= 0.0:
-            raise RuntimeError(
+            raise RunError(
                 "the averaging phase spans no time (the disks stopped moving: inelastic "
-                "collapse?); set run.tc > 0"
+                "collapse?); set run.tc_relative > 0"
             )
         ser = self.series
         prof = jackknife(self._profile_values, ser["strips"], ser["strip_vir"])
@@ -367,23 +499,28 @@ class ShearRun(Experiment):
         for k, (name, units, long_name) in enumerate(_BULK_NAMES):
             scalars[name] = (float(bulk.value[k]), units, long_name)
             scalars[name + "_err"] = (float(bulk.error[k]), units, f"standard error of {name}")
+        scalars.update(self._phase_scalars())
         counts = sim.counts - self.window["counts"]
+        tests = self.averaging_tests()
+        steady = bool(tests) and all(t.passed for t in tests)
+        converged = math.isfinite(self.converged_at)
         scalars.update({
             "errors_reliable": (int(prof.reliable and bulk.reliable), "1",
                                 "1 if blocking found a plateau for every input of the errors"),
             "error_block": (bulk.block, "1", "samples a block in the jackknife of the scalars"),
-            "collisions_per_particle": (self.cpp, "1", "collisions per disk, both phases"),
-            "averaged_collisions_per_particle": (self.cpp - self.window["cpp"], "1",
-                                                 "collisions per disk in the averaging phase"),
-            "strain": (self.gamma * tau, "1", "shear strain gamma t of the averaging phase"),
-            "converged_at": (self.converged_at, "1",
-                             "collisions per disk when T was judged steady (nan: never)"),
-            "averaging_time": (tau, "R / U", "duration of the averaging phase"),
+            "converged": (int(converged and steady), "1",
+                          "1 if the settling converged and the averaging window does not drift"),
+            "steady_while_averaging": (int(steady), "1",
+                                       "1 if the averaging window passes the drift tests"),
             "samples": (self.profiles.n_samples, "1", "profile samples"),
             "pair_collisions": (int(counts[eg.C_PAIR]), "1", "disk-disk collisions averaged"),
             "tc_elastic_collisions": (int(sim.counts[eg.C_TC]), "1",
                                       "collisions made elastic by the TC model (whole run)"),
         })  # fmt: skip
+        for t in tests:
+            scalars[f"drift_{t.name}"] = (t.drift, _TEST_UNITS[t.name],
+                                          f"drift of {t.name} across the averaging window "
+                                          "(fitted line)")  # fmt: skip
         ds = add_scalars(ds, scalars)
         self.angles.reset().accumulate(sim.angle_hist)
         ds = merge_measurements(ds, self.velocity, self.angles)
@@ -393,17 +530,72 @@ class ShearRun(Experiment):
                                 ser["angles"])  # fmt: skip
             err = _attrs("standard error of P (blocking)", "1/rad")
             ds["P_err"] = ("theta", p_theta.error, err)
-        ds["settle_cpp"] = ("record", np.asarray(self.history["cpp"]),
-                            _attrs("collisions per disk at the settling record", "1"))  # fmt: skip
-        ds["settle_T"] = ("record", np.asarray(self.history["T"]),
-                          _attrs("granular temperature while settling", "U^2"))  # fmt: skip
+        self._add_history(ds)
+        warnings_ = []
+        if not converged:
+            warnings_.append(
+                f"averaged before the settling had converged ({self.not_converged_reason()})"
+            )
+        if tests and not steady:
+            failed = ", ".join(f"{t.name} by {t.drift:.3g} +- {t.error:.2g}" for t in tests
+                               if not t.passed)  # fmt: skip
+            warnings_.append(f"the averaging window drifts ({failed})")
         ds.attrs = {
             "title": "granflow uniform simple shear results (Lees-Edwards images)",
             "units": "R = m = 1, U the velocity unit of the shear rate; stresses sigma / "
             "(rho_p U^2), rho_p = m / (pi R^2)",
+            "warnings": "; ".join(warnings_),
             **{f"config.{k}": v for k, v in self.config.flat().items()},
         }
         return ds
+
+    def _phase_scalars(self) -> dict:
+        """Each phase's collisions per particle, strain and time, and the schedule."""
+        a, s = self.starts["average"], self.starts["settle"]
+        settle = (a["cpp"] - s["cpp"], a["strain"] - s["strain"], a["time"] - s["time"])
+        avg_cpp, avg_strain, avg_time = self.done_in("average")
+        return {
+            "collisions_per_particle": (self.cpp, "1", "collisions per disk, both phases"),
+            "strain": (self.strain, "1", "shear strain gamma t, both phases"),
+            "settling_collisions_per_particle": (settle[0], "1", "collisions per disk settling"),
+            "settling_strain": (settle[1], "1", "shear strain of the settling phase"),
+            "settling_time": (settle[2], "R / U", "duration of the settling phase"),
+            "averaged_collisions_per_particle": (avg_cpp, "1",
+                                                 "collisions per disk in the averaging phase"),
+            "averaging_strain": (avg_strain, "1", "shear strain of the averaging phase"),
+            "averaging_time": (avg_time, "R / U", "duration of the averaging phase"),
+            "converged_at": (self.converged_at, "1",
+                             "collisions per disk when the settling was judged steady (nan: "
+                             "never)"),
+            "converged_at_strain": (self.converged_at_strain, "1",
+                                    "strain when the settling was judged steady (nan: never)"),
+            "sample_interval": (self.sample_dt, "R / U", "time between samples"),
+            "control_interval": (self.control_dt, "R / U",
+                                 "time between control steps (averaging)"),
+            "settling_collision_rate": (self.rate_at_average, "U / R",
+                                        "collision rate per disk that fixed the intervals"),
+            "tc": (self.tc, "R / U", "TC duration while averaging"),
+            "enskog_time": (self.enskog_time, "R / U",
+                            "Enskog's mean time between a disk's collisions (fixed tc_relative)"),
+            "tc_per_collision_time": (self.tc * self.rate_at_average, "1",
+                                      "TC duration over the measured mean time between "
+                                      "collisions"),
+        }  # fmt: skip
+
+    def _add_history(self, ds):
+        """The settling history, one entry a control step."""
+        h = self.history
+        sel = h["time"] <= self.starts["average"]["time"]
+        for name, units, long_name in (
+            ("time", "R / U", "time at control step"),
+            ("cpp", "1", "collisions per disk at control step"),
+            ("strain", "1", "strain at control step"),
+            *HISTORY,
+        ):
+            ds[f"settle_{name}"] = ("control_step", h[name][sel], _attrs(long_name, units))
+
+
+_TEST_UNITS = {"T": "U^2", "sigma_xy": "rho_p U^2", "sigma_yy": "rho_p U^2"}
 
 
 _PROFILE_NAMES = (
@@ -445,20 +637,8 @@ _BULK_NAMES = (
      "work done at the sliding edge per unit area and time (crossings and collisions with images)"),
     ("energy_balance", "rho_p U^3 / R", "shear_work_rate - dissipation_rate (0 when steady)"),
     ("collision_rate", "U / R", "disk-disk collisions per disk per unit time"),
+    ("tc_fraction", "1", "share of disk-disk collisions made elastic and smooth by the TC guard"),
 )  # fmt: skip
-
-
-def _collision_frequency(sim):
-    """Collisions per disk per unit time of an equilibrium hard-disk gas at the state's solid
-    fraction and translational temperature (Enskog: 2 sigma n g(sigma) sqrt(pi T_1), T_1 per
-    component), a first estimate of the time between samples when there was no settling."""
-    from granflow.theory import hard_disk_compressibility
-
-    nu = sim.n * math.pi / sim.area()
-    z = hard_disk_compressibility(nu)
-    g_contact = (z - 1.0) / (2.0 * nu)  # Z = 1 + 2 nu g(sigma) in 2-D
-    t1 = float(np.mean(sim.peculiar_velocities() ** 2))
-    return 2.0 * 2.0 * (sim.n / sim.area()) * g_contact * math.sqrt(math.pi * t1)
 
 
 def _attrs(long_name, units):

@@ -8,7 +8,9 @@ from typing import Any, ClassVar, Literal
 from pydantic import Field, field_validator, model_validator
 
 from granflow.sections import (
+    CELL_SIDE,
     CLOSE_PACKING,
+    MAX_CELLS,
     MAX_PARTICLES,
     MAX_START_FRACTION,
     RSA_MAX_FRACTION,
@@ -16,6 +18,8 @@ from granflow.sections import (
     _custom,
     _fmt,
     _note,
+    cells_along,
+    check_cell_grid,
 )
 
 __all__ = ["MIN_CELLS", "ShearCell"]
@@ -23,7 +27,7 @@ __all__ = ["MIN_CELLS", "ShearCell"]
 #: Fewest cells (of at least a diameter) the box must span in x and in y: the sliding cell
 #: rows need a row above and below every row, distinct from it
 MIN_CELLS = 3
-CELL_SIZE = 2.0  # the engine's smallest cell side, in R (granflow.simulation.Simulation)
+CELL_SIZE = CELL_SIDE  # the engine's smallest cell side, in R (granflow.simulation.Simulation)
 
 
 class ShearCell(_CellBase):
@@ -78,7 +82,7 @@ class ShearCell(_CellBase):
     @model_validator(mode="after")
     def _check_fits(self) -> ShearCell:
         for axis, side, hint in (("y", self.ly, "a larger"), ("x", self.lx, "a smaller")):
-            if math.floor(side / CELL_SIZE) < MIN_CELLS:
+            if cells_along(side) < MIN_CELLS:
                 raise _custom(
                     "cell.aspect",
                     f"cell.aspect = {_fmt(self.aspect)} with {self.particles} disks at solid "
@@ -100,10 +104,29 @@ class ShearCell(_CellBase):
                 )
         return self
 
+    @model_validator(mode="after")
+    def _check_cell_grid(self) -> ShearCell:
+        # the grid covers the area N pi / nu, whatever the aspect: nu sets its size
+        low = self.particles * math.pi / (CELL_SIDE**2 * MAX_CELLS)
+        what = f"a box {self.lx:.3g} x {self.ly:.3g} R for {self.particles} disks"
+        nx, ny = self.cell_grid
+        check_cell_grid(nx, ny, "cell.solid_fraction", self.solid_fraction, f">= {low:.4g}", what)
+        return self
+
+    @property
+    def cell_grid(self) -> tuple[float, float]:
+        """Columns and rows of the engine's cell grid (the sliding rows' cells are as wide as
+        the box's, :data:`granflow.engine.LE_REACH` = 1)."""
+        return cells_along(self.lx), cells_along(self.ly)
+
     @property
     def lx(self) -> float:
         """Box length Lx = sqrt(N pi / (nu aspect)), in R."""
-        return math.sqrt(self.particles * math.pi / (self.solid_fraction * self.aspect))
+        denominator = self.solid_fraction * self.aspect
+        if denominator > 0.0:
+            return math.sqrt(self.particles * math.pi / denominator)
+        # nu aspect underflows: two square roots (inf, if need be; the grid check refuses it)
+        return math.sqrt(self.particles * math.pi / self.solid_fraction) / math.sqrt(self.aspect)
 
     @property
     def ly(self) -> float:

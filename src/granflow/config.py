@@ -20,11 +20,11 @@ one line naming the dotted setting and its allowed range.
 
 Cell kinds are a discriminated union on ``kind``: each kind is its own model (only its keys are
 accepted, each with its own bounds and checks), kept beside its flow in ``granflow/flows/``
-(``box_cell.py``, ``couette_cell.py``, ``chute_cell.py``, ``shear_cell.py``). To add a kind, subclass
-:class:`granflow.sections._CellBase` there with ``kind: Literal["chute"]``, its fields and its
-checks, and list it in :data:`CELL_MODELS` below: the ``Cell`` union, the error messages, the
-override checks and :func:`docs_table` all follow. The shared sections and the error machinery
-live in :mod:`granflow.sections`.
+(``box_cell.py``, ``couette_cell.py``, ``chute_cell.py``, ``shear_cell.py``). To add a kind,
+subclass :class:`granflow.sections._CellBase` there with ``kind: Literal["chute"]``, its fields
+and its checks, and list it in :data:`CELL_MODELS` below: the ``Cell`` union, the error
+messages, the override checks and :func:`docs_table` all follow. The shared sections and the
+error machinery live in :mod:`granflow.sections`.
 """
 
 from __future__ import annotations
@@ -87,9 +87,7 @@ __all__ = [
     "square_lattice",
 ]
 
-CELL_MODELS.update(
-    {"box": BoxCell, "couette": CouetteCell, "chute": ChuteCell, "shear": ShearCell}
-)
+CELL_MODELS.update(box=BoxCell, couette=CouetteCell, chute=ChuteCell, shear=ShearCell)
 
 #: The ``[cell]`` section: one of :data:`CELL_MODELS`, chosen by ``kind``.
 Cell = Annotated[Union[tuple(CELL_MODELS.values())], Field(discriminator="kind")]  # noqa: UP007

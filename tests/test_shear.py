@@ -432,8 +432,12 @@ def test_near_equilibrium_stresses_follow_the_hard_disk_equation_of_state():
     sim, _ = sheared(400, 0.4, gamma, SMOOTH, seed=5, temperature=1.0)
     sim.iprm[eg.IP_NANGLE] = 36
     cfg = shear_config(shear_rate=gamma, solid_fraction=0.4, particles=400)
+    # 200 collisions a disk with no settling, sampled every 0.2 collisions a disk: the strain
+    # lengths and the least strain between samples off (at this shear rate 200 collisions a
+    # disk are a strain of 0.25)
     cfg = load_config(cfg, ["material.restitution=1.0", "material.tangential_restitution=-1.0",
-                            "run.settle=0", "run.average=200"])  # fmt: skip
+                            "run.settle=0", "run.average=200", "run.settle_strain=0",
+                            "run.average_strain=0", "run.sample_strain=1e-5"])  # fmt: skip
     run = ShearRun(cfg, sim=sim)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # no settling phase: not judged steady
@@ -466,3 +470,41 @@ def test_a_shear_config_runs_into_results_and_resumes(tmp_path):
         assert np.array_equal(saved[name].values, res[name].values)
     assert float(again.f_xy) == float(res.f_xy)
     assert Simulation.load(tmp_path / "a" / "state.npz").shear_rate == cfg.cell.shear_rate
+
+
+def test_a_resumed_run_is_bit_for_bit_the_uninterrupted_one(tmp_path):
+    """Checkpoints (granflow.checkpoint) written while settling and while averaging, loaded and
+    run on, end exactly where the run that never stopped ends: the Lees-Edwards offset's
+    reference, the schedule, the TC duration and every accumulated series are saved."""
+    import xarray as xr
+
+    from granflow.flows.base import load_checkpoint
+
+    cfg = load_config(shear_config(particles=120), ["run.settle=30", "run.average=40",
+                                                     "run.settle_strain=2",
+                                                     "run.average_strain=2"])  # fmt: skip
+    whole = ShearRun(cfg)
+    saved = []
+
+    def save(run):
+        path = tmp_path / f"c{len(saved)}.gfc"
+        run.save_checkpoint(path)
+        saved.append((path, run.phase, int(run.sim.counts[eg.C_SHIFT]), run.sim.image_offset))
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        whole.run(checkpoint=save, checkpoint_every=12)
+    assert {phase for _, phase, _, _ in saved} == {"settle", "average"}
+    ref = whole.results()
+    for path, _, shifts, offset in saved:
+        assert shifts > 0 and offset != 0.0  # the images had slid past cells
+        back = load_checkpoint(path)
+        assert back.sim.image_offset == offset
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            back.run()
+        xr.testing.assert_identical(back.results(), ref)
+        assert back.sim.now == whole.sim.now
+        assert np.array_equal(back.sim.state[eg.S_KIN], whole.sim.state[eg.S_KIN])
+        assert np.array_equal(back.sim.prm, whole.sim.prm)
+        assert np.array_equal(back.sim.acc, whole.sim.acc)

@@ -182,7 +182,7 @@ def shear(nu, settle, average, batches, seed):
     for name in ("f_xy", "f_yy", "friction", "sigma_xy", "sigma_yy"):
         res[name] = (float(ds[name]), float(ds[name + "_err"]))
     res.update({
-        "nu_bulk": float(ds.nu_bulk), "seconds": seconds, "strain": float(ds.strain),
+        "nu_bulk": float(ds.nu_bulk), "seconds": seconds, "strain": float(ds.averaging_strain),
         "uu_scaled_results": (float(ds.uu_scaled), float(ds.uu_scaled_err)),
         "S_results": (float(ds.S), float(ds.S_err)),
         "energy_balance": (float(ds.energy_balance), float(ds.energy_balance_err)),

@@ -508,3 +508,35 @@ def test_a_resumed_run_is_bit_for_bit_the_uninterrupted_one(tmp_path):
         assert np.array_equal(back.sim.state[eg.S_KIN], whole.sim.state[eg.S_KIN])
         assert np.array_equal(back.sim.prm, whole.sim.prm)
         assert np.array_equal(back.sim.acc, whole.sim.acc)
+
+
+def test_samples_are_of_the_peculiar_velocities_not_of_the_row_frames():
+    """The engine keeps a sheared disk's x and u in the frame of its cell row: read as they
+    stand (the compiled measurements' x + u (now - t) and u), the records give u relative to
+    the row's streaming velocity, whose spread across a row, gamma^2 ch^2 / 12, would count as
+    temperature. A sample of the shear cell is the strip profile of the lab-frame positions
+    and the peculiar velocities u - gamma (y - Ly/2), and the records' profile is not."""
+    from granflow.measure.strips import StripProfiles
+
+    cfg = load_config(shear_config(), ["run.settle=0", "run.settle_strain=0"])
+    sim = shear_simulation(300, 0.5, 1.0, material=cfg.material, seed=3)
+    sim.run(collisions=20)
+    run = ShearRun(cfg, sim=sim)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # no settling: not judged steady
+        run._start_averaging()
+    run._sample()
+    got = run.profiles.results()
+    lx, ly, beta = sim.lx, float(sim.prm[eg.P_LY]), cfg.material.inertia
+    pos = sim.positions()
+    c = sim.peculiar_velocities()
+    ref = StripProfiles(ly, cfg.run.strips, beta=beta, periodic=True)
+    ref = ref.accumulate(pos[:, 0], pos[:, 1], c[:, 0], c[:, 1], sim.spins(), lx, ly).results()
+    for name in ("nu", "u", "v", "uu", "vv", "ww", "uv"):
+        assert np.allclose(got[name], ref[name], rtol=1e-12, atol=1e-12), name
+    rec = StripProfiles(ly, cfg.run.strips, beta=beta, periodic=True)
+    rec = rec.accumulate_records(sim.state[eg.S_KIN], sim.now, lx, ly).results()
+    assert np.allclose(rec["nu"], ref["nu"], rtol=1e-12)  # the heights are the lab frame's
+    spread = float(sim.prm[eg.P_CH]) ** 2 / 12.0  # gamma = 1
+    excess = float(np.mean(rec["uu"] - ref["uu"]))
+    assert 0.5 * spread < excess < 1.5 * spread

@@ -12,7 +12,7 @@ runs the flows the guard matters most for, at a fixed gap so that the solid frac
 * e_p = 0.5 at nu = 0.6, 400 disks, and
 * e_p = 0.6 at nu = 0.72, 285 disks (near the paper's densest flows),
 
-over ``run.tc_relative`` from 1e-7 to 1e-2 (five decades), through the sweep executor
+over ``run.tc_relative`` from 1e-8 to 1e-2 (six decades), through the sweep executor
 (:func:`granflow.sweep.run_sweep`), and tabulates the bulk stresses, T and nu with their
 errors, the share of collisions the guard made elastic and the collision rate. The verdict
 for each tc and quantity: does its value lie within its error bars of the tc -> 0 value (the
@@ -31,7 +31,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 SEEDS = (1, 2)
 SETTLE_STRAIN, AVERAGE_STRAIN = 100.0, 200.0
-TC_RELATIVE = (1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2)
+TC_RELATIVE = (1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2)
 LENGTH = 40.0
 CASES = {  # name: (e_p, mean solid fraction, disks)
     "ep05_nu060": (0.5, 0.60, 400),

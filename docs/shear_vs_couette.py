@@ -151,7 +151,7 @@ def couette(nu, settle, average, batches, seed):
     res.update({
         "nu_mean": PARTICLES * math.pi / (LENGTH * gap),
         "nu_bulk": float(ds.nu_bulk), "H": gap, "seconds": seconds,
-        "strain": float(np.mean(gamma)) * (run.sim.now - run.window["time"]),
+        "strain": float(np.mean(gamma)) * (run.sim.now - run.starts["average"]["time"]),
         "uu_strips_paper": float(ds.uu_scaled) * (run.wall_speed / gap) ** 2 / np.mean(gamma) ** 2,
         "f_xy_paper": float(ds.f_xy), "f_yy_paper": float(ds.f_yy), "S_paper": float(ds.S),
         "S_prime_paper": float(ds.S_prime),

@@ -183,6 +183,20 @@ def report(outdir: Path) -> str:
         if math.isclose(tc_rel, DEFAULT_TC_RELATIVE):
             lines.append(f"| {case} | {q} | {_pm(vk, ek)} | {_pm(limit, limit_err)} | "
                          f"{z:+.2f} | {'yes' if steady else 'no'} |")  # fmt: skip
+    # what the default costs: collisions per unit time against tc_relative = 1e-4
+    lines += ["", "The price of a small tc is the time its recollisions take: collisions per disk",
+              "per unit time, default over 1e-4:", ""]  # fmt: skip
+    for name, (restitution, nu, _) in CASES.items():
+        path = outdir / name / "sweep.nc"
+        if path.exists():
+            from granflow.reproduce.analysis import seed_mean
+
+            ds = seed_mean(xr.load_dataset(path))
+            tcs = ds["tc_relative"].values
+            rate = {float(t): _scalar(ds, "collision_rate", k) for k, t in enumerate(tcs)}
+            if DEFAULT_TC_RELATIVE in rate and 1e-4 in rate:
+                lines.append(f"* e_p = {restitution}, nu = {nu}: "
+                             f"{rate[DEFAULT_TC_RELATIVE] / rate[1e-4]:.2f}")  # fmt: skip
     lines.append("")
     return "\n".join(lines)
 

@@ -52,7 +52,15 @@ L = 40 R on a bumpy floor (fixed disks 3 R apart), e_p = 0.6, e_w = 0.8, settled
 collisions per disk and averaged over 30 000, at each angle. Units g = R = m = 1. Errors are
 standard errors by blocking; `alpha` is the exponent of the fit u = u_s - A (h - y)^alpha
 below the surface (Bagnold's scaling gives 3/2; `granflow.flows.chute.bagnold_fit`), fitted
-on the strips 2 R clear of the floor's top and of the surface height h.
+on the strips 2 R clear of the floor's top and of the surface height h. A flow that is not
+steady is stopped and not averaged; the last column says why.
+
+Reading it: the settling length is given in collisions per disk, and a dense, slow flow spends
+60 000 of them in a short time (the column "stopped at" gives collisions per disk / time in
+sqrt(R/g)). Where a regime is judged "accelerating" with its kinetic energy still rising by a
+few per cent over the last window, the flow may still be developing rather than running away;
+only the angles judged steady are averaged, and there the floor's stress ratio is compared
+with tan(angle), which a steady flow must meet.
 
 """
 

@@ -59,8 +59,6 @@ from dataclasses import asdict, dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy.integrate import quad
-from scipy.special import erfc, gammaln
 
 __all__ = [
     "SimpleShearState",
@@ -122,6 +120,8 @@ def maxwellian_chi(x, dof: int):
     (Standard result: a chi distribution with ``k`` degrees of freedom, rescaled by
     ``1/sqrt(k)``.) Zero for ``X < 0``.
     """
+    from scipy.special import gammaln
+
     k = int(dof)
     if k < 1:
         raise ValueError(f"dof must be a positive integer, got {dof!r}")
@@ -206,11 +206,15 @@ def savage_jeffrey_g(theta, s_prime, *, clockwise: bool = False):
     compressional quadrant, where particles pile up); ``clockwise=True`` measures theta the
     other way, as the paper's text does (peak at ``+pi/4``). ``S'`` as eq. (5).
     """
+    from scipy.special import erfc
+
     a = _shear_argument(theta, s_prime, clockwise)
     return _out(erfc(a / SQRT2) / math.pi)
 
 
 def _sj_p_unnormalised(theta, s, s_prime, clockwise: bool):
+    from scipy.special import erfc
+
     a_s = _shear_argument(theta, s, clockwise)
     a = _shear_argument(theta, s_prime, clockwise)
     return erfc(a_s / SQRT2) * (np.exp(-0.5 * a**2) - a * erfc(a / SQRT2))
@@ -219,6 +223,8 @@ def _sj_p_unnormalised(theta, s, s_prime, clockwise: bool):
 def _inverse_integral(density, *args) -> float:
     """1 / integral of ``density(theta, *args)`` over (-pi/2, pi/2]: the normalising
     constant of an angular distribution."""
+    from scipy.integrate import quad
+
     integral, _ = quad(
         lambda t: float(density(t, *args)),
         -0.5 * math.pi,
@@ -268,6 +274,8 @@ def savage_jeffrey_p(theta, s, s_prime, *, clockwise: bool = False):
 
 
 def _flux_unnormalised(theta, s_prime, clockwise: bool):
+    from scipy.special import erfc
+
     a = _shear_argument(theta, s_prime, clockwise)
     e = erfc(a / SQRT2)
     return e * (np.exp(-0.5 * a**2) - math.sqrt(0.5 * math.pi) * a * e)

@@ -71,7 +71,7 @@ def test_every_study_is_a_valid_sweep_full_and_quick(name):
     for a, b in zip(first, quick.points, strict=True):
         assert a.config.run.seed == b.config.run.seed
         ca, cb = a.config, b.config
-        # quick: half L and half N (H and nu kept), a fifth of the settling and averaging
+        # quick: half L and half N (H and nu kept), a tenth of the settling and averaging
         assert cb.cell.length == pytest.approx(QUICK["size"] * ca.cell.length)
         assert abs(cb.cell.particles - QUICK["size"] * ca.cell.particles) <= 0.5
         assert cb.run.settle == pytest.approx(QUICK["run"] * ca.run.settle)

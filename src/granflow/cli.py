@@ -465,7 +465,7 @@ def reproduce(
     output: Path = typer.Option(None, "-o", "--output",
                                 help="Directory (runs/reproduce, --quick: runs/reproduce-quick)."),
     quick: bool = typer.Option(False, "--quick",
-                               help="Half the disks, a fifth of the collisions: a quick look."),
+                               help="Half the disks, a tenth of the collisions: a quick look."),
     workers: int = typer.Option(None, "--workers", help="Worker processes (default: one a core)."),
     scheduler: str = typer.Option(None, "--scheduler", help="Address of a running Dask scheduler."),
     docs: Path = typer.Option(None, "--docs", help="Also write the scorecard here, small PNGs."),

@@ -134,7 +134,7 @@ def scorecard(
     """The Markdown scorecard."""
     counts = {k: sum(v.holds == k for v in verdicts.values())
               for k in ("yes", "partly", "no", "not tested")}  # fmt: skip
-    mode = "quick (`--quick`: half the disks and a fifth of the collisions)" if ctx.quick \
+    mode = "quick (`--quick`: half the disks and a tenth of the collisions)" if ctx.quick \
         else "full quality"  # fmt: skip
     out = [
         "# Reproducing Campbell & Brennen (1985) with granflow",

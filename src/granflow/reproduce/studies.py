@@ -3,7 +3,7 @@
 Each :class:`Study` names a sweep file of ``configs/campbell_brennen_1985/`` (the paper's
 cases, commented there with their captions and units). :func:`study_sweep` reads it and, for
 ``quick``, shrinks it (:data:`QUICK`): half the period L and half the disks, so H and nu stay
-where they are, a fifth of the settling and averaging, samples five times further apart, only
+where they are, a tenth of the settling and averaging, samples five times further apart, only
 the first seed and every other point of a long series, with start lattices re-fitted to the
 fewer disks.
 :func:`run_studies` runs the studies on one Dask client (an embedded cluster of ``workers``
@@ -46,7 +46,7 @@ CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs" / "campbell_brennen
 #: run lengths (settling and averaging, in collisions per particle and in strain), how many
 #: of its seeds it keeps, the factor on its sampling intervals (fewer samples), and above how
 #: many points a series is thinned to every other point.
-QUICK = {"size": 0.5, "run": 0.2, "seeds": 1, "sampling": 5.0, "thin_above": 3}
+QUICK = {"size": 0.5, "run": 0.1, "seeds": 1, "sampling": 5.0, "thin_above": 3}
 
 # the run lengths --quick shrinks (in collisions per particle and in strain), and the sampling
 # intervals it widens, with their defaults (granflow.sections.Run, Measure); the control and

@@ -49,11 +49,13 @@ MATERIAL_B = {"restitution": 0.6, "wall_restitution": 0.8, "inertia": 0.5,
 
 
 def fixed_gap_256(settle=500.0, average=500.0):
-    """256 disks, L = H = 40 R, fixed gap, type-B walls (the example's material)."""
+    """256 disks, L = H = 40 R, fixed gap, type-B walls (the example's material); the phases'
+    lengths in collisions per particle alone (no least strain)."""
     return load_config({
         "cell": {"kind": "couette", "particles": 256, "length": 40.0, "wall": "B", "gap": 40.0},
         "material": MATERIAL_B,
-        "run": {"settle": settle, "average": average, "progress": False},
+        "run": {"settle": settle, "average": average, "settle_strain": 0.0,
+                "average_strain": 0.0, "progress": False},
         "output": {"snapshot": False},
     })  # fmt: skip
 

@@ -369,6 +369,33 @@ def test_summary_prints_value_and_error(small):
     assert "averaged over a strain of" in text
 
 
+# ============================================================== dense states on the default budget
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sigma", [0.01, 0.05])
+def test_stress_control_reaches_dense_states_on_the_default_budget(sigma):
+    # On the budget of collisions per particle alone (500 + 500) a type-B flow at sigma_N =
+    # 0.01, e_p = 0.5, N = 400 reached a quarter of its normal stress. With the phases' least
+    # strains (50 + 100 by default) the control reaches it from the default start: measured
+    # sigma_yy / sigma_N = 1.000 +- 0.02 at nu_bulk = 0.69 (0.01) and 0.99 +- 0.014 at 0.745
+    # (0.05, 6.7e5 collisions per particle)
+    config = load_config({
+        "cell": {"kind": "couette", "particles": 400, "length": 40.0, "wall": "B",
+                 "normal_stress": sigma},
+        "material": {"restitution": 0.5, "wall_restitution": 0.8},
+        "run": {"seed": 1, "progress": False},
+    })  # fmt: skip
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        ds = CouetteRun(config).run().results()
+    err = float(ds["sigma_yy_err"])
+    assert abs(float(ds["sigma_yy"]) - sigma) <= max(3.0 * err, 0.01 * sigma)
+    assert int(ds["stress_target_met"]) == 1
+    assert float(ds["nu_bulk"]) > 0.65
+    assert float(ds["settling_strain"]) >= 50.0 * (1.0 - 1e-9)
+
+
 # ============================================================== flags and warnings
 
 

@@ -52,7 +52,8 @@ What is measured (results.nc)
 * Sampling: the averages are time averages. The state is sampled at fixed intervals of time
   (collisions cluster in time, and a schedule in collisions would weight the busy moments),
   ``run.sample_every`` collisions per particle apart on average: the interval is that over the
-  collision rate of the last window of the settling phase, fixed when averaging starts. The
+  collision rate of the later half of the settling phase (:mod:`granflow.flows.base`), fixed
+  when averaging starts. The
   collisional virial and the floor's impulses are summed over each interval.
 * Errors ``<name>_err``: standard errors by blocking (:mod:`granflow.measure.blocking`) of the
   sampled series; nu, u and T profiles by a jackknife over blocks of the per-strip sums.

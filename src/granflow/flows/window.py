@@ -40,6 +40,8 @@ __all__ = ["AveragingWindow", "Estimate", "Layout"]
 
 #: Records kept at least (once there are samples enough); between this and twice it.
 MAX_RECORDS = 256
+#: Marks the store holds at first (it doubles as they come).
+STORE_START = 64
 
 
 class Layout:
@@ -107,7 +109,7 @@ class AveragingWindow:
         self.record_len = 1
         self.pending = 0  # samples since the last mark
         self.samples = 0
-        # the marks, in a store of fixed size (at most 2 max_records + 1 are ever kept)
+        # the marks, in a store that grows by doubling (at most 2 max_records + 1 are kept)
         self.store = np.zeros((0, self.layout.size))
         self.n_marks = 0
         self.last = np.empty(0)
@@ -123,7 +125,9 @@ class AveragingWindow:
         return self.n_marks > 0
 
     def open(self, vector: np.ndarray) -> None:
-        self.store = np.zeros((2 * self.max_records + 1, self.layout.size))
+        # room for a few records first: the store doubles as marks come, up to the
+        # 2 max_records + 1 that are ever kept (a short window of wide records stays small)
+        self.store = np.zeros((min(STORE_START, 2 * self.max_records + 1), self.layout.size))
         self.store[0] = vector
         self.n_marks = 1
         self.last = self.store[0].copy()
@@ -151,6 +155,10 @@ class AveragingWindow:
         if self.pending < self.record_len:
             return
         self.pending = 0
+        if self.n_marks == self.store.shape[0]:
+            grown = np.zeros((min(2 * self.n_marks, 2 * self.max_records + 1), self.layout.size))
+            grown[: self.n_marks] = self.store
+            self.store = grown
         self.store[self.n_marks] = self.last
         self.n_marks += 1
         if self.n_marks - 1 >= 2 * self.max_records:

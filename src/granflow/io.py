@@ -179,8 +179,12 @@ def write_netcdf(ds: Any, path: PathLike) -> None:
     out.attrs = netcdf_attrs(ds.attrs)
     for name, var in out.variables.items():
         var.attrs = netcdf_attrs(ds.variables[name].attrs)
+    # no _FillValue on floats: NaN is stored as NaN and read back as NaN, and each fill value
+    # costs h5netcdf an attribute of its own (a fifth of the time of writing results.nc)
+    encoding = {name: {"_FillValue": None} for name, var in out.variables.items()
+                if var.dtype.kind == "f"}  # fmt: skip
     with atomic_path(path) as tmp:
-        out.to_netcdf(tmp, engine="h5netcdf")
+        out.to_netcdf(tmp, engine="h5netcdf", encoding=encoding)
 
 
 def read_netcdf(path: PathLike) -> Any:

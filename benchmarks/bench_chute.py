@@ -2,6 +2,7 @@
 
     PYTHONPATH=src python benchmarks/bench_chute.py            # N = 200, 2000, 20000
     PYTHONPATH=src python benchmarks/bench_chute.py --quick    # N = 200, 2000
+    PYTHONPATH=src python benchmarks/bench_chute.py --sizes 200 500
 
 The chute is examples/chute.toml (bumpy floor, 26 degrees, e_p = 0.6) widened to N disks at
 the same depth (L = N / 5), run for ``--settle`` sqrt(R/g) from its start so that the flow has
@@ -98,8 +99,11 @@ def main(argv=None) -> int:
     parser.add_argument("--seconds", type=float, default=3.0, help="timed wall time a case")
     parser.add_argument("--settle", type=float, default=30.0, help="chute run-in, sqrt(R/g)")
     parser.add_argument("--json", action="store_true", help="records as JSON")
+    parser.add_argument("--sizes", type=int, nargs="+", help="disk counts (replaces the default)")
     args = parser.parse_args(argv)
     sizes = (200, 2000) if args.quick else (200, 2000, 20000)
+    if args.sizes:
+        sizes = tuple(args.sizes)
     Simulation.box(64, 0.3, seed=1).run(collisions=1.0)  # load the kernels before timing
     records = []
     for n in sizes:

@@ -121,3 +121,23 @@ def test_old_module_paths_still_work_with_a_deprecation_warning(old, new):
     target = importlib.import_module(f"granflow.flows.{new}")
     for name in target.__all__:
         assert getattr(mod, name) is getattr(target, name)
+
+
+def test_a_box_run_writes_its_results(tmp_path):
+    # the box through the runner, as `granflow run` drives it: results.nc holds the pressure,
+    # half the trace of the kinetic plus collisional tensors, each with its standard error
+    from granflow.io import read_netcdf
+    from granflow.runner import run_config
+
+    cfg = load_config({
+        "cell": {"kind": "box", "particles": 200, "solid_fraction": 0.4},
+        "run": {"settle": 20, "average": 20, "progress": False},
+    })  # fmt: skip
+    ds = run_config(cfg, tmp_path, log=lambda message: None)
+    on_disk = read_netcdf(tmp_path / "results.nc")
+    assert float(on_disk["pressure"]) == float(ds["pressure"])
+    tensor = ds["pressure_kinetic"].values + ds["pressure_collisional"].values
+    assert float(ds["pressure"]) == pytest.approx(0.5 * np.trace(tensor), rel=1e-12)
+    for name in ("pressure", "pressure_kinetic", "pressure_collisional", "T"):
+        err = ds[f"{name}_err"].values
+        assert np.all(np.isfinite(err)) and np.all(err > 0.0), name

@@ -206,6 +206,8 @@ def measure_box(sim, collisions: float, sample_every: float = 0.5, callback=None
 
 
 def _box_dataset(sim, window, e0, collisions):
+    import xarray as xr
+
     est = window.estimate(BoxAverages(sim))
     comp = ["x", "y"]
     data = {}

@@ -56,8 +56,6 @@ class Batches:
         self.run = run
         self.batches = batches
         self.bulk = bulk  # (y_lo, y_hi) of the bulk, or None: all
-        self.start = run.average_end - run.config.run.average
-        self.length = run.config.run.average / batches
         self.sums = np.zeros((batches, 11))  # 1 y yy u uy uu v vv w ww (samples)
         self.walls = np.zeros((batches, 5))  # time, lo_x, hi_x, lo_y, hi_y
         self.angles = np.zeros((batches, run.config.measure.angle_bins))
@@ -76,7 +74,14 @@ class Batches:
         if self.last is None:
             self.last = now
             return
-        k = min(int((run.cpp - self.start) / self.length), self.batches - 1)
+        # batches equal in the averaging phase's lagging length (collisions per disk or
+        # strain: the phase ends when both are reached)
+        cpp_len, strain_len = run.lengths("average")
+        cpp, strain, _ = run.done_in("average")
+        done = cpp / cpp_len if cpp_len > 0 else 1.0
+        if strain_len > 0:
+            done = min(done, strain / strain_len)
+        k = min(int(done * self.batches), self.batches - 1)
         then = self.last
         self.last = now
         self.walls[k, 0] += now[0] - then[0]

@@ -47,12 +47,14 @@ from granflow.flows.convergence import History
 from granflow.flows.schedule import RateMeter, TimeGrid, strain_increment, time_reached
 from granflow.simulation import next_multiple
 
-__all__ = ["POLL_COLLISIONS", "Experiment", "enskog_rate", "load_checkpoint"]
+__all__ = ["POLL_COLLISIONS", "Experiment", "JudgedSettling", "enskog_rate", "load_checkpoint"]
 
 #: The longest step, in disk-collisions (about a second of engine time): how soon a run can
 #: answer a signal (SIGINT, SIGTERM) at a point where it can be checkpointed.
 POLL_COLLISIONS = 2**20
 
+#: The settling is judged again once its history has grown by this fraction (and 16 steps).
+JUDGE_GROWTH = 0.02
 #: Extending a run may change exactly these settings, and only upwards.
 EXTENDABLE = ("average", "average_strain")
 #: A strain within this fraction of its target counts as reached.
@@ -419,6 +421,62 @@ class Experiment:
         from granflow import checkpoint
 
         checkpoint.save(self, path)
+
+
+class JudgedSettling:
+    """The settling judged by drift tests (:mod:`granflow.flows.convergence`), for a flow whose
+    ``judge_settling()`` returns the tests' tuples ``(name, drift, error, mean, tolerance,
+    passed)`` over :meth:`_judging_window` (or None while that window is too short): they are
+    run again each time the history has grown by :data:`JUDGE_GROWTH` (and 16 control steps),
+    until all pass, which sets ``converged_at`` and ``converged_at_strain``. Mixed in before
+    :class:`Experiment`; :meth:`_init_judging` is called from the flow's ``__init__``."""
+
+    def _init_judging(self) -> None:
+        self.converged_at = math.nan
+        self.converged_at_strain = math.nan
+        self.verdict = []  # the last convergence test: (name, drift, error, mean, tol, passed)
+        self.next_judge = 0
+
+    def _judging_window(self):
+        """The judging window, the later half (in time) of the settling so far, as a mask of
+        the history's entries; None while it is shorter than its least length in control
+        steps, collisions per particle and strain."""
+        from granflow.flows.convergence import JUDGE_MIN_CPP, JUDGE_MIN_STEPS, JUDGE_MIN_STRAIN
+
+        h = self.history
+        t = h["time"]
+        sel = t >= 0.5 * (self.starts["settle"]["time"] + t[-1])
+        cpp, strain = h["cpp"][sel], h["strain"][sel]
+        if (sel.sum() < JUDGE_MIN_STEPS or cpp[-1] - cpp[0] < JUDGE_MIN_CPP
+                or strain[-1] - strain[0] < JUDGE_MIN_STRAIN):  # fmt: skip
+            return None
+        return sel
+
+    def _after_control(self) -> None:
+        """Judge the settling until it has converged."""
+        h = self.history
+        if not math.isnan(self.converged_at) or len(h) < self.next_judge:
+            return
+        self.next_judge = max(len(h) + 16, int((1.0 + JUDGE_GROWTH) * len(h)))
+        verdict = self.judge_settling()
+        if verdict is None:
+            return
+        self.verdict = verdict
+        if all(test[-1] for test in verdict):
+            self.converged_at = self.cpp
+            self.converged_at_strain = self.strain
+
+    def not_converged_reason(self) -> str:
+        """What the last convergence test found (for the warning)."""
+        if not self.verdict:
+            return "the settling was shorter than the judging window needs"
+        parts = []
+        for name, d, err, mean, _, _ in [t for t in self.verdict if not t[-1]][:3]:
+            if "/" in name:  # a ratio held to its target (sigma_yy/sigma_N)
+                parts.append(f"{name} = {mean:.3g} +- {err:.2g} over the window")
+            else:
+                parts.append(f"{name} drifting by {d:.3g} +- {err:.2g} (mean {mean:.3g})")
+        return "; ".join(parts)
 
 
 def load_checkpoint(path):

@@ -58,14 +58,8 @@ import numpy as np
 
 from granflow import engine as eg
 from granflow.errors import RunError
-from granflow.flows.base import Experiment
-from granflow.flows.convergence import (
-    JUDGE_MIN_CPP,
-    JUDGE_MIN_STEPS,
-    JUDGE_MIN_STRAIN,
-    STRESS_TOL,
-    drift_test,
-)
+from granflow.flows.base import Experiment, JudgedSettling
+from granflow.flows.convergence import STRESS_TOL, drift_test
 from granflow.flows.window import AveragingWindow
 from granflow.measure.blocking import block_error
 from granflow.measure.distributions import (
@@ -95,10 +89,6 @@ def _band_cuts(nstrips: int) -> np.ndarray:
     cuts them: sizes differing by at most one, the larger first)."""
     size, extra = divmod(nstrips, BANDS)
     return np.concatenate(([0], np.cumsum([size + (k < extra) for k in range(BANDS)])))
-
-
-#: The convergence test is repeated once the history has grown by this fraction (and 16 steps).
-JUDGE_GROWTH = 0.02
 
 
 class ConvergenceWarning(UserWarning):
@@ -143,7 +133,7 @@ HISTORY = (
 )
 
 
-class CouetteRun(Experiment):
+class CouetteRun(JudgedSettling, Experiment):
     """A Couette experiment: settle, then average (each phase in collisions per particle and
     in shear strain, whichever ends later).
 
@@ -169,10 +159,7 @@ class CouetteRun(Experiment):
         self.angles = CollisionAngleHistogram(meas.angle_bins)
         self.contacts = CollisionAngleHistogram(meas.angle_bins, kind="contact")
         self.pairs = PairCorrelation(meas.pair_bins, min(meas.pair_r_max, 0.5 * self.length))
-        self.converged_at = math.nan
-        self.converged_at_strain = math.nan
-        self.verdict = []  # the last convergence test: (name, drift, error, mean, tol, passed)
-        self.next_judge = 0
+        self._init_judging()
         self.window = None  # AveragingWindow, from the start of averaging
         self.distribution_every = 1
         self.dh = (0.0, 0.0)  # sums of H - H0 and (H - H0)^2 over the samples
@@ -323,32 +310,15 @@ class CouetteRun(Experiment):
         sim.process(todo)
 
     # ------------------------------------------------------------------ convergence
-    def _after_control(self):
-        """Judge the settling (:mod:`granflow.flows.convergence`) until it has converged."""
-        h = self.history
-        if not math.isnan(self.converged_at) or len(h) < self.next_judge:
-            return
-        self.next_judge = max(len(h) + 16, int((1.0 + JUDGE_GROWTH) * len(h)))
-        verdict = self.judge_settling()
-        if verdict is None:
-            return
-        self.verdict = verdict
-        if all(test[-1] for test in verdict):
-            self.converged_at = self.cpp
-            self.converged_at_strain = self.strain
-
     def judge_settling(self):
         """The drift tests over the judging window, the later half of the settling so far
         (None while it is shorter than its least length): a list of
         ``(name, drift, error, mean, tolerance, passed)``."""
+        sel = self._judging_window()
+        if sel is None:
+            return None
         h = self.history
         t = h["time"]
-        start = self.starts["settle"]
-        sel = t >= 0.5 * (start["time"] + t[-1])
-        cpp, strain = h["cpp"][sel], h["strain"][sel]
-        if (sel.sum() < JUDGE_MIN_STEPS or cpp[-1] - cpp[0] < JUDGE_MIN_CPP
-                or strain[-1] - strain[0] < JUDGE_MIN_STRAIN):  # fmt: skip
-            return None
         tw = t[sel]
         tests = [drift_test(name, tw, h[name][sel]) for name in ("energy", "H", "nu_bulk")]
         for k in range(BANDS):
@@ -376,19 +346,6 @@ class CouetteRun(Experiment):
             verdict.append(("sigma_yy/sigma_N", mean - 1.0, err, mean, STRESS_TOL,
                             bool(off <= max(STRESS_TOL, 3.0 * err))))  # fmt: skip
         return verdict
-
-    def not_converged_reason(self) -> str:
-        """What the last convergence test found (for the warning)."""
-        failed = [t for t in self.verdict if not t[-1]]
-        if not self.verdict:
-            return "the settling was shorter than the judging window needs"
-        parts = []
-        for name, d, err, mean, _, _ in failed[:3]:
-            if name == "sigma_yy/sigma_N":
-                parts.append(f"sigma_yy/sigma_N = {mean:.3g} +- {err:.2g} over the window")
-            else:
-                parts.append(f"{name} drifting by {d:.3g} +- {err:.2g} (mean {mean:.3g})")
-        return "; ".join(parts)
 
     # ------------------------------------------------------------------ running
     def _time_stops(self):

@@ -75,13 +75,8 @@ import xarray as xr
 from granflow import engine as eg
 from granflow.errors import RunError
 from granflow.flows.assembly import add_scalars, merge_measurements
-from granflow.flows.base import Experiment
-from granflow.flows.convergence import (
-    JUDGE_MIN_CPP,
-    JUDGE_MIN_STEPS,
-    JUDGE_MIN_STRAIN,
-    drift_test,
-)
+from granflow.flows.base import Experiment, JudgedSettling
+from granflow.flows.convergence import drift_test
 from granflow.flows.couette import ConvergenceWarning
 from granflow.flows.shear_cell import ShearCell
 from granflow.initial import maxwellian_velocities, random_box_positions, spatial_order
@@ -95,8 +90,6 @@ __all__ = ["ShearRun", "shear_simulation", "shear_simulation_from_config"]
 
 STRESS_TO_PAPER = math.pi  # sigma / (rho_p U^2) per (m U^2 / R^2) with m = R = 1
 START_TEMPERATURE = 1.0  # <u'^2> = <v'^2> of the random start about the mean flow, in (gamma R)^2
-#: The convergence test is repeated once the history has grown by this fraction (and 16 steps).
-JUDGE_GROWTH = 0.02
 # the per-strip sums of the profiles (granflow.measure.strips): w, w u, w v, w omega, w u^2,
 # w v^2, w omega^2, w u v, with w the area fraction and u the peculiar velocity
 _W, _U, _V, _O, _UU, _VV, _OO, _UV = range(8)
@@ -152,7 +145,7 @@ def shear_simulation_from_config(config) -> Simulation:
     )  # fmt: skip
 
 
-class ShearRun(Experiment):
+class ShearRun(JudgedSettling, Experiment):
     """A shear experiment from a config: settle, then average (each phase in collisions per
     particle and in shear strain, whichever ends later), on the shared time schedule of
     :class:`granflow.flows.base.Experiment`.
@@ -179,10 +172,7 @@ class ShearRun(Experiment):
         self.velocity = VelocityDistribution(meas.velocity_bins, meas.velocity_x_max, beta=beta)
         self.angles = CollisionAngleHistogram(meas.angle_bins)
         self.series = {}
-        self.converged_at = math.nan
-        self.converged_at_strain = math.nan
-        self.verdict = []  # the last convergence test: (name, drift, error, mean, tol, passed)
-        self.next_judge = 0
+        self._init_judging()
         self.window = None  # where averaging began: time, cpp, accumulators, counts
         self.last = None  # the accumulators at the last sample
         self.distribution_every = 1
@@ -279,41 +269,12 @@ class ShearRun(Experiment):
         tests.append(drift_test("sigma_yy", ends, STRESS_TO_PAPER * (pk_yy + pc_yy)))
         return tests
 
-    def _after_control(self):
-        """Judge the settling until it has converged."""
-        h = self.history
-        if not math.isnan(self.converged_at) or len(h) < self.next_judge:
-            return
-        self.next_judge = max(len(h) + 16, int((1.0 + JUDGE_GROWTH) * len(h)))
-        verdict = self.judge_settling()
-        if verdict is None:
-            return
-        self.verdict = verdict
-        if all(test[-1] for test in verdict):
-            self.converged_at = self.cpp
-            self.converged_at_strain = self.strain
-
     def judge_settling(self):
         """The drift tests over the judging window, the later half of the settling so far
         (None while it is shorter than its least length): a list of
         ``(name, drift, error, mean, tolerance, passed)``."""
-        h = self.history
-        t = h["time"]
-        start = self.starts["settle"]
-        sel = t >= 0.5 * (start["time"] + t[-1])
-        cpp, strain = h["cpp"][sel], h["strain"][sel]
-        if (sel.sum() < JUDGE_MIN_STEPS or cpp[-1] - cpp[0] < JUDGE_MIN_CPP
-                or strain[-1] - strain[0] < JUDGE_MIN_STRAIN):  # fmt: skip
-            return None
-        return [test.as_tuple() for test in self._tests(sel)]
-
-    def not_converged_reason(self) -> str:
-        """What the last convergence test found (for the warning)."""
-        if not self.verdict:
-            return "the settling was shorter than the judging window needs"
-        failed = [t for t in self.verdict if not t[-1]]
-        return "; ".join(f"{name} drifting by {d:.3g} +- {err:.2g} (mean {mean:.3g})"
-                         for name, d, err, mean, _, _ in failed[:3])  # fmt: skip
+        sel = self._judging_window()
+        return None if sel is None else [test.as_tuple() for test in self._tests(sel)]
 
     def averaging_tests(self):
         """The drift tests over the averaging window's control steps (empty before it has

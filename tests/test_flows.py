@@ -54,7 +54,9 @@ def test_couette_trajectory_bit_for_bit():
     assert run.sim.now == ref["couette_now"]
     np.testing.assert_array_equal(run.sim.state[0], ref["couette_kin"])
     res = run.results()
-    assert float(res.f_xy) == ref["couette_f_xy"]
+    # the results are one vectorised evaluation over the jackknife replicas, whose
+    # least-squares slope is summed in another order than numpy.polyfit's: equal to round-off
+    assert float(res.f_xy) == pytest.approx(float(ref["couette_f_xy"]), rel=1e-12, abs=0)
     assert float(res.H) == ref["couette_H"]
 
 

@@ -47,7 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from granflow.measure.blocking import block_error
+from granflow.measure.blocking import block_error, strip_errors
 
 __all__ = [
     "JUDGE_MIN_CPP",
@@ -111,6 +111,47 @@ def drift(times, values) -> tuple[float, float, float]:
     return slope * span, se * span, float(x.mean())
 
 
+def drifts(times, values) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`drift` of every column of ``values`` (``(n, k)``) at the same ``times``, in one
+    pass (the blocking of all residuals together); a column with a non-finite value is
+    done alone, as :func:`drift` does it."""
+    t = np.asarray(times, dtype=np.float64)
+    x = np.asarray(values, dtype=np.float64)
+    k = x.shape[1]
+    out = np.full((3, k), np.nan)
+    whole = np.all(np.isfinite(x), axis=0) & bool(np.all(np.isfinite(t)))
+    for j in np.flatnonzero(~whole):
+        out[:, j] = drift(t, x[:, j])
+    cols = np.flatnonzero(whole)
+    if cols.size == 0:
+        return out[0], out[1], out[2]
+    xw = x[:, cols]
+    mean = xw.mean(axis=0)
+    if t.size < 8 or np.ptp(t) <= 0.0:
+        out[2, cols] = mean
+        return out[0], out[1], out[2]
+    dt = t - t.mean()
+    sxx = float(np.sum(dt * dt))
+    dev = xw - mean
+    slope = (dt @ dev) / sxx
+    resid = dev - slope[None, :] * dt[:, None]
+    var = np.sum(resid * resid, axis=0) / (t.size - 2)
+    naive = np.sqrt(np.where(var > 0, var, 0.0) / t.size)
+    inefficiency = np.ones(cols.size)
+    live = naive > 0
+    if live.any():
+        blocked = strip_errors(resid[:, live]).error
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ratio = np.where(np.isfinite(blocked), (blocked / naive[live]) ** 2, 1.0)
+        inefficiency[live] = np.maximum(ratio, 1.0)
+    se = np.sqrt(inefficiency * var / sxx)
+    span = float(t[-1] - t[0])
+    out[0, cols] = slope * span
+    out[1, cols] = se * span
+    out[2, cols] = mean
+    return out[0], out[1], out[2]
+
+
 @dataclass
 class DriftTest:
     """One quantity's verdict: drift across the window, its error, the window mean, the
@@ -130,7 +171,19 @@ class DriftTest:
 def drift_test(name: str, times, values, kind: str | None = None) -> DriftTest:
     """Test quantity ``name`` (its tolerance from :data:`TOLERANCES` under ``kind``, default
     ``name``) on ``values`` at ``times``."""
-    d, se, mean = drift(times, values)
+    return _verdict(name, *drift(times, values), kind)
+
+
+def drift_tests(names, times, values, kinds=None) -> list[DriftTest]:
+    """:func:`drift_test` of each column of ``values`` (``(n, k)``, at the same ``times``)
+    under its name (and ``kinds``, default the names), in one pass (:func:`drifts`)."""
+    d, se, mean = drifts(times, values)
+    kinds = kinds or [None] * len(names)
+    return [_verdict(name, float(d[j]), float(se[j]), float(mean[j]), kinds[j])
+            for j, name in enumerate(names)]  # fmt: skip
+
+
+def _verdict(name, d, se, mean, kind):
     tol, relative, resolve = TOLERANCES[kind or name]
     tol = tol * abs(mean) if relative else tol
     if not (math.isfinite(d) and math.isfinite(se)):

@@ -59,7 +59,7 @@ import numpy as np
 from granflow import engine as eg
 from granflow.errors import RunError
 from granflow.flows.base import Experiment, JudgedSettling
-from granflow.flows.convergence import STRESS_TOL, drift_test
+from granflow.flows.convergence import STRESS_TOL, drift_tests
 from granflow.flows.window import AveragingWindow
 from granflow.measure.blocking import block_error
 from granflow.measure.distributions import (
@@ -82,6 +82,7 @@ CONTACT_TOL = 0.1  # pairs within this gap (in R) count as "in contact" for g(th
 WALL_SPEED = 1.0  # fastest wall speed, in units of the disks' r.m.s. y velocity
 START_PERTURBATION = 0.1  # r.m.s. of the random start velocities about u = U y / H, in U
 BANDS = 4  # coarse bands across the gap for the convergence test of the profiles
+BAND_COLUMNS = (*(f"u_band{k}" for k in range(BANDS)), *(f"nu_band{k}" for k in range(BANDS)))
 
 
 def _band_cuts(nstrips: int) -> np.ndarray:
@@ -161,6 +162,7 @@ class CouetteRun(JudgedSettling, Experiment):
         self.pairs = PairCorrelation(meas.pair_bins, min(meas.pair_r_max, 0.5 * self.length))
         self._init_judging()
         self.window = None  # AveragingWindow, from the start of averaging
+        self._row = None  # the history row's scratch, mask and band cuts (built at first use)
         self.distribution_every = 1
         self.dh = (0.0, 0.0)  # sums of H - H0 and (H - H0)^2 over the samples
         self.h_ref = math.nan
@@ -206,29 +208,23 @@ class CouetteRun(JudgedSettling, Experiment):
         sim = self.sim
         a = sim.acc
         h = self.height
-        snap = self.profiles.instantaneous_records(sim.state[eg.S_KIN], sim.now, self.length, h)
-        bulk = self._bulk_strips()
-        mass = snap.n_disks
-        m_bulk = mass[bulk].sum()
-        t1 = (float(np.nansum((snap.uu + snap.vv)[bulk] * mass[bulk])) / (2.0 * m_bulk)
-              if m_bulk > 0 else 0.0)  # fmt: skip
+        if self._row is None:
+            cuts = _band_cuts(self.profiles.nstrips).astype(np.int64)
+            self._row = (np.empty(3 + 2 * BANDS), self._bulk_strips(), cuts)
+        out, bulk, cuts = self._row
+        # energy, bulk nu and T_1, the coarse bands' mass-weighted u and mean nu, in one pass
+        self.profiles.summary_records(sim.state[eg.S_KIN], sim.now, self.length, h,
+                                      self.config.material.inertia, bulk, cuts, out)  # fmt: skip
+        nu_bulk = float(out[1])
         row = {
-            "energy": sum(sim.kinetic_energy()),
+            "energy": float(out[0]),
             "H": h,
             "impulse_lo_x": a[eg.A_LO_X], "impulse_lo_y": a[eg.A_LO_Y],
             "impulse_hi_x": a[eg.A_HI_X], "impulse_hi_y": a[eg.A_HI_Y],
-            "nu_bulk": float(np.mean(snap.nu[bulk])),
-            "nu_kin": float(np.mean(snap.nu[bulk])), "t1_kin": t1,
+            "nu_bulk": nu_bulk, "nu_kin": nu_bulk, "t1_kin": float(out[2]),
         }  # fmt: skip
-        # the coarse bands: mass-weighted u and mean nu of consecutive groups of strips
-        cuts = _band_cuts(self.profiles.nstrips)
-        m = np.diff(np.concatenate(([0.0], np.cumsum(mass)))[cuts])
-        mu = np.diff(np.concatenate(([0.0], np.cumsum(np.nan_to_num(snap.u * mass))))[cuts])
-        count = np.diff(cuts)
-        nu = np.diff(np.concatenate(([0.0], np.cumsum(snap.nu)))[cuts])
-        for k in range(BANDS):
-            row[f"u_band{k}"] = float(mu[k] / m[k]) if m[k] > 0 else 0.0
-            row[f"nu_band{k}"] = float(nu[k] / count[k]) if count[k] > 0 else math.nan
+        for k, name in enumerate(BAND_COLUMNS):
+            row[name] = float(out[3 + k])
         return row
 
     def _control(self, duration):
@@ -320,10 +316,13 @@ class CouetteRun(JudgedSettling, Experiment):
         h = self.history
         t = h["time"]
         tw = t[sel]
-        tests = [drift_test(name, tw, h[name][sel]) for name in ("energy", "H", "nu_bulk")]
+        names, kinds = ["energy", "H", "nu_bulk"], [None, None, None]
         for k in range(BANDS):
             for kind in ("u_band", "nu_band"):
-                tests.append(drift_test(f"{kind}{k}", tw, h[f"{kind}{k}"][sel], kind))
+                names.append(f"{kind}{k}")
+                kinds.append(kind)
+        columns = np.column_stack([h[name][sel] for name in names])
+        tests = drift_tests(names, tw, columns, kinds)
         # the wall stresses over each control interval of the window
         k0 = int(np.argmax(sel))
         rows = slice(max(k0 - 1, 0), None)
@@ -333,8 +332,7 @@ class CouetteRun(JudgedSettling, Experiment):
             sigma_yy = scale * np.diff(h["impulse_hi_y"][rows] - h["impulse_lo_y"][rows]) / dt
             sigma_xy = scale * np.diff(h["impulse_lo_x"][rows] - h["impulse_hi_x"][rows]) / dt
         ends = t[rows][1:]
-        tests.append(drift_test("sigma_yy", ends, sigma_yy))
-        tests.append(drift_test("sigma_xy", ends, sigma_xy))
+        tests += drift_tests(["sigma_yy", "sigma_xy"], ends, np.column_stack([sigma_yy, sigma_xy]))
         verdict = [test.as_tuple() for test in tests]
         if self.target is not None:
             # the stress over the window against sigma_N, with its blocking error

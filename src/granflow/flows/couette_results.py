@@ -24,7 +24,7 @@ from granflow import engine as eg
 from granflow.errors import RunError
 from granflow.flows.assembly import merge_measurements
 from granflow.flows.convergence import drift_test
-from granflow.measure.strips import StripProfiles
+from granflow.measure.strips import StripProfiles, profiles_from_sums
 
 __all__ = ["CouetteAverages", "couette_results", "window_shapes"]
 
@@ -120,8 +120,11 @@ class CouetteAverages:
 
     Every result is a ratio of sums (a mean over samples, an impulse or a virial over the
     elapsed time, a count over a count), so it does not depend on the sums' scale, as
-    :meth:`granflow.flows.window.AveragingWindow.estimate` needs.
+    :meth:`granflow.flows.window.AveragingWindow.estimate` needs. The sums carry one leading
+    axis (``batched``): the whole window and each of its jackknife replicas in one call.
     """
+
+    batched = True
 
     def __init__(self, run):
         cfg = run.config
@@ -130,46 +133,41 @@ class CouetteAverages:
         self.target = run.target
         self.n = run.sim.n
         self.margin = cfg.measure.bulk_margin
-        self.scratch = StripProfiles(run.profiles.height, cfg.run.strips,
-                                     beta=cfg.material.inertia)  # fmt: skip
+        self.beta = cfg.material.inertia
         self.yh = run.profiles.y_over_H
         self.bulk = run._bulk_strips()
 
     def __call__(self, s):
-        n = float(s["n_samples"])
-        tau = float(s["time"])
-        if not (n > 0 and tau > 0):
+        n = s["n_samples"]
+        tau = s["time"]
+        if not (np.all(n > 0) and np.all(tau > 0)):
             raise RuntimeError("no averaging samples yet: run() the averaging phase first")
-        res = self.scratch.load_arrays(s).results()
-        mean_h = float(s["height_sum"]) / n
-        dh = float(s["dh"]) / n
-        h_var = max(float(s["dh2"]) / n - dh * dh, 0.0)
+        res = profiles_from_sums(s["sums"], s["densities"], n, beta=self.beta)
+        mean_h = s["height_sum"] / n
+        dh = s["dh"] / n
+        h_var = np.maximum(s["dh2"] / n - dh * dh, 0.0)
         length = self.length
         wall = s["wall"]
         scale = STRESS_TO_PAPER / (length * tau)
-        lower_yy = abs(wall[1]) * scale
-        upper_yy = abs(wall[3]) * scale
+        lower_yy = np.abs(wall[:, 1]) * scale
+        upper_yy = np.abs(wall[:, 3]) * scale
         # the fluid drags the upper wall back (-x) and the lower wall forward (+x)
-        lower_xy = wall[0] * scale
-        upper_xy = -wall[2] * scale
+        lower_xy = wall[:, 0] * scale
+        upper_xy = -wall[:, 2] * scale
         sigma_yy = 0.5 * (lower_yy + upper_yy)
         sigma_xy = 0.5 * (lower_xy + upper_xy)
 
         bulk = self.bulk
-        y = self.yh * mean_h
-        u_bulk = res["u"][bulk]
-        ok = np.isfinite(u_bulk)
-        shear_rate = (float(np.polyfit(y[bulk][ok], u_bulk[ok], 1)[0])
-                      if ok.sum() >= 2 else math.nan)  # fmt: skip
-        weights = np.nan_to_num(res["nu"][bulk])
-        wsum = weights.sum()
+        shear_rate = _bulk_slope(self.yh[bulk], res["u"][:, bulk]) / mean_h
+        weights = np.nan_to_num(res["nu"][:, bulk])
+        wsum = weights.sum(axis=1)
 
         def bulk_mean(values):
-            vals = np.nan_to_num(values[bulk])
-            return float((vals * weights).sum() / wsum) if wsum > 0 else math.nan
+            vals = np.nan_to_num(values[:, bulk])
+            return np.where(wsum > 0, (vals * weights).sum(axis=1) / wsum, np.nan)
 
         def bulk_avg(values):
-            return float(np.nanmean(values[bulk]))
+            return _nanmean(values[:, bulk])
 
         t_bulk = bulk_mean(res["T"])
         uv_bulk = bulk_mean(res["uu"]) + bulk_mean(res["vv"])
@@ -186,18 +184,18 @@ class CouetteAverages:
             out[f"pk_{comp}"] = res[f"pk_{comp}"] * STRESS_TO_PAPER
         nstrip = self.yh.size
         area = length * mean_h / nstrip
-        sv = s["strip_virial"] * STRESS_TO_PAPER / (area * tau)
+        sv = s["strip_virial"] * (STRESS_TO_PAPER / (area * tau))[:, None, None]
         for k, comp in enumerate(("xx", "xy", "yx", "yy")):
-            out[f"pc_{comp}"] = sv[:, k]
+            out[f"pc_{comp}"] = sv[:, :, k]
         # the momentum a mean drift <v> carries (rho <u><v>): zero in a steady state, but over
         # a finite window the slow drift of the disks' centre of mass is not, and the walls
         # feel the whole momentum flux
         out["pconv_xy"] = res["nu"] * res["u"] * res["v"]
         out["pconv_yy"] = res["nu"] * res["v"] ** 2
-        out["spin_scaled"] = -res["omega"] * mean_h / self.wall_speed
+        out["spin_scaled"] = -res["omega"] * (mean_h / self.wall_speed)[:, None]
         # scalars
         out["H"] = mean_h
-        out["H_std"] = math.sqrt(h_var)
+        out["H_std"] = np.sqrt(h_var)
         out["sigma_yy"] = sigma_yy
         out["sigma_xy"] = sigma_xy
         out["sigma_yy_lower"] = lower_yy
@@ -208,9 +206,9 @@ class CouetteAverages:
         out["f_xy"] = sigma_xy / g2
         out["friction"] = sigma_xy / sigma_yy
         out["shear_rate"] = shear_rate
-        out["S"] = 2.0 * abs(shear_rate) / math.sqrt(t_bulk)
-        out["S_prime"] = 2.0 * abs(shear_rate) / math.sqrt(uv_bulk)
-        out["nu_bulk"] = float(np.mean(res["nu"][bulk]))
+        out["S"] = 2.0 * np.abs(shear_rate) / np.sqrt(t_bulk)
+        out["S_prime"] = 2.0 * np.abs(shear_rate) / np.sqrt(uv_bulk)
+        out["nu_bulk"] = np.mean(res["nu"][:, bulk], axis=1)
         out["T_bulk"] = t_bulk
         for name in ("pk_xy", "pk_yy", "pc_xy", "pc_yx", "pc_yy"):
             out[f"{name}_bulk"] = bulk_avg(out[name])
@@ -233,11 +231,38 @@ class CouetteAverages:
         out["ww_scaled"] = bulk_mean(res["ww"]) / scale2
         out["spin_scaled_bulk"] = -bulk_mean(res["omega"]) * mean_h / self.wall_speed
         counts = s["counts"]  # pair, lower wall, upper wall, TC
-        out["collision_rate"] = (2.0 * counts[0] + counts[1] + counts[2]) / (self.n * tau)
-        out["tc_fraction"] = counts[3] / counts[0] if counts[0] > 0 else 0.0
-        out["strain_rate"] = float(s["strain"]) / tau
-        out["stress_ratio"] = sigma_yy / self.target - 1.0 if self.target else math.nan
+        out["collision_rate"] = (2.0 * counts[:, 0] + counts[:, 1] + counts[:, 2]) / (self.n * tau)
+        pairs = counts[:, 0]
+        out["tc_fraction"] = np.where(pairs > 0, counts[:, 3] / np.where(pairs > 0, pairs, 1.0),
+                                      0.0)  # fmt: skip
+        out["strain_rate"] = s["strain"] / tau
+        target = self.target
+        out["stress_ratio"] = sigma_yy / target - 1.0 if target else np.full_like(tau, np.nan)
         return out
+
+
+def _nanmean(values):
+    """Mean over the last axis of the finite entries (NaN where there is none)."""
+    ok = np.isfinite(values)
+    count = ok.sum(axis=-1)
+    total = np.where(ok, values, 0.0).sum(axis=-1)
+    return np.where(count > 0, total / np.where(count > 0, count, 1), np.nan)
+
+
+def _bulk_slope(x, y):
+    """Least-squares slope of each row of ``y`` against ``x`` over its finite entries (NaN
+    with fewer than two): the bulk shear rate in units of H (``np.polyfit`` degree 1, for
+    every jackknife replica at once)."""
+    ok = np.isfinite(y)
+    w = ok.astype(np.float64)
+    yv = np.where(ok, y, 0.0)
+    sw = w.sum(axis=-1)
+    sx = (w * x).sum(axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mx = sx / sw
+        dx = np.where(ok, x - mx[..., None], 0.0)
+        slope = (dx * yv).sum(axis=-1) / (dx * dx).sum(axis=-1)
+    return np.where(sw >= 2, slope, np.nan)
 
 
 def _flag(ok: bool) -> int:

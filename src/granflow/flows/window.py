@@ -64,11 +64,14 @@ class Layout:
         return np.concatenate(parts)
 
     def unpack(self, flat: np.ndarray) -> dict[str, np.ndarray]:
+        """The named arrays of ``flat`` (``(..., size)``: leading axes are kept, so a stack
+        of vectors unpacks into stacks of arrays)."""
         out = {}
         k = 0
+        lead = flat.shape[:-1]
         for name, shape in self.shapes.items():
             size = math.prod(shape)
-            out[name] = flat[k : k + size].reshape(shape)
+            out[name] = flat[..., k : k + size].reshape(lead + shape)
             k += size
         return out
 
@@ -204,29 +207,50 @@ class AveragingWindow:
         """Values of ``func(sums)`` over the window and their standard errors (module notes).
 
         ``func`` takes the unpacked sums (a ratio of them must not depend on their scale)
-        and returns a dict of floats and arrays. ``clock``: the entry of the running totals
-        that holds the time (for :attr:`Estimate.record_ends`).
+        and returns a dict of floats and arrays. A ``func`` whose ``batched`` attribute is
+        true takes sums with one leading axis, one set of sums along it, and returns its
+        values with that leading axis: the whole window and every replica are then one call.
+        ``clock``: the entry of the running totals that holds the time (for
+        :attr:`Estimate.record_ends`).
         """
         total = self.last - self.marks[0]
-        value = func(self.layout.unpack(total))
-        names = list(value)
-        shapes = [np.shape(value[k]) for k in names]
+        rec = self.records()
+        n = rec.shape[0]
+        batched = getattr(func, "batched", False)
+        if batched:
+            # row 0 the whole window, then each record left out
+            stack = total[None, :] - np.vstack([np.zeros_like(total[None, :]), rec])
+            with np.errstate(invalid="ignore", divide="ignore"):
+                out = func(self.layout.unpack(stack if n >= 2 else stack[:1]))
+            names = list(out)
+            shapes = [np.shape(out[k])[1:] for k in names]
+            rows = np.concatenate(
+                [np.asarray(out[k], dtype=np.float64).reshape(out[k].shape[0], -1)
+                 for k in names], axis=1,
+            )  # fmt: skip
+            value = {k: (out[k][0] if shape else float(out[k][0]))
+                     for k, shape in zip(names, shapes, strict=True)}  # fmt: skip
+        else:
+            value = func(self.layout.unpack(total))
+            names = list(value)
+            shapes = [np.shape(value[k]) for k in names]
 
         def flat(result):
             return np.concatenate(
                 [np.ravel(np.asarray(result[k], dtype=np.float64)) for k in names]
             )
 
-        theta = flat(value)
-        rec = self.records()
-        n = rec.shape[0]
+        theta = rows[0] if batched else flat(value)
         error = np.full(theta.shape, np.nan)
         reliable = np.zeros(theta.shape, dtype=bool)
         blocks = np.zeros(theta.shape, dtype=np.int64)
         pseudo = None
         if n >= 2:
             with np.errstate(invalid="ignore", divide="ignore"):
-                replicas = np.array([flat(func(self.layout.unpack(total - r))) for r in rec])
+                if batched:
+                    replicas = rows[1:]
+                else:
+                    replicas = np.array([flat(func(self.layout.unpack(total - r))) for r in rec])
                 pseudo = n * theta[None, :] - (n - 1.0) * replicas
             res = strip_errors(pseudo)
             error = np.asarray(res.error, dtype=np.float64)
@@ -245,7 +269,7 @@ class AveragingWindow:
         ends = None
         if clock is not None:
             bounds = self._bounds()
-            ends = np.array([self.layout.unpack(b)[clock] for b in bounds[1:]], dtype=np.float64)
+            ends = np.array(self.layout.unpack(bounds[1:])[clock], dtype=np.float64)
         series = {}
         if pseudo is not None:
             k = 0

@@ -189,6 +189,60 @@ def _accumulate(kin, now, wrap_x, wrap_y, edges_over_H, height, length, radius, 
         densities[k, 5] += sample[k, _VV] / area
 
 
+@njit
+def _strip_summary(kin, now, wrap_y, edges_over_H, height, length, radius, period, beta, bulk,
+                   cuts, edges, sums, out):  # fmt: skip
+    """The settling history's values of one instant in one pass (no allocation): this
+    instant's strip sums into ``sums`` (edges at this ``height`` into ``edges``), then into
+    ``out``: the kinetic energy per disk (translational plus rotational, m = R = 1), the mean
+    solid fraction of the ``bulk`` strips, T_1 = (<u'^2> + <v'^2>)/2 over the bulk strips
+    weighted by their disks, and per band (``cuts``: the first strip of each band, then the
+    end) the disk-weighted mean u, then per band the mean solid fraction."""
+    _scaled_edges(edges_over_H, height, edges)
+    _strip_sums(kin, now, 0.0, wrap_y, edges, radius, period, sums)
+    n = kin.shape[0]
+    e = 0.0
+    r = 0.0
+    for i in range(n):
+        e += kin[i, K_U] * kin[i, K_U] + kin[i, K_V] * kin[i, K_V]
+        r += kin[i, K_W] * kin[i, K_W]
+    out[0] = 0.5 * e / n + 0.5 * beta * r / n
+    area_disk = np.pi * radius * radius
+    nu_sum = 0.0
+    n_bulk = 0
+    m_bulk = 0.0
+    t_sum = 0.0
+    for k in range(sums.shape[0]):
+        if not bulk[k]:
+            continue
+        w = sums[k, _W]
+        nu_sum += area_disk * w / (length * (edges[k + 1] - edges[k]))
+        n_bulk += 1
+        m_bulk += w
+        if w > 0.0:
+            mu = sums[k, _U] / w
+            mv = sums[k, _V] / w
+            uu = max(sums[k, _UU] / w - mu * mu, 0.0)
+            vv = max(sums[k, _VV] / w - mv * mv, 0.0)
+            t_sum += (uu + vv) * w
+    out[1] = nu_sum / n_bulk
+    out[2] = t_sum / (2.0 * m_bulk) if m_bulk > 0.0 else 0.0
+    nbands = cuts.shape[0] - 1
+    for b in range(nbands):
+        m = 0.0
+        mom = 0.0
+        nus = 0.0
+        for k in range(cuts[b], cuts[b + 1]):
+            w = sums[k, _W]
+            m += w
+            if w > 0.0:
+                mom += sums[k, _U]
+            nus += area_disk * w / (length * (edges[k + 1] - edges[k]))
+        out[3 + b] = mom / m if m > 0.0 else 0.0
+        count = cuts[b + 1] - cuts[b]
+        out[3 + nbands + b] = nus / count if count > 0 else np.nan
+
+
 # --------------------------------------------------------------------------------------
 # input checks shared by the measurements
 # --------------------------------------------------------------------------------------
@@ -272,20 +326,48 @@ class StripSnapshot:
 
 
 def _moments(sums):
-    """Means and eq. (1) fluctuations from the columns of a sum table (NaN where empty)."""
-    weight = sums[:, _W]
+    """Means and eq. (1) fluctuations from the columns of a sum table (NaN where empty).
+    ``sums`` is ``(..., nstrips, 8)``: leading axes (replicas of a jackknife) broadcast."""
+    weight = sums[..., _W]
     with np.errstate(invalid="ignore", divide="ignore"):
         inv = np.where(weight > 0.0, 1.0 / weight, np.nan)
-    mean_u = sums[:, _U] * inv
-    mean_v = sums[:, _V] * inv
-    mean_w = sums[:, _OMEGA] * inv
-    uu = sums[:, _UU] * inv - mean_u**2
-    vv = sums[:, _VV] * inv - mean_v**2
-    oo = sums[:, _OO] * inv - mean_w**2
-    uv = sums[:, _UV] * inv - mean_u * mean_v
+    mean_u = sums[..., _U] * inv
+    mean_v = sums[..., _V] * inv
+    mean_w = sums[..., _OMEGA] * inv
+    uu = sums[..., _UU] * inv - mean_u**2
+    vv = sums[..., _VV] * inv - mean_v**2
+    oo = sums[..., _OO] * inv - mean_w**2
+    uv = sums[..., _UV] * inv - mean_u * mean_v
     # round-off can leave a vanishing variance a few ulp below zero
     uu, vv, oo = (np.maximum(q, 0.0) for q in (uu, vv, oo))
     return mean_u, mean_v, mean_w, uu, vv, oo, uv
+
+
+def profiles_from_sums(sums, densities, n_samples, beta=0.5, radius=1.0, mass=1.0):
+    """The profiles of :meth:`StripProfiles.results` from sums as :meth:`StripProfiles.to_arrays`
+    gives them: ``sums (..., nstrips, 8)``, ``densities (..., nstrips, 6)`` and ``n_samples``
+    (a number or ``(...)``); leading axes broadcast, so the replicas of a jackknife are one
+    call."""
+    s = np.asarray(n_samples, dtype=np.float64)[..., None]
+    mean_u, mean_v, mean_w, uu, vv, oo, uv = _moments(sums)
+    d1, du, dv, duu, duv, dvv = (densities[..., j] / s for j in range(6))
+    mu, mv = np.nan_to_num(mean_u), np.nan_to_num(mean_v)
+    ww = beta * radius**2 * oo
+    return {
+        "nu": np.pi * radius**2 * d1,
+        "u": mean_u,
+        "v": mean_v,
+        "omega": mean_w,
+        "uu": uu,
+        "vv": vv,
+        "ww": ww,
+        "T": uu + vv + ww,
+        "uv": uv,
+        "pk_xx": mass * np.maximum(duu - 2.0 * mu * du + mu * mu * d1, 0.0),
+        "pk_xy": mass * (duv - mu * dv - mv * du + mu * mv * d1),
+        "pk_yy": mass * np.maximum(dvv - 2.0 * mv * dv + mv * mv * d1, 0.0),
+        "n_disks": sums[..., _W] / s,
+    }
 
 
 # --------------------------------------------------------------------------------------
@@ -512,6 +594,17 @@ class StripProfiles:
         _strip_sums(kin, now, 0.0, period, edges, self.radius, period, sums)
         return self._snapshot(sums, length * np.diff(edges), height, edges)
 
+    def summary_records(self, kin, now, length, height, beta, bulk, cuts, out):
+        """The settling history's values of the engine's records ``kin`` at ``now`` into
+        ``out`` (``3 + 2 bands``: energy per disk, bulk solid fraction, bulk T_1, the bands'
+        mean u, the bands' solid fraction; see :func:`_strip_summary`), in one compiled pass
+        that allocates nothing. ``bulk``: a mask of the strips; ``cuts``: the bands' first
+        strips and the end."""
+        period = height if self.periodic else 0.0
+        _strip_summary(kin, now, period, self.edges_over_H, height, length, self.radius, period,
+                       beta, bulk, cuts, self._edges, self._sample_sums, out)  # fmt: skip
+        return out
+
     def _snapshot(self, sums, area, height, edges):
         mean_u, mean_v, mean_w, uu, vv, oo, uv = _moments(sums)
         ww = self.beta * self.radius**2 * oo
@@ -576,27 +669,8 @@ class StripProfiles:
     def results(self):
         """Dictionary of the profiles (arrays over the strips); see the class notes."""
         self._require_samples()
-        s = self._n_samples
-        mean_u, mean_v, mean_w, uu, vv, oo, uv = _moments(self._sums)
-        d1, du, dv, duu, duv, dvv = (self._densities[:, j] / s for j in range(6))
-        mu, mv = np.nan_to_num(mean_u), np.nan_to_num(mean_v)
-        m = self.mass
-        ww = self.beta * self.radius**2 * oo
-        return {
-            "nu": np.pi * self.radius**2 * d1,
-            "u": mean_u,
-            "v": mean_v,
-            "omega": mean_w,
-            "uu": uu,
-            "vv": vv,
-            "ww": ww,
-            "T": uu + vv + ww,
-            "uv": uv,
-            "pk_xx": m * np.maximum(duu - 2.0 * mu * du + mu * mu * d1, 0.0),
-            "pk_xy": m * (duv - mu * dv - mv * du + mu * mv * d1),
-            "pk_yy": m * np.maximum(dvv - 2.0 * mv * dv + mv * mv * d1, 0.0),
-            "n_disks": self._sums[:, _W] / s,
-        }
+        return profiles_from_sums(self._sums, self._densities, self._n_samples, self.beta,
+                                  self.radius, self.mass)  # fmt: skip
 
     @property
     def y(self):

@@ -352,9 +352,9 @@ class Simulation:
         n = self._n
         # the budget in whole disk-collisions (2 a pair, 1 a wall), fixed once so that
         # rounding in collisions * N can never depend on how the run is chunked
-        budget = None if collisions is None else _whole(collisions * n)
+        budget = None if collisions is None else whole_collisions(collisions * n)
         target = None if budget is None else self._increments + budget
-        per_chunk = max(1, budget if chunk == collisions else _whole(chunk * n))
+        per_chunk = max(1, budget if chunk == collisions else whole_collisions(chunk * n))
         while self.now < t_stop:
             remaining = per_chunk if target is None else target - self._increments
             if remaining <= 0:
@@ -382,16 +382,26 @@ class Simulation:
         motion) without advancing time."""
         self._advance(self.now, 0, todo)
 
-    def _advance(self, t_stop, max_collisions, todo=NOTHING_TO_DO):
+    def run_with(self, driver, t_stop: float, max_collisions: int | None, *extra) -> int:
+        """Advance with a compiled ``driver`` in place of :func:`run_events`: called with
+        :func:`run_events`'s arguments followed by ``extra``, it calls :func:`run_events` (in
+        steps, doing its own work between them, such as taking samples) and returns its
+        ``(code, now)``. Stops at ``t_stop`` or after ``max_collisions`` disk-collisions
+        (None: no budget); returns the code, checked as :meth:`run` checks it."""
+        budget = WRAP // 2 if max_collisions is None else max_collisions
+        return self._advance(t_stop, budget, NOTHING_TO_DO, driver, extra)
+
+    def _advance(self, t_stop, max_collisions, todo=NOTHING_TO_DO, driver=run_events, extra=()):
         # no disk may add 2^32 collisions between two widenings of the counts: one call adds
         # at most 2^31 in all, and the counts are widened once 2^31 have been added
         max_collisions = min(max_collisions, WRAP // 2)
         if self._increments - self._ncol_synced >= WRAP // 2:
             self._sync_ncol()
         t0 = perf_counter()
-        code, now = run_events(
+        code, now = driver(
             self.state, self.now, t_stop, max_collisions, self.prm, self.iprm, self.counts,
             self.acc, self.strip_vir, self.angle_hist, todo, self._fixed_lists, self._sources(),
+            *extra,
         )  # fmt: skip
         self.wall_seconds += perf_counter() - t0
         self.now = now
@@ -741,7 +751,7 @@ def _records_v1(d):
     return kin, link, d["head"]
 
 
-def _whole(x: float) -> int:
+def whole_collisions(x: float) -> int:
     """``ceil(x)``, but an ``x`` within round-off of a whole number is that number."""
     k = round(x)
     return int(k) if abs(x - k) <= 1e-9 * max(1.0, abs(x)) else math.ceil(x)

@@ -108,6 +108,7 @@ class Experiment:
         self.control_dt = math.nan
         self.rate_at_average = math.nan
         self.samples = 0
+        self.plain_ahead = 0  # samples the compiled loop takes before the next stop
         self.tc_relative = run.tc_relative_or_default
         self.kinetic = [0.0, 0.0, 0.0]  # weighted sums of nu and T_1, and of the weights
         self.enskog_time = 1.0 / enskog_rate(*self._kinetic_state())
@@ -240,6 +241,20 @@ class Experiment:
         """The flow's own stops ahead (times)."""
         return []
 
+    def _controls_while_averaging(self) -> bool:
+        """Whether the flow acts at control steps while averaging (a flow with nothing to
+        control then has no control steps: they would only stop the event loop)."""
+        return True
+
+    def _plain_samples(self) -> int:
+        """How many of the next samples the flow's compiled loop takes on its way to the next
+        stop (:meth:`_advance_sampling`); 0: every sample is a stop."""
+        return 0
+
+    def _advance_sampling(self, collisions, t_stop, plain) -> None:
+        """Advance as :meth:`_advance`, taking up to ``plain`` samples on the way."""
+        raise NotImplementedError
+
     def _judging_rate(self) -> float:
         """The collision rate per disk that fixes the averaging intervals: over the later half
         (in time) of the settling phase."""
@@ -296,7 +311,12 @@ class Experiment:
             if self.sheared and strain_left > 0:
                 times.append(sim.now + strain_left / self.strain_rate)
         else:
-            times += [self.control_grid.next, self.sample_grid.next]
+            if self._controls_while_averaging():
+                times.append(self.control_grid.next)
+            # the flow's compiled loop may take the next plain samples on its way
+            self.plain_ahead = self._plain_samples()
+            if not self.plain_ahead:
+                times.append(self.sample_grid.next)
         return budget, min(times) if times else math.inf
 
     def _control_step(self):
@@ -340,7 +360,7 @@ class Experiment:
             if due:
                 self._control_step()
             return
-        if self.control_grid.due(sim.now):
+        if self._controls_while_averaging() and self.control_grid.due(sim.now):
             self._control_step()
             self.control_grid.advance()
         if self.sample_grid.due(sim.now):
@@ -397,7 +417,10 @@ class Experiment:
                 min(next_checkpoint, self.next_mark(poll_every)) - self.cpp, 0.5 / self.sim.n
             )
             budget = extra if budget is None else min(budget, extra)
-            self._advance(budget, t_stop)
+            if self.phase == "average" and self.plain_ahead:
+                self._advance_sampling(budget, t_stop, self.plain_ahead)
+            else:
+                self._advance(budget, t_stop)
             self._after_step()
             if callback is not None:
                 callback(self)

@@ -58,8 +58,9 @@ import numpy as np
 
 from granflow import engine as eg
 from granflow.errors import RunError
-from granflow.flows.base import Experiment, JudgedSettling
+from granflow.flows.base import STRAIN_TOL, Experiment, JudgedSettling
 from granflow.flows.convergence import STRESS_TOL, drift_tests
+from granflow.flows.couette_sampling import free_samples, sample_between
 from granflow.flows.window import AveragingWindow
 from granflow.measure.blocking import block_error
 from granflow.measure.distributions import (
@@ -70,7 +71,7 @@ from granflow.measure.paircorr import PairCorrelation
 from granflow.measure.strips import StripProfiles
 from granflow.memory import physical_memory
 from granflow.sections import MAX_CELLS, cells_along
-from granflow.simulation import Simulation
+from granflow.simulation import Simulation, whole_collisions
 
 if TYPE_CHECKING:
     pass
@@ -134,6 +135,10 @@ HISTORY = (
 )
 
 
+#: Plain samples the compiled loop takes at most between two stops.
+PLAIN_CAP = 256
+
+
 class CouetteRun(JudgedSettling, Experiment):
     """A Couette experiment: settle, then average (each phase in collisions per particle and
     in shear strain, whichever ends later).
@@ -144,6 +149,8 @@ class CouetteRun(JudgedSettling, Experiment):
     """
 
     sheared = True
+    #: plain samples in the compiled loop (False: every sample a stop; the same results)
+    compiled_sampling = True
 
     def __init__(self, config, sim: Simulation | None = None):
         self.config = config
@@ -407,6 +414,52 @@ class CouetteRun(JudgedSettling, Experiment):
         h = self.height
         self.sim.prm[eg.P_BULK_LO] = margin * h
         self.sim.prm[eg.P_BULK_HI] = (1.0 - margin) * h
+
+    def _controls_while_averaging(self):
+        # at a fixed gap the control has nothing to do: the wall and the bulk window stay put
+        return self.target is not None
+
+    def _plain_samples(self):
+        if not self.compiled_sampling or self.window is None:
+            return 0
+        return free_samples(self.samples, self.distribution_every, self.window, PLAIN_CAP)
+
+    def _advance_sampling(self, collisions, t_stop, plain):
+        """Advance to ``t_stop`` taking up to ``plain`` samples in the compiled loop
+        (:mod:`granflow.flows.couette_sampling`), then give the window what they added."""
+        sim = self.sim
+        prof = self.profiles
+        window = self.window
+        grid = self.sample_grid
+        start = self.starts["average"]
+        cpp_len, strain_len = self.lengths("average")
+        t_a, strain_a, h_a = self.strain_anchor
+        goal = np.array([start["cpp"], start["strain"], cpp_len, strain_len * (1.0 - STRAIN_TOL),
+                         t_a, strain_a, h_a, self.wall_speed])  # fmt: skip
+        scal = np.array([prof._height_sum, prof._n_samples, self.dh[0], self.dh[1], self.h_ref])
+        ints = np.array([plain, window.pending, window.record_len, 0, 0], dtype=np.int64)
+        marks = np.empty((plain // window.record_len + 1, window.layout.size))
+        budget = None if collisions is None else whole_collisions(collisions * sim.n)
+        sim.run_with(sample_between, t_stop, budget,
+                     np.array([grid.start, grid.step, float(grid.index)]), goal, self.length,
+                     prof.radius, prof.edges_over_H, prof._edges, prof._sample_sums, prof._sums,
+                     prof._densities, scal, ints, marks)  # fmt: skip
+        taken = int(ints[3])
+        prof._height_sum = float(scal[0])
+        prof._n_samples = int(scal[1])
+        self.dh = (float(scal[2]), float(scal[3]))
+        grid.index += taken
+        self.samples += taken
+        written = 0
+        for _ in range(taken):
+            if window.needs_totals():
+                window.sampled(marks[written])
+                written += 1
+            else:
+                window.skipped()
+        if written != ints[4]:  # cannot happen: the loop and the window disagree on records
+            raise RuntimeError(f"{ints[4]} marks written, {written} expected")
+        self.strain = self._strain_now()
 
     def _sample(self):
         # the compiled measurements read the engine's records (positions at sim.now)

@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import math
 
+from granflow._jit import njit
+
 __all__ = ["RateMeter", "TimeGrid", "strain_increment", "time_reached"]
 
 #: Relative tolerance within which a scheduled time counts as reached (the event loop stops at
@@ -29,6 +31,7 @@ __all__ = ["RateMeter", "TimeGrid", "strain_increment", "time_reached"]
 TIME_TOL = 1e-12
 
 
+@njit
 def time_reached(now: float, t: float) -> bool:
     """True once ``now`` is at or (within round-off) just before ``t``."""
     return now >= t - TIME_TOL * max(1.0, abs(t))
@@ -89,6 +92,7 @@ class RateMeter:
         return self.collisions / (self.n * self.time)
 
 
+@njit
 def strain_increment(speed: float, duration: float, h0: float, h1: float) -> float:
     """Shear strain ``integral of U / H dt`` over a step in which the gap moves linearly from
     ``h0`` to ``h1`` (the piston of the stress control moves at constant speed between two

@@ -13,8 +13,9 @@ Wall-time limits: a batch job is killed when its wall time runs out. Each worker
 given ``--lifetime`` (the wall time less a margin) so that it retires on its own before that,
 and ``--lifetime-stagger`` so that the workers do not all retire at once; adaptive scaling
 (``cluster.adapt``) submits new jobs in their place. A point whose worker retires or dies is
-run again elsewhere and continues from its last checkpoint (``output.checkpoint_every``), so
-choose that well below the wall time. Running the script again after everything stopped skips
+run again elsewhere and continues from its last checkpoint (every
+``output.checkpoint_seconds`` of wall time, 60 by default, or ``output.checkpoint_every``
+collisions per particle), so keep that well below the wall time. Running the script again after everything stopped skips
 the finished points and resumes the others.
 
 Security: the scheduler listens on the cluster network. ``--tls`` (on by default) makes

@@ -470,3 +470,35 @@ def test_resume_with_only_an_old_pickle_checkpoint_says_the_format_changed(tmp_p
     text = result.output.strip()
     assert len(text.splitlines()) == 1
     assert "checkpoint.pkl" in text and "format changed" in text
+
+
+@pytest.mark.parametrize(("output", "saves"), [
+    ({}, 1),  # 60 s of wall time by default: a short run saves once, at its end
+    ({"checkpoint_seconds": 1e-9}, "many"),  # at every stop
+    ({"checkpoint_every": 10.0}, 3),  # 10 and 20 collisions per particle, then the end
+])  # fmt: skip
+def test_checkpoints_by_wall_clock_unless_counted_in_collisions(tmp_path, monkeypatch, output,
+                                                                saves):  # fmt: skip
+    from granflow.runner import run_config
+
+    written = []
+    original = CouetteRun.save_checkpoint
+
+    def counting(self, path):
+        written.append(self.cpp)
+        original(self, path)
+
+    monkeypatch.setattr(CouetteRun, "save_checkpoint", counting)
+    data = {**COUETTE, "output": {**COUETTE["output"], **output},
+            "run": {**COUETTE["run"], "settle": 15, "average": 10, "settle_strain": 0,
+                    "average_strain": 0}}  # fmt: skip
+    if "checkpoint_every" not in output:
+        data["output"].pop("checkpoint_every", None)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        run_config(load_config(data), tmp_path / "out", log=lambda m: None)
+    if saves == "many":
+        assert len(written) > 10
+    else:
+        assert len(written) == saves
+    assert load_checkpoint(tmp_path / "out" / "checkpoint.gfc").cpp == written[-1]

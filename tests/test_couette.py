@@ -156,7 +156,11 @@ def run_recorded(config, **recorder):
     rec = Recorder(**recorder)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        run = CouetteRun(config).run(callback=rec)
+        run = CouetteRun(config)
+        # the recorder reads the state at every sample, so every sample is a stop (the
+        # compiled loop's samples give the same results: tests/test_averaging_speed.py)
+        run.compiled_sampling = False
+        run.run(callback=rec)
     convergence = [w for w in caught if issubclass(w.category, ConvergenceWarning)]
     return run, run.results(), rec, convergence
 

@@ -3,8 +3,9 @@
 ``DIR`` receives (each written atomically, so no crash leaves a half-written file):
 
 * ``config.toml``: the resolved config (every default filled in);
-* ``checkpoint.gfc``: the whole experiment (:mod:`granflow.checkpoint`) at every multiple of
-  ``output.checkpoint_every`` collisions per particle, at a signal and at the end;
+* ``checkpoint.gfc``: the whole experiment (:mod:`granflow.checkpoint`) every
+  ``output.checkpoint_seconds`` of wall time (or at every multiple of
+  ``output.checkpoint_every`` collisions per particle, when set), at a signal and at the end;
   ``resume=True`` continues from it exactly, and with a longer ``run.average`` or
   ``run.average_strain`` extends a finished run's averaging (the result equals a run that
   asked for the longer average from the start);
@@ -117,6 +118,23 @@ def _start(config, outdir, resume, log):
     return exp
 
 
+def _import_results_modules():
+    """Import what assembling and writing the results needs: xarray and h5netcdf, and what
+    xarray itself imports on first use when it is installed (dask.array, to recognise its
+    arrays; distributed, to find a scheduler for the file lock)."""
+    import importlib.util
+
+    import h5netcdf  # noqa: F401
+    import xarray  # noqa: F401
+
+    for name in ("dask.array", "distributed"):
+        try:
+            if importlib.util.find_spec(name.split(".")[0]) is not None:
+                importlib.import_module(name)
+        except ImportError:  # optional for xarray, and so here
+            pass
+
+
 def _run(exp, config, outdir, resume, progress, log, signals):
     ckpt = outdir / CHECKPOINT
     write_text(outdir / "config.toml", config.to_toml())
@@ -136,11 +154,6 @@ def _run(exp, config, outdir, resume, progress, log, signals):
         writer = GsdWriter(path, mode="a" if append else "w")
         next_frame = [next_multiple(exp.cpp, gsd_every, exp.sim.n)]
 
-    def save(run):
-        if writer is not None:
-            writer.flush()  # every frame up to the checkpoint is in the file before it
-        run.save_checkpoint(ckpt)
-
     def stop_if_signalled(run):
         if signals.received is None:
             return
@@ -154,7 +167,19 @@ def _run(exp, config, outdir, resume, progress, log, signals):
             collisions_per_particle=run.cpp,
         )
 
+    every_seconds = config.output.checkpoint_every is None
+    seconds = config.output.checkpoint_seconds
+    last_saved = [time.perf_counter()]
+
+    def save(run):
+        if writer is not None:
+            writer.flush()  # every frame up to the checkpoint is in the file before it
+        run.save_checkpoint(ckpt)
+        last_saved[0] = time.perf_counter()
+
     def step(run):
+        if every_seconds and time.perf_counter() - last_saved[0] >= seconds:
+            save(run)  # a stop of the run: as good a place as any (none changes the trajectory)
         if writer is not None and run.cpp >= next_frame[0] - 0.5 / run.sim.n:
             writer.append(run.sim, run.sim.increments)
             next_frame[0] = next_multiple(run.cpp, gsd_every, run.sim.n)
@@ -163,6 +188,11 @@ def _run(exp, config, outdir, resume, progress, log, signals):
         stop_if_signalled(run)
 
     t0 = time.perf_counter()
+    # the results need xarray, a few tenths of a second to import: that happens on another
+    # thread while the event loop (which releases the GIL) runs, not after it
+    loading = threading.Thread(target=_import_results_modules, name="granflow-imports",
+                               daemon=True)  # fmt: skip
+    loading.start()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
@@ -175,6 +205,7 @@ def _run(exp, config, outdir, resume, progress, log, signals):
             for w in caught:
                 log(f"warning: {w.message}")
     exp.save_checkpoint(ckpt)
+    loading.join()
     results = exp.results()
     results.attrs["run_seconds"] = time.perf_counter() - t0
     write_netcdf(results, outdir / "results.nc")

@@ -344,8 +344,22 @@ class Output(_Section):
     snapshot: bool = Field(
         True, description="Draw the final state to snapshot.png (disks to scale, coloured by spin)."
     )
-    checkpoint_every: float = Field(
-        100.0, gt=0.0, description="Collisions per particle between restart checkpoints."
+    checkpoint_every: float | None = Field(
+        None,
+        gt=0.0,
+        description=(
+            "Collisions per particle between restart checkpoints; unset: a checkpoint every "
+            "output.checkpoint_seconds of wall time instead."
+        ),
+    )
+    checkpoint_seconds: float = Field(
+        60.0,
+        gt=0.0,
+        allow_inf_nan=False,
+        description=(
+            "Wall-clock seconds between restart checkpoints (at the first stop of the run "
+            "after them) when output.checkpoint_every is unset."
+        ),
     )
 
 
@@ -441,7 +455,7 @@ def check_run_length(config: Any) -> None:
     }
     low = total / MAX_STOPS
     for key, every in schedules.items():
-        if every != 0.0 and every < low:  # gsd_every = 0: no trajectory
+        if every is not None and every != 0.0 and every < low:  # gsd_every = 0: none
             raise _custom(
                 key,
                 f"{key} = {_fmt(every)} is out of range: must be >= (run.settle + run.average) "

@@ -400,12 +400,14 @@ class Experiment:
     def run(self, callback=None, checkpoint=None, checkpoint_every=None):
         """Run both phases to the end. ``callback(self)`` is called after every step (progress
         bars; it may raise to stop the run there, a point a checkpoint can be taken at);
-        ``checkpoint(self)`` at every multiple of ``checkpoint_every`` collisions per particle.
+        ``checkpoint(self)`` at every multiple of ``checkpoint_every`` collisions per particle
+        (None: never; the callback may take them instead).
 
         The checkpoints' marks are stops, and so are multiples of :data:`POLL_COLLISIONS`
         disk-collisions, so no step outlasts a few seconds of engine time; where the engine
         stops never changes the trajectory."""
-        next_checkpoint = math.inf if checkpoint is None else self.next_mark(checkpoint_every)
+        marks = checkpoint is not None and checkpoint_every is not None
+        next_checkpoint = self.next_mark(checkpoint_every) if marks else math.inf
         poll_every = POLL_COLLISIONS / self.sim.n
         while not self.complete:
             if self.phase == "settle" and self.met("settle"):

@@ -278,6 +278,7 @@ def test_a_couette_run_measures_as_the_array_code_would():
         "run": {"seed": 9, "settle": 5, "average": 4, "progress": False},
     })  # fmt: skip
     run = CouetteRun(cfg)
+    run.compiled_sampling = False  # every sample through run._sample, wrapped below
     profiles = ref.StripProfiles(run.profiles.edges_over_H)
     velocity = ref.VelocityDistribution(cfg.measure.velocity_bins, cfg.measure.velocity_x_max,
                                         beta=cfg.material.inertia)  # fmt: skip

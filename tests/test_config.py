@@ -135,6 +135,7 @@ OUT_OF_RANGE = [
     ("box", "output.gsd_every", [-1.0]),
     ("box", "output.snapshot", [0]),
     ("box", "output.checkpoint_every", [0.0]),
+    ("box", "output.checkpoint_seconds", [0.0, -1.0, math.inf, math.nan]),
     ("box", "measure.every", [0.0, -1.0]),
     ("box", "measure.velocity_bins", [0]),
     ("box", "measure.velocity_x_max", [0.0]),

@@ -146,58 +146,85 @@ def _gap2_curvature(dx, dy, vx, vy, hx, hy, s):
 
 
 @njit
-def _gap2_and_slope(dx, dy, vx, vy, hx, hy, sigma2, s, order):
-    """``(f(s), f'(s))`` (``order`` 0) or ``(f'(s), f''(s))`` (``order`` 1)."""
+def _gap2_derivatives(dx, dy, vx, vy, hx, hy, sigma2, s, order):
+    """``(f(s), f'(s), f''(s))`` (``order`` 0) or ``(f'(s), f''(s), 0)`` (``order`` 1)."""
     if order == 0:
-        return _gap2(dx, dy, vx, vy, hx, hy, sigma2, s), _gap2_slope(dx, dy, vx, vy, hx, hy, s)
-    return _gap2_slope(dx, dy, vx, vy, hx, hy, s), _gap2_curvature(dx, dy, vx, vy, hx, hy, s)
+        return (
+            _gap2(dx, dy, vx, vy, hx, hy, sigma2, s),
+            _gap2_slope(dx, dy, vx, vy, hx, hy, s),
+            _gap2_curvature(dx, dy, vx, vy, hx, hy, s),
+        )
+    return _gap2_slope(dx, dy, vx, vy, hx, hy, s), _gap2_curvature(dx, dy, vx, vy, hx, hy, s), 0.0
 
 
 @njit
 def _monotone_root(dx, dy, vx, vy, hx, hy, sigma2, lo, hi, order):
     """The root in ``[lo, hi]`` of ``f`` (``order`` 0) or ``f'`` (``order`` 1), monotone there
-    with a change of sign: Newton steps kept inside a shrinking bracket (Numerical Recipes'
-    rtsafe). Returns the end of the final bracket on the far side of the sign change (for
-    ``f``: a time at or just inside contact), the bracket then at most 4 ulps wide.
+    with a change of sign: steps kept inside a shrinking bracket (Numerical Recipes' rtsafe).
+    Returns the end of the final bracket on the far side of the sign change (for ``f``: a time
+    at or just inside contact, where ``|f|`` is within the round-off of ``|d|^2 - sigma^2``
+    itself, ``4 eps sigma^2``, or the bracket is 4 ulps wide).
 
-    Newton's iterates close in on the root from one side only, so two rules close the bracket
-    (measured: 5.6 and 7.2 steps a root of ``f`` and ``f'`` against 19 and 13 with bisection
-    alone, on the contacts of disks chattering on a bumpy floor): a step that has converged
-    to round-off is replaced by one just across the root, and a tangent pointing past an end
-    of the bracket (the root lies near that end, as where a falling disk meets a fixed disk at
-    the horizon) is followed by a Newton step from that end; a bisection when neither helps."""
+    Each step goes to the root of the local Taylor model: for ``f`` the quadratic one (a
+    falling disk often meets the fixed disk just after the top of its flight, the end of the
+    bracket where ``f' = 0`` and a Newton step is lost), for ``f'`` Newton's line. The iterates
+    close in from one side, so two rules close the bracket: a step that has converged to
+    round-off is replaced by one just across the root, and a step past an end of the bracket
+    (the root lies near that end) is followed by a step from that end; a bisection when
+    neither helps. Measured on the contacts of disks chattering on a bumpy floor: 2.9 and 4.8
+    steps a root of ``f`` and ``f'``, against 11.7 and 6.0 with Newton and bisection."""
     s = lo
-    fs, ds = _gap2_and_slope(dx, dy, vx, vy, hx, hy, sigma2, s, order)
+    fs, ds, cs = _gap2_derivatives(dx, dy, vx, vy, hx, hy, sigma2, s, order)
     positive_lo = fs > 0.0
+    tol = 4.0 * EPS * sigma2 if order == 0 else 0.0
     at_end = False
     for _ in range(200):
         if fs == 0.0:
             return s
-        if (fs > 0.0) == positive_lo:
+        near = (fs > 0.0) == positive_lo
+        if near:
             lo = s
         else:
             hi = s
+            if abs(fs) <= tol:
+                return s
         if hi - lo <= 4.0 * EPS * hi:
             break
         step = s - fs / ds if ds != 0.0 else math.nan
+        if cs != 0.0:
+            # the root of fs + ds t + cs t^2 / 2 on the side of the root (f is monotone on the
+            # bracket: falling when positive at lo), cancellation-free
+            disc = ds * ds - 2.0 * fs * cs
+            if disc >= 0.0:
+                den = ds - math.sqrt(disc) if positive_lo else ds + math.sqrt(disc)
+                if den != 0.0:
+                    step = s - 2.0 * fs / den
         nudge = 2.0 * EPS * abs(s)
-        if abs(step - s) <= nudge:
+        if near and abs(fs) <= tol:
+            # within round-off of contact on the near side: across that band
+            step = s + 2.0 * tol / abs(ds) if ds != 0.0 else math.nan
+            if step >= hi:
+                return hi
+            if not lo < step:
+                step = 0.5 * (lo + hi)
+            at_end = False
+        elif abs(step - s) <= nudge:
             # converged to round-off: just across the root, where the sign changes
-            step = s + nudge if s == lo else s - nudge
+            step = s + nudge if near else s - nudge
             if not lo < step < hi:
                 step = 0.5 * (lo + hi)
             at_end = False
         elif lo < step < hi:
             at_end = False
         elif not at_end and step == step:
-            # the tangent points past an end: the root lies near it, Newton from there
+            # the step points past an end: the root lies near it, step from there
             step = hi if step >= hi else lo
             at_end = True
         else:
             step = 0.5 * (lo + hi)
             at_end = False
         s = step
-        fs, ds = _gap2_and_slope(dx, dy, vx, vy, hx, hy, sigma2, s, order)
+        fs, ds, cs = _gap2_derivatives(dx, dy, vx, vy, hx, hy, sigma2, s, order)
     return hi
 
 

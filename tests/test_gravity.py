@@ -569,6 +569,29 @@ def test_fixed_contact_from_contact(theta, vx, vy, phi, half_g, off):
 
 
 @PROPS
+@given(st.floats(0.15 * math.pi, 0.85 * math.pi), st.floats(1e-17, 1e-9), st.floats(0.0, 1e-6),
+       st.floats(0.0, 2.0 * math.pi), st.floats(0.05, 2.0), st.floats(-0.5, 0.5))  # fmt: skip
+@example(2.218594873483431, 4.440892098500626e-16, 9.83e-11, 1.466, 0.5, 0.44)  # seen in a bed
+def test_a_disk_a_hair_above_a_fixed_disk_lands_on_it(theta, gap, speed, psi, half_g, tilt):
+    """The top of a chattering bounce: a disk a hair above a fixed disk (closer than f's own
+    round-off), nearly at rest, falls onto it. The contact is where it touches, to round-off,
+    and it is not inside the fixed disk on the way there."""
+    d = ((2.0 + gap) * math.cos(theta), (2.0 + gap) * math.sin(theta))
+    v = (speed * math.cos(psi), speed * math.sin(psi))
+    h = (half_g * math.sin(tilt), -half_g * math.cos(tilt))  # down a slope of |tilt| < 30 deg
+    # gravity presses it onto the fixed disk (not past it, rolling off)
+    assume(math.cos(theta) * h[0] + math.sin(theta) * h[1] < -0.2 * half_g)
+    t = fixed_contact_time(d[0], d[1], v[0], v[1], h[0], h[1], 4.0, math.inf)
+    assert 0.0 <= t < math.inf
+    scale = 8.0 + (speed * t) ** 2 + (half_g * t * t) ** 2
+    assert abs(quartic(d, v, h, t)) <= 1e-12 * scale
+    # no later than the fall brings it in, after turning back from a speed of at most 1e-6
+    assert t <= 10.0 * math.sqrt(gap / half_g) + 1e-5 / half_g
+    s = np.linspace(0.0, t, 2001)[1:-1]
+    assert (quartic(d, v, h, s) > -1e-12 * scale).all()
+
+
+@PROPS
 @given(st.floats(-6.0, 6.0), st.floats(-6.0, 6.0), st.floats(-3.0, 3.0), st.floats(-3.0, 3.0))
 def test_fixed_contact_without_gravity_is_the_pair_rule(dx, dy, vx, vy):
     assume(dx * dx + dy * dy > 0.01)

@@ -190,25 +190,20 @@ def _monotone_root(dx, dy, vx, vy, hx, hy, sigma2, lo, hi, order):
                 return s
         if hi - lo <= 4.0 * EPS * hi:
             break
-        step = s - fs / ds if ds != 0.0 else math.nan
+        # within round-off of contact on the near side, aim across that band (at f = -tol)
+        band = near and abs(fs) <= tol
+        target = fs + tol if band else fs
+        step = s - target / ds if ds != 0.0 else math.nan
         if cs != 0.0:
-            # the root of fs + ds t + cs t^2 / 2 on the side of the root (f is monotone on the
-            # bracket: falling when positive at lo), cancellation-free
-            disc = ds * ds - 2.0 * fs * cs
+            # the root of target + ds t + cs t^2 / 2 on the side of the root (f is monotone on
+            # the bracket: falling when positive at lo), cancellation-free
+            disc = ds * ds - 2.0 * target * cs
             if disc >= 0.0:
                 den = ds - math.sqrt(disc) if positive_lo else ds + math.sqrt(disc)
                 if den != 0.0:
-                    step = s - 2.0 * fs / den
+                    step = s - 2.0 * target / den
         nudge = 2.0 * EPS * abs(s)
-        if near and abs(fs) <= tol:
-            # within round-off of contact on the near side: across that band
-            step = s + 2.0 * tol / abs(ds) if ds != 0.0 else math.nan
-            if step >= hi:
-                return hi
-            if not lo < step:
-                step = 0.5 * (lo + hi)
-            at_end = False
-        elif abs(step - s) <= nudge:
+        if abs(step - s) <= nudge:
             # converged to round-off: just across the root, where the sign changes
             step = s + nudge if near else s - nudge
             if not lo < step < hi:

@@ -136,6 +136,30 @@ def test_stale_entries_filling_the_pool_force_a_rebuild():
     assert cal.queue_top(q, slots, 0.0) == (np.inf, -1)
 
 
+def test_a_full_pool_keeps_the_count_the_width_is_judged_by():
+    """Rebuilt because stale entries fill its pool, the queue keeps its width and the count of
+    entries a bucket since the width was last judged: a pool filling every few buckets (a bed
+    whose events crowd into buckets far too wide) would otherwise leave the width unjudged."""
+    n = 64
+    rng = np.random.default_rng(5)
+    slots, keys = _slots(1.0 + rng.random(n))
+    q = cal.new_queue(n)
+    cal.queue_rebuild(q, slots, 0.0, 0.0)
+    qi = q[cal.Q_QI]
+    rebuilds = qi[cal.QI_REBUILDS]
+    width = q[cal.Q_QF][cal.QF_WIDTH]
+    qi[cal.QI_LAP] = 1234  # entries since the width was last judged, and buckets
+    qi[cal.QI_STEPS] = 7
+    for _ in range(20 * n):
+        j = int(rng.integers(n))
+        keys[j] = 1.0 + rng.random()
+        cal.queue_push(q, j, keys[j], 0.0, slots)  # the inbox, filed when full
+    assert qi[cal.QI_REBUILDS] > rebuilds
+    assert (qi[cal.QI_LAP], qi[cal.QI_STEPS]) == (1234, 7)
+    assert q[cal.Q_QF][cal.QF_WIDTH] == width
+    assert cal.queue_consistent(q, slots)
+
+
 def test_bucket_queue_agrees_with_the_tree():
     n = 500
     rng = np.random.default_rng(6)

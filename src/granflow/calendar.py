@@ -175,7 +175,21 @@ def _flush(q, slots, now):
     m = qi[QI_INBOX]
     qi[QI_INBOX] = 0
     if _file_batch(q_t, q_i, q_next, b_first, b_tail, qi, qf, in_t, in_i, m) < m:
-        queue_rebuild(q, slots, now, qf[QF_WIDTH])
+        _refile_all(q, slots, now)
+
+
+@njit
+def _refile_all(q, slots, now):
+    """The pool ran out (stale entries fill it): rebuild from the keys at the same width, the
+    count of entries a bucket since the width was last judged kept. (Restarting it let the
+    width go unjudged for good where the pool runs out every few buckets, as in a bed whose
+    events crowd into buckets far too wide: measured, 300 entries a bucket instead of 16.)"""
+    qi = q[Q_QI]
+    lap = qi[QI_LAP]
+    steps = qi[QI_STEPS]
+    queue_rebuild(q, slots, now, q[Q_QF][QF_WIDTH])
+    qi[QI_LAP] = lap
+    qi[QI_STEPS] = steps
 
 
 @njit
@@ -370,7 +384,7 @@ def _refile_overflow(q, slots, now):
     # the chunks are free again before anything is re-filed
     m, _ = _take(q_t, q_i, q_next, qi, c, tail, slots, keep_t, keep_i)
     if _file_batch(q_t, q_i, q_next, b_first, b_tail, qi, qf, keep_t, keep_i, m) < m:
-        queue_rebuild(q, slots, now, qf[QF_WIDTH])
+        _refile_all(q, slots, now)
         return False
     return True
 
@@ -439,7 +453,7 @@ def queue_advance(q, slots, now):
     if mi > 0:
         qi[QI_INBOX] = 0
         if _file_batch(q_t, q_i, q_next, b_first, b_tail, qi, qf, in_t, in_i, mi) < mi:
-            queue_rebuild(q, slots, now, qf[QF_WIDTH])
+            _refile_all(q, slots, now)
             return True
     if qi[QI_INB] == 0:
         if qi[QI_NOVF] == 0 or kept > 0:

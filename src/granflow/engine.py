@@ -109,6 +109,7 @@ from granflow.calendar import (
     QI_CUR,
     QI_DEFER,
     QI_INBOX,
+    QI_LAP,
     QI_NEAR,
     queue_advance,
     queue_push,
@@ -1200,6 +1201,11 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                 near_t[mn] = key
                 near_i[mn] = p
                 qi[QI_NEAR] += 1
+                # counted with the bucket's own entries when the width is judged: where most
+                # events are born in the bucket they are processed in (a chattering bed), the
+                # drained entries alone judged the buckets nearly empty and widened them until
+                # 300 entries stood in the near list and an insertion moved 70 of them (N = 10^3)
+                qi[QI_LAP] += 1
             else:
                 queue_push(q, p, key, now, kin)
 

@@ -252,13 +252,18 @@ def fixed_contact_time(dx, dy, vx, vy, hx, hy, sigma2, horizon):
     av = math.sqrt(vx * vx + vy * vy)
     dist = math.sqrt(f0 + sigma2)
     sigma = math.sqrt(sigma2)
+    # too far to reach it before the end: |d(s)| >= |d| - |v| s - |h| s^2 (the common case,
+    # a fixed disk of the block beyond the disk's next event); the reach grows with the time,
+    # so a fixed disk out of reach by the horizon is out of reach by the end, which is then
+    # not needed
+    out_of_reach = (dist - sigma) * (1.0 - 1e-12) - 1e-300
+    if (av + ah * horizon) * horizon < out_of_reach:
+        return math.inf
     s_max = (av + math.sqrt(av * av + 4.0 * ah * (dist + sigma))) / (2.0 * ah)
     end = min(horizon, s_max * (1.0 + 1e-9))
     if not end > 0.0:
         return math.inf
-    # too far to reach it before the end: |d(s)| >= |d| - |v| s - |h| s^2 (the common case,
-    # a fixed disk of the block beyond the disk's next event)
-    if (av + ah * end) * end < (dist - sigma) * (1.0 - 1e-12) - 1e-300:
+    if (av + ah * end) * end < out_of_reach:
         return math.inf
     # f''(s) / 2 = a s^2 + b s + c: where f' turns
     a = 6.0 * hh

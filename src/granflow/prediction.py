@@ -146,34 +146,80 @@ def _gap2_curvature(dx, dy, vx, vy, hx, hy, s):
 
 
 @njit
+def _gap2_derivatives(dx, dy, vx, vy, hx, hy, sigma2, s, order):
+    """``(f(s), f'(s), f''(s))`` (``order`` 0) or ``(f'(s), f''(s), 0)`` (``order`` 1)."""
+    if order == 0:
+        return (
+            _gap2(dx, dy, vx, vy, hx, hy, sigma2, s),
+            _gap2_slope(dx, dy, vx, vy, hx, hy, s),
+            _gap2_curvature(dx, dy, vx, vy, hx, hy, s),
+        )
+    return _gap2_slope(dx, dy, vx, vy, hx, hy, s), _gap2_curvature(dx, dy, vx, vy, hx, hy, s), 0.0
+
+
+@njit
 def _monotone_root(dx, dy, vx, vy, hx, hy, sigma2, lo, hi, order):
     """The root in ``[lo, hi]`` of ``f`` (``order`` 0) or ``f'`` (``order`` 1), monotone there
-    with a change of sign: Newton steps kept inside a shrinking bracket, a bisection whenever a
-    step would leave it (Numerical Recipes' rtsafe). Returns the end of the final bracket on the
-    far side of the sign change (for ``f``: a time at or just inside contact)."""
-    if order == 0:
-        f_lo = _gap2(dx, dy, vx, vy, hx, hy, sigma2, lo)
-    else:
-        f_lo = _gap2_slope(dx, dy, vx, vy, hx, hy, lo)
-    positive_lo = f_lo > 0.0
+    with a change of sign: steps kept inside a shrinking bracket (Numerical Recipes' rtsafe).
+    Returns the end of the final bracket on the far side of the sign change (for ``f``: a time
+    at or just inside contact, where ``|f|`` is within the round-off of ``|d|^2 - sigma^2``
+    itself, ``4 eps sigma^2``, or the bracket is 4 ulps wide).
+
+    Each step goes to the root of the local Taylor model: for ``f`` the quadratic one (a
+    falling disk often meets the fixed disk just after the top of its flight, the end of the
+    bracket where ``f' = 0`` and a Newton step is lost), for ``f'`` Newton's line. The iterates
+    close in from one side, so two rules close the bracket: a step that has converged to
+    round-off is replaced by one just across the root, and a step past an end of the bracket
+    (the root lies near that end) is followed by a step from that end; a bisection when
+    neither helps. Measured on the contacts of disks chattering on a bumpy floor: 2.9 and 4.8
+    steps a root of ``f`` and ``f'``, against 11.7 and 6.0 with Newton and bisection."""
     s = lo
+    fs, ds, cs = _gap2_derivatives(dx, dy, vx, vy, hx, hy, sigma2, s, order)
+    positive_lo = fs > 0.0
+    tol = 4.0 * EPS * sigma2 if order == 0 else 0.0
+    at_end = False
     for _ in range(200):
-        if order == 0:
-            fs = _gap2(dx, dy, vx, vy, hx, hy, sigma2, s)
-            ds = _gap2_slope(dx, dy, vx, vy, hx, hy, s)
-        else:
-            fs = _gap2_slope(dx, dy, vx, vy, hx, hy, s)
-            ds = _gap2_curvature(dx, dy, vx, vy, hx, hy, s)
         if fs == 0.0:
             return s
-        if (fs > 0.0) == positive_lo:
+        near = (fs > 0.0) == positive_lo
+        if near:
             lo = s
         else:
             hi = s
+            if abs(fs) <= tol:
+                return s
         if hi - lo <= 4.0 * EPS * hi:
             break
-        step = s - fs / ds if ds != 0.0 else math.nan
-        s = step if lo < step < hi else 0.5 * (lo + hi)
+        # within round-off of contact on the near side, aim across that band (at f = -tol)
+        band = near and abs(fs) <= tol
+        target = fs + tol if band else fs
+        step = s - target / ds if ds != 0.0 else math.nan
+        if cs != 0.0:
+            # the root of target + ds t + cs t^2 / 2 on the side of the root (f is monotone on
+            # the bracket: falling when positive at lo), cancellation-free
+            disc = ds * ds - 2.0 * target * cs
+            if disc >= 0.0:
+                den = ds - math.sqrt(disc) if positive_lo else ds + math.sqrt(disc)
+                if den != 0.0:
+                    step = s - 2.0 * target / den
+        nudge = 2.0 * EPS * abs(s)
+        if abs(step - s) <= nudge:
+            # converged to round-off: just across the root, where the sign changes
+            step = s + nudge if near else s - nudge
+            if not lo < step < hi:
+                step = 0.5 * (lo + hi)
+            at_end = False
+        elif lo < step < hi:
+            at_end = False
+        elif not at_end and step == step:
+            # the step points past an end: the root lies near it, step from there
+            step = hi if step >= hi else lo
+            at_end = True
+        else:
+            step = 0.5 * (lo + hi)
+            at_end = False
+        s = step
+        fs, ds, cs = _gap2_derivatives(dx, dy, vx, vy, hx, hy, sigma2, s, order)
     return hi
 
 
@@ -206,13 +252,18 @@ def fixed_contact_time(dx, dy, vx, vy, hx, hy, sigma2, horizon):
     av = math.sqrt(vx * vx + vy * vy)
     dist = math.sqrt(f0 + sigma2)
     sigma = math.sqrt(sigma2)
+    # too far to reach it before the end: |d(s)| >= |d| - |v| s - |h| s^2 (the common case,
+    # a fixed disk of the block beyond the disk's next event); the reach grows with the time,
+    # so a fixed disk out of reach by the horizon is out of reach by the end, which is then
+    # not needed
+    out_of_reach = (dist - sigma) * (1.0 - 1e-12) - 1e-300
+    if (av + ah * horizon) * horizon < out_of_reach:
+        return math.inf
     s_max = (av + math.sqrt(av * av + 4.0 * ah * (dist + sigma))) / (2.0 * ah)
     end = min(horizon, s_max * (1.0 + 1e-9))
     if not end > 0.0:
         return math.inf
-    # too far to reach it before the end: |d(s)| >= |d| - |v| s - |h| s^2 (the common case,
-    # a fixed disk of the block beyond the disk's next event)
-    if (av + ah * end) * end < (dist - sigma) * (1.0 - 1e-12) - 1e-300:
+    if (av + ah * end) * end < out_of_reach:
         return math.inf
     # f''(s) / 2 = a s^2 + b s + c: where f' turns
     a = 6.0 * hh

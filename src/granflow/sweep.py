@@ -75,6 +75,21 @@ RESUME_FILES = ("checkpoint.gfc",)  # granflow.runner.CHECKPOINT (not imported: 
 ALLOWED_FAILURES = 10
 #: Times a point whose futures died with KilledWorker is submitted again by the sweep itself
 RESUBMITS = 2
+#: dask settings of the embedded cluster, beyond its defaults. A point is one long,
+#: single-threaded, CPU-bound task queued at the scheduler: there is nothing to steal, and
+#: dask's statistical profiler (which samples every thread's stack a hundred times a second),
+#: its event-loop watch (fifty times a second) and its memory and system monitors (ten and
+#: two times a second) each wake a thread that takes the worker's core from its point, and
+#: the scheduler's and nannies' from the points of all; at dask's defaults together several
+#: per cent of a run (see benchmarks/bench_sweep.py --timeline). The memory monitor still
+#: enforces the workers' memory limits, once a second.
+QUIET_CLUSTER: dict[str, Any] = {
+    "distributed.scheduler.work-stealing": False,
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "2s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
 #: Sweeps larger than this are refused (a typo in a grid multiplies quickly)
 MAX_POINTS = 100_000
 SWEEP_KEYS = ("base", "mode", "seeds", "vary")
@@ -539,6 +554,9 @@ def run_point(config: Mapping[str, Any], point_dir: str, index: int = 0,
     run it otherwise. Its own failure is returned, not raised: ``{"status": "failed",
     "error": ...}``; else ``"done"`` or ``"skipped"``, with ``resumed``, ``seconds`` and its
     ``results`` (the Dataset in results.nc)."""
+    from granflow import sweep_worker
+
+    sweep_worker.POINT_STARTED.set()  # the worker's warm-up leaves the kernels to the point
     from granflow.io import netcdf_attrs
     from granflow.runner import run_config
 
@@ -624,11 +642,15 @@ def local_cluster(workers: int | None = None, dashboard: bool = False):
                  "NUMBA_DISABLE_JIT"):  # fmt: skip
         if name in os.environ:
             env[name] = os.environ[name]
+    # one thread per worker, and one worker per core: no thread pool of numba's beside it
+    # (dask's nanny sets the BLAS and OpenMP ones to one thread)
+    env.setdefault("NUMBA_NUM_THREADS", "1")
     settings: dict[str, Any] = {
         "distributed.scheduler.allowed-failures": ALLOWED_FAILURES,
         # one task per single-threaded worker: the others wait at the scheduler, so a dying
         # worker takes only the point it was running with it
         "distributed.scheduler.worker-saturation": 1.0,
+        **QUIET_CLUSTER,
     }
     if not dashboard:
         # dask's scheduler always runs an HTTP server; without the dashboard it serves only
@@ -646,6 +668,8 @@ def local_cluster(workers: int | None = None, dashboard: bool = False):
             worker_dashboard_address=None,
             silence_logs=logging.ERROR,
             env=env,
+            # each worker imports the runner and loads the kernels while the cluster starts
+            preload=["granflow.sweep_worker"],
         )
 
 
@@ -739,12 +763,49 @@ def _progress_bar(console):
         TimeRemainingColumn(),
         console=console,
         transient=False,
+        # points take seconds to hours: twice a second is plenty, and every refresh takes
+        # the parent's thread a millisecond from a core the workers share
+        refresh_per_second=2,
     )
 
 
-def _execute(client, sweep: Sweep, todo: list[Point], outdir: Path, tally: _Tally,
-             log: Callable[[str], None]) -> dict[int, dict[str, Any]]:  # fmt: skip
-    """Run ``todo`` on ``client``; every point's outcome by index."""
+class _Warm:
+    """The imports and first uses of xarray, h5netcdf and h5py that merging and writing
+    sweep.nc would otherwise pay for after the last point (about a second of the
+    parent's time), done in a thread once a core is idle; :meth:`join` before the merge."""
+
+    def __init__(self):
+        self.thread: threading.Thread | None = None
+
+    def start(self) -> None:
+        if self.thread is None:
+            from granflow.sweep_worker import warm_xarray
+
+            self.thread = threading.Thread(target=self._run, args=(warm_xarray,),
+                                           name="granflow-merge-warm", daemon=True)  # fmt: skip
+            self.thread.start()
+
+    @staticmethod
+    def _run(task: Callable[[], None]) -> None:
+        with contextlib.suppress(Exception):  # a warm-up only: the merge imports them anyway
+            task()
+
+    def join(self) -> None:
+        if self.thread is not None:
+            self.thread.join()
+
+
+def _execute(
+    client,
+    sweep: Sweep,
+    todo: list[Point],
+    outdir: Path,
+    tally: _Tally,
+    log: Callable[[str], None],
+    merge_warm: _Warm,
+) -> dict[int, dict[str, Any]]:
+    """Run ``todo`` on ``client``; every point's outcome by index. ``merge_warm`` is started
+    once fewer points remain unfinished than the cluster has threads."""
     distributed = _distributed()
     token = uuid.uuid4().hex[:8]
     topic = f"granflow-sweep-{token}"
@@ -773,12 +834,16 @@ def _execute(client, sweep: Sweep, todo: list[Point], outdir: Path, tally: _Tall
     attempts = {p.index: 0 for p in todo}
     pending: dict[Any, Point] = {}
     try:
+        slots = max(1, sum(client.nthreads().values()))
+    except Exception:  # the scheduler is away: the merge is prepared when the points end
+        slots = 0
+    try:
         for p in todo:
             pending[submit(p, 0)] = p
-        with contextlib.suppress(ImportError):
-            import h5netcdf  # noqa: F401  (for sweep.nc; imported while the points run)
         done_iter = distributed.as_completed(list(pending))
         for future in done_iter:
+            if len(pending) < slots:
+                merge_warm.start()  # a core has no point left to run
             p = pending.pop(future)
             try:
                 result = future.result()
@@ -870,13 +935,15 @@ def run_sweep(
         bar = _progress_bar(console or Console(stderr=True))
     tally = _Tally(len(sw.points), bar)
     closing: list[threading.Thread] = []
+    merge_warm = _Warm()
     try:
         with contextlib.ExitStack() as stack:
             if bar is not None:
                 stack.enter_context(bar)
             cl = stack.enter_context(_connect(client, scheduler, workers, dashboard, log,
                                               closing))  # fmt: skip
-            outcome = _execute(cl, sw, list(sw.points), out, tally, log)
+            outcome = _execute(cl, sw, list(sw.points), out, tally, log, merge_warm)
+        merge_warm.join()
         return _finish(sw, outcome, out)
     finally:
         for thread in closing:

@@ -840,11 +840,13 @@ def _execute(
     try:
         for p in todo:
             pending[submit(p, 0)] = p
+        if len(pending) < slots:
+            merge_warm.start()  # a core has no point to run
         done_iter = distributed.as_completed(list(pending))
         for future in done_iter:
+            p = pending.pop(future)
             if len(pending) < slots:
                 merge_warm.start()  # a core has no point left to run
-            p = pending.pop(future)
             try:
                 result = future.result()
             except distributed.KilledWorker as err:
@@ -1127,7 +1129,10 @@ def merge_results(sweep: Sweep, results: Mapping[int, Any], errors: Mapping[int,
                 continue
             if all(k in ds.attrs and _same(np.asarray(ds.attrs[k]), np.asarray(v)) for ds in done):
                 attrs[k] = v
-    return xr.Dataset(variables, coords=out_coords, attrs=attrs)
+    # coordinates first: h5netcdf writes a dimension's coordinate before the variables along
+    # it, rather than a placeholder it replaces afterwards (a tenth of writing sweep.nc)
+    merged = xr.Dataset(coords=out_coords, attrs=attrs)
+    return merged.assign(variables)
 
 
 def _stack(sweep, results, pos, shape, name, var) -> np.ndarray:

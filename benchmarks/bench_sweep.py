@@ -171,7 +171,8 @@ def print_timeline(record: dict) -> None:
     t0, c0 = events["points submitted"]
     t1, c1 = events["last point returned"]
     print(f"  the sweep's process while the points ran: {c1 - c0:.2f} s cpu in "
-          f"{t1 - t0:.2f} s ({1e3 * (c1 - c0) / (t1 - t0):.0f} ms per second)")  # fmt: skip
+          f"{t1 - t0:.2f} s ({1e3 * (c1 - c0) / (t1 - t0):.0f} ms per second; receiving the "
+          "results, importing xarray with the first, preparing the merge included)")  # fmt: skip
 
 
 def sweep_of(points: int, settle: float, average: float) -> dict:

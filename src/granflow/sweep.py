@@ -621,7 +621,9 @@ def local_cluster(workers: int | None = None, dashboard: bool = False):
     """The embedded cluster: ``workers`` (default: one per core) single-threaded worker
     processes, each with a nanny that restarts it if it dies; the scheduler, workers and
     nannies listen on 127.0.0.1 only; the dashboard is off unless asked for (then on
-    127.0.0.1 too). The workers share the compiled-kernel cache (``GRANFLOW_CACHE_DIR``)."""
+    127.0.0.1 too). The workers share the compiled-kernel cache (``GRANFLOW_CACHE_DIR``), warm
+    up while the cluster starts (:mod:`granflow.sweep_worker`), and run with dask's
+    :data:`QUIET_CLUSTER` settings."""
     distributed = _distributed()
     import dask
 

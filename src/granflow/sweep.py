@@ -80,9 +80,11 @@ RESUBMITS = 2
 #: dask's statistical profiler (which samples every thread's stack a hundred times a second),
 #: its event-loop watch (fifty times a second) and its memory and system monitors (ten and
 #: two times a second) each wake a thread that takes the worker's core from its point, and
-#: the scheduler's and nannies' from the points of all; at dask's defaults together several
-#: per cent of a run (see benchmarks/bench_sweep.py --timeline). The memory monitor still
-#: enforces the workers' memory limits, once a second.
+#: the scheduler's and nannies' from the points of all. Measured on an idle two-worker
+#: cluster: 30 ms of processor time per second in each worker and 44 in the sweep's process
+#: at dask's defaults, 4.5 and 12 with these (any one of the fast timers alone keeps the
+#: event loops waking). The memory monitor still enforces the workers' memory limits, once
+#: a second. See benchmarks/bench_sweep.py --timeline.
 QUIET_CLUSTER: dict[str, Any] = {
     "distributed.scheduler.work-stealing": False,
     "distributed.worker.profile.enabled": False,
@@ -781,16 +783,16 @@ class _Warm:
 
     def start(self) -> None:
         if self.thread is None:
-            from granflow.sweep_worker import warm_xarray
-
-            self.thread = threading.Thread(target=self._run, args=(warm_xarray,),
-                                           name="granflow-merge-warm", daemon=True)  # fmt: skip
+            self.thread = threading.Thread(target=self._run, name="granflow-merge-warm",
+                                           daemon=True)  # fmt: skip
             self.thread.start()
 
     @staticmethod
-    def _run(task: Callable[[], None]) -> None:
+    def _run() -> None:
         with contextlib.suppress(Exception):  # a warm-up only: the merge imports them anyway
-            task()
+            from granflow.sweep_worker import warm_xarray
+
+            warm_xarray()
 
     def join(self) -> None:
         if self.thread is not None:

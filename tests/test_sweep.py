@@ -309,6 +309,21 @@ def test_the_embedded_cluster_warms_its_workers_and_keeps_dask_quiet(tmp_path, t
     assert not any(psutil.pid_exists(pid) for pid in pids)
 
 
+def test_the_merge_warm_up_writes_beside_a_dask_client_without_errors(client, caplog):
+    # where a dask client is about, xarray would lock a file it writes with a dask lock,
+    # which cannot lock a file in memory (the scheduler logs errors): the warm-up does not
+    # go through xarray's writer
+    import logging
+
+    from granflow.sweep_worker import warm_xarray
+
+    assert distributed.default_client() is client
+    with caplog.at_level(logging.ERROR):
+        warm_xarray()
+        client.run_on_scheduler(lambda: None)  # the scheduler has handled what came in
+    assert not [r for r in caplog.records if r.levelno >= logging.ERROR], caplog.text
+
+
 # --------------------------------------------------------------------------------------------
 # Sweeps
 

@@ -51,15 +51,23 @@ def warm() -> None:
 
 
 def warm_xarray() -> None:
-    """Build and write a small Dataset (in memory): the first Dataset built imports xarray's
-    array backends (dask.array among them), the first one written h5netcdf and h5py."""
+    """Build a small Dataset and write a small netCDF file in memory: the first Dataset built
+    imports xarray's array backends (dask.array among them), the first file written h5netcdf
+    and h5py. The file is written with h5netcdf itself: xarray would take a write lock, a
+    dask one wherever a dask client is about, which cannot lock a file in memory."""
     import io
 
+    import h5netcdf
     import numpy as np
     import xarray as xr
 
-    ds = xr.Dataset({"a": (("x",), np.zeros(2))}, coords={"x": np.arange(2.0)})
-    ds.to_netcdf(io.BytesIO(), engine="h5netcdf")
+    xr.Dataset({"a": (("x",), np.zeros(2))}, coords={"x": np.arange(2.0)})
+    xr.backends.list_engines()  # xarray's backends, h5netcdf's among them
+    with h5netcdf.File(io.BytesIO(), "w") as nc:
+        nc.dimensions = {"x": 2}
+        var = nc.create_variable("a", ("x",), np.float64)
+        var[:] = np.zeros(2)
+        var.attrs["units"] = "1"
 
 
 def _load_cached_kernels() -> None:

@@ -358,3 +358,19 @@ def test_every_results_variable_has_units_and_a_long_name(tmp_path):
         ]
         assert not missing
         assert ds.attrs["config.cell.wall"] == "B"
+
+
+def test_a_chute_run_prints_its_summary_with_the_regime(tmp_path):
+    # the chute's results hold a word (the regime) among the numbers of the summary
+    cfg = {
+        "cell": {"kind": "chute", "particles": 40, "length": 12.0, "angle": 26.0,
+                 "floor": "bumpy", "floor_spacing": 3.0, "start_solid_fraction": 0.5},
+        "run": {"seed": 1, "settle": 200, "average": 200, "tc": 1e-4, "progress": False},
+        "output": {"snapshot": False},
+    }  # fmt: skip
+    path = tmp_path / "chute.toml"
+    path.write_text(tomli_w.dumps(cfg))
+    result = invoke("run", str(path), "-o", str(tmp_path / "out"))
+    regime = str(xr.open_dataset(tmp_path / "out" / "results.nc")["regime"].values)
+    assert result.exit_code == 0, result.output
+    assert re.search(rf"regime\s*\S*\s*{regime}", result.output), result.output

@@ -201,7 +201,10 @@ SUMMARY = (
 
 
 def _value_text(results, name):
-    """``value +- error`` (two significant digits of the error, the value to match)."""
+    """``value +- error`` (two significant digits of the error, the value to match); a word
+    (the chute's ``regime``) as it is."""
+    if results[name].dtype.kind not in "biuf":
+        return str(results[name].values)
     value = float(results[name])
     err_name = f"{name}_err"
     if err_name not in results.data_vars:

@@ -118,23 +118,6 @@ def _start(config, outdir, resume, log):
     return exp
 
 
-def _import_results_modules():
-    """Import what assembling and writing the results needs: xarray and h5netcdf, and what
-    xarray itself imports on first use when it is installed (dask.array, to recognise its
-    arrays; distributed, to find a scheduler for the file lock)."""
-    import importlib.util
-
-    import h5netcdf  # noqa: F401
-    import xarray  # noqa: F401
-
-    for name in ("dask.array", "distributed"):
-        try:
-            if importlib.util.find_spec(name.split(".")[0]) is not None:
-                importlib.import_module(name)
-        except ImportError:  # optional for xarray, and so here
-            pass
-
-
 def _run(exp, config, outdir, resume, progress, log, signals):
     ckpt = outdir / CHECKPOINT
     write_text(outdir / "config.toml", config.to_toml())
@@ -188,11 +171,6 @@ def _run(exp, config, outdir, resume, progress, log, signals):
         stop_if_signalled(run)
 
     t0 = time.perf_counter()
-    # the results need xarray, a few tenths of a second to import: that happens on another
-    # thread while the event loop (which releases the GIL) runs, not after it
-    loading = threading.Thread(target=_import_results_modules, name="granflow-imports",
-                               daemon=True)  # fmt: skip
-    loading.start()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
@@ -205,7 +183,6 @@ def _run(exp, config, outdir, resume, progress, log, signals):
             for w in caught:
                 log(f"warning: {w.message}")
     exp.save_checkpoint(ckpt)
-    loading.join()
     results = exp.results()
     results.attrs["run_seconds"] = time.perf_counter() - t0
     write_netcdf(results, outdir / "results.nc")

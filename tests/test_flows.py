@@ -8,8 +8,11 @@ change of the physics or of the schedule regenerates the file (and says so). The
 was regenerated when the schedule moved from collision counts to time (control steps at
 intervals of time, samples on a fixed time grid, the TC duration relative to Enskog's
 collision time) and the TC guard was extended to wall collisions; the box has no walls and
-kept its record. The Couette case names its TC duration (``run.tc_relative = 1e-4``, the
-default when the record was made), so a change of the default does not touch it.
+kept its record. Its f_xy was rewritten when the results became one vectorised evaluation over
+the jackknife replicas (the bulk shear rate's least-squares line summed in another order than
+numpy.polyfit's: 1.8e-15 relative; the trajectory did not move). The Couette case names its
+TC duration (``run.tc_relative = 1e-4``, the default when the record was made), so a change of
+the default does not touch it.
 """
 
 from __future__ import annotations
@@ -54,9 +57,7 @@ def test_couette_trajectory_bit_for_bit():
     assert run.sim.now == ref["couette_now"]
     np.testing.assert_array_equal(run.sim.state[0], ref["couette_kin"])
     res = run.results()
-    # the results are one vectorised evaluation over the jackknife replicas, whose
-    # least-squares slope is summed in another order than numpy.polyfit's: equal to round-off
-    assert float(res.f_xy) == pytest.approx(float(ref["couette_f_xy"]), rel=1e-12, abs=0)
+    assert float(res.f_xy) == ref["couette_f_xy"]
     assert float(res.H) == ref["couette_H"]
 
 

@@ -1281,6 +1281,7 @@ def synchronized_velocities(state, now, gx, gy):
     return us, vs
 
 
+@njit
 def upper_wall_position(prm, now):
     """Where the upper wall is at time ``now``."""
     return prm[P_YHI] + prm[P_VWALL] * (now - prm[P_TWALL])

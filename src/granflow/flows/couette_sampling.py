@@ -16,8 +16,6 @@ changes the trajectory, and the results are the same to the last bit.
 
 from __future__ import annotations
 
-import numpy as np
-
 from granflow import engine as eg
 from granflow._jit import njit
 from granflow.engine import DONE_TIME, run_events
@@ -105,7 +103,7 @@ def sample_between(state, now, t_stop, max_collisions, prm, iprm, counts, acc, s
             break
         # at a grid instant: could the averaging's lengths be met here? (then the experiment
         # takes this sample and ends the window; the margins only make this conservative)
-        height = prm[eg.P_YHI] + prm[eg.P_VWALL] * (now - prm[eg.P_TWALL]) - prm[eg.P_YLO]
+        height = eg.upper_wall_position(prm, now) - prm[eg.P_YLO]  # as CouetteRun.height
         strain = goal[GO_STRAIN_A] + strain_increment(goal[GO_U], now - goal[GO_T_A],
                                                       goal[GO_H_A], height)  # fmt: skip
         cpp_done = _increments(counts) / n - goal[GO_CPP0]
@@ -140,8 +138,3 @@ def free_samples(samples: int, distribution_every: int, window, cap: int) -> int
     merging = 2 * window.max_records - window.n_marks + 1  # that mark's number from now
     until_merge = first_mark + (merging - 1) * record - 1
     return max(0, min(until_distribution, until_merge, cap))
-
-
-def marks_buffer(rows: int, size: int) -> np.ndarray:
-    """Room for the running totals of ``rows`` marks."""
-    return np.empty((rows, size))

@@ -1,6 +1,7 @@
 """Type-B Couette flow against uniform simple shear (Lees-Edwards) at the same nu and e_p.
 
     PYTHONPATH=src python docs/shear_vs_couette.py [--fractions 0.3 0.5 0.6] [--average 2000]
+    python docs/shear_vs_couette.py --markdown [--out JSON]
 
 For each solid fraction: a type-B Couette cell at a fixed gap (e_p = 0.6, e_w = 0.8, fully
 rough disks, the paper's figures 4-15) is run first; the shear cell is then run at the bulk
@@ -20,16 +21,19 @@ cell's middle, ``measure.bulk_margin`` from each wall; all of the shear cell):
 
 Errors: the averaging phase is cut into ``--batches`` consecutive batches; each quantity is
 computed per batch and its error is the standard error of the batch values (the batches are
-hundreds of collisions a disk long, far longer than the correlations). The results are written
-to ``docs/shear_vs_couette.json`` and printed as the Markdown tables of
-``docs/shear_vs_couette.md``.
+hundreds of collisions a disk long, far longer than the correlations); the shear cell's
+stresses and energy balance are its ``results.nc`` values with their blocking errors. The results
+are written to ``docs/shear_vs_couette.json`` (``--out``); ``--markdown`` reads that file instead
+and prints the Results section of ``docs/shear_vs_couette.md`` from it.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
+import textwrap
 import time
 import warnings
 from pathlib import Path
@@ -219,6 +223,113 @@ def _derived(gamma, vals, sxy, syy, moments):
     return res
 
 
+#: The quantity table's rows: JSON key, label, and whether the last column is the relative
+#: difference (else the difference: the moments are near 0 for an isotropic gas).
+ROWS = (
+    ("f_xy", "f_xy", True), ("f_yy", "f_yy", True), ("friction", "sigma_xy / sigma_yy", True),
+    ("T_scaled", "T / (gamma R)^2", True), ("uu_scaled", "<u'^2> / (gamma R)^2", True),
+    ("vv_scaled", "<v'^2> / (gamma R)^2", True),
+    ("ww_scaled", "beta R^2 <w'^2> / (gamma R)^2", True), ("S", "S", True),
+    ("S_prime", "S'", True), ("cos2", "<cos 2 theta>", False), ("sin2", "<sin 2 theta>", False),
+)  # fmt: skip
+P_BINS = 6  # P(theta) averaged over 30-degree bins
+_COUNT = {2: "two", 3: "three", 4: "four", 5: "five"}
+
+
+def _pm(value):
+    return f"{value[0]:.3f} ± {value[1]:.3f}"
+
+
+def _compare(couette, shear, relative):
+    """Lees-Edwards against Couette, with the error propagated from both."""
+    (a, ea), (b, eb) = couette, shear
+    if relative:
+        r = b / a
+        return f"{100 * (r - 1):+.1f} % ± {100 * r * math.hypot(ea / a, eb / b):.1f} %"
+    return f"{b - a:+.3f} ± {math.hypot(ea, eb):.3f} (difference)"
+
+
+def _and(items):
+    return ", ".join(items[:-1]) + " and " + items[-1] if len(items) > 1 else items[0]
+
+
+def _paragraph(text):
+    """``text`` wrapped at 100, with no line break inside "eq. 1", "22 %", "a ± b" or
+    "h = H/20" (textwrap breaks at ASCII whitespace only, not at NBSP)."""
+    for a, b in (("eq. 1", "eq.\xa01"), (" %", "\xa0%"), (" ± ", "\xa0±\xa0"),
+                 ("h = H/20", "h\xa0=\xa0H/20")):  # fmt: skip
+        text = text.replace(a, b)
+    return textwrap.fill(text, 100, break_on_hyphens=False).replace("\xa0", " ")
+
+
+def _fixed4(x):
+    return f"{round(x, 4) + 0.0:.4f}"  # + 0.0: no "-0.0000"
+
+
+def markdown(results) -> str:
+    """The Results section of ``docs/shear_vs_couette.md`` from the JSON's entries."""
+    out = ["## Results", ""]
+    for entry in results:
+        c, s = entry["couette"], entry["shear"]
+        out += [
+            f"### nu = {entry['nu']:g} (Couette mean), bulk nu = {c['nu_bulk']:.4f}",
+            "",
+            f"Couette: H = {c['H']:.1f} R, bulk shear rate {c['gamma'][0]:.5f} ± "
+            f"{c['gamma'][1]:.5f} U/R (U/H = {1 / c['H']:.5f}), strain averaged "
+            f"{c['strain']:.0f}; shear cell: strain {s['strain']:.0f}.",
+            "",
+            "| quantity | type-B Couette | Lees-Edwards | LE / Couette - 1 |",
+            "|---|---|---|---|",
+        ]
+        out += [f"| {label} | {_pm(c[key])} | {_pm(s[key])} | {_compare(c[key], s[key], rel)} |"
+                for key, label, rel in ROWS]  # fmt: skip
+        out.append("")
+    bins = len(results[0]["couette"]["P"]) // P_BINS
+    edges = [-90 + 180 * k // P_BINS for k in range(P_BINS + 1)]
+    out += [
+        _paragraph("Collision-angle distribution P(theta), bin averages over 30 degrees from "
+                   "-90 degrees (1/pi = 0.318 for an isotropic gas):"),
+        "",
+        "| bulk nu | flow | " + " | ".join(f"{a}..{b}" for a, b in itertools.pairwise(edges))
+        + " |",
+        "|---|---|" + "---|" * P_BINS,
+    ]  # fmt: skip
+    for entry in results:
+        for flow, name in (("couette", "Couette"), ("shear", "Lees-Edwards")):
+            p = np.reshape(entry[flow]["P"], (P_BINS, bins)).mean(axis=1)
+            cells = " | ".join(f"{x:.3f}" for x in p)
+            out.append(f"| {entry['couette']['nu_bulk']:.2f} | {name} | {cells} |")
+    c = [e["couette"] for e in results]
+    s = [e["shear"] for e in results]
+    # the paper's f_xy, f_yy against the batch values, in their errors
+    worst = max(abs(x[f"{k}_paper"] - x[k][0]) / x[k][1] for x in c for k in ("f_xy", "f_yy"))
+    agree = (
+        "agree with the batch values above within their errors" if worst <= 1.0
+        else f"differ from the batch values above by up to {worst:.1f} of their errors"
+    )  # fmt: skip
+    text = (
+        "The Couette cell's own `results.nc` (the paper's definitions: T from the strip "
+        "fluctuations of eq. 1, which also count the mean shear across a strip's height, "
+        "gamma^2 (h^2/12 + R^2/4) with h = H/20) gives <u'^2>/(gamma R)^2 = "
+        + ", ".join(f"{x['uu_strips_paper']:#.3g}" for x in c)
+        + " and S = " + ", ".join(f"{x['S_paper']:.3f}" for x in c)
+        + f" at the {_COUNT.get(len(c), len(c))} densities: "
+        + _and([f"{100 * (x['uu_strips_paper'] / x['uu_scaled'][0] - 1):.0f} %" for x in c])
+        + " above the peculiar <u'^2> of the table, and S "
+        + _and([f"{100 * (1 - x['S_paper'] / x['S'][0]):.0f} %" for x in c])
+        + " below it. Its f_xy, f_yy ("
+        + ", ".join(f"{x['f_xy_paper']:#.3g}" for x in c) + "; "
+        + ", ".join(f"{x['f_yy_paper']:#.3g}" for x in c) + f") {agree}. "
+        "The shear cell's energy balance, shear work minus collisional dissipation, is "
+        + _and([f"{_fixed4(x['energy_balance'][0])} ± {_fixed4(x['energy_balance'][1])}"
+                for x in s])
+        + " of dissipation rates " + _and([f"{x['dissipation_rate'][0]:.2f}" for x in s])
+        + " (rho_p U^3 / R)."
+    )  # fmt: skip
+    out += ["", _paragraph(text)]
+    return "\n".join(out) + "\n"
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--fractions", type=float, nargs="+", default=[0.3, 0.5, 0.6])
@@ -227,7 +338,15 @@ def main(argv=None):
     parser.add_argument("--batches", type=int, default=10)
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--out", type=Path, default=Path(__file__).with_suffix(".json"))
+    parser.add_argument(
+        "--markdown",
+        action="store_true",
+        help="print the Results section from --out's JSON (no runs)",
+    )
     args = parser.parse_args(argv)
+    if args.markdown:
+        print(markdown(json.loads(args.out.read_text())), end="")
+        return 0
     results = []
     for nu in args.fractions:
         c = couette(nu, args.settle, args.average, args.batches, args.seed)

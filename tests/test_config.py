@@ -124,6 +124,8 @@ OUT_OF_RANGE = [
     ("box", "run.sample_time", [0.0, -1.0, math.inf]),
     ("box", "run.settle_strain", [-1.0, math.inf]),
     ("box", "run.average_strain", [-1.0, math.nan]),
+    ("box", "run.settle_limit", [0.5, 0.0, 1001.0, math.nan]),
+    ("box", "run.average_limit", [0.99, -1.0, math.inf]),
     ("box", "run.tc_relative", [-0.1]),
     ("box", "run.control_memory_strain", [0.0, -1.0]),
     ("box", "run.strips", [0, 10_001, 2.5]),

@@ -54,6 +54,8 @@ MAX_DURATION = 1e12
 MAX_INCREMENTS = 2**62
 #: Most samples, control steps, checkpoints or frames in a run (each is Python work).
 MAX_STOPS = 10**8
+#: Most a phase may be lengthened past its lengths (run.settle_limit, run.average_limit).
+MAX_LIMIT = 1000.0
 #: Most bins of a histogram.
 MAX_BINS = 10**6
 #: Smallest side of a cell of the engine's grid, in R (a diameter, for the 3 x 3 scan).
@@ -224,6 +226,29 @@ class Run(_Section):
             "ends when both are reached (at the next sample). Ignored by the box."
         ),
     )
+    settle_limit: float | None = Field(
+        None,
+        ge=1.0,
+        le=MAX_LIMIT,
+        description=(
+            "Most the settling may take, as a multiple of its lengths: once run.settle and "
+            "run.settle_strain are reached it goes on until the drift test "
+            "(granflow.flows.convergence) judges the flow steady, or until this many times "
+            "both. None: settling ends at its lengths whatever the test says. Not for the box."
+        ),
+    )
+    average_limit: float | None = Field(
+        None,
+        ge=1.0,
+        le=MAX_LIMIT,
+        description=(
+            "Most the averaging may take, as a multiple of its lengths: when the window at "
+            "run.average and run.average_strain fails its drift test (steady_while_averaging), "
+            "both lengths are multiplied by the factor the failing tests' errors call for, "
+            "until the window passes or this many times both. None: averaging ends at its "
+            "lengths. Not for the box."
+        ),
+    )
     sample_every: float = Field(
         0.2,
         gt=0.0,
@@ -312,6 +337,17 @@ class Run(_Section):
     def _check_sampling(self) -> Run:
         check_sampling(self)
         return self
+
+    @property
+    def settle_most(self) -> float:
+        """The most collisions per particle the settling may be asked for (its cpp length
+        times ``settle_limit``)."""
+        return self.settle * (self.settle_limit or 1.0)
+
+    @property
+    def average_most(self) -> float:
+        """The most collisions per particle the averaging may be asked for."""
+        return self.average * (self.average_limit or 1.0)
 
     @model_validator(mode="after")
     def _one_tc(self) -> Run:
@@ -438,12 +474,29 @@ def check_run_length(config: Any) -> None:
             f"run.average = {_fmt(run.average)} is out of range: must be >= 1 / cell.particles "
             f"= {_num(1.0 / n)} (one collision), or the averaging phase spans no time",
         )
-    total = run.settle + run.average
+    if config.cell.kind == "box":
+        for key in ("settle_limit", "average_limit"):
+            if getattr(run, key) is not None:
+                raise _custom(
+                    f"run.{key}",
+                    f"run.{key} = {_fmt(getattr(run, key))}: the box's phases are not judged by "
+                    "a drift test, so they cannot end by one; leave it unset for cell.kind = box",
+                )
+    # the longest the run may be asked for: each phase's lengths times its limit, if set
+    settle_key = "run.settle_limit" if run.settle_limit is not None else "run.settle"
+    average_key = "run.average_limit" if run.average_limit is not None else "run.average"
+    span = " + ".join(
+        (
+            "run.settle * run.settle_limit" if run.settle_limit is not None else "run.settle",
+            "run.average * run.average_limit" if run.average_limit is not None else "run.average",
+        )
+    )
+    total = run.settle_most + run.average_most
     if total * n > MAX_INCREMENTS:
-        key = "run.settle" if run.settle >= run.average else "run.average"
+        key = settle_key if run.settle_most >= run.average_most else average_key
         raise _custom(
             key,
-            f"{key} = {_fmt(getattr(run, key[4:]))} is out of range: run.settle + run.average "
+            f"{key} = {_fmt(getattr(run, key[4:]))} is out of range: {span} "
             f"must be <= {_num(MAX_INCREMENTS / n)} collisions per particle with {n} disks "
             "(the engine counts collisions in 64-bit integers)",
         )
@@ -458,7 +511,7 @@ def check_run_length(config: Any) -> None:
         if every is not None and every != 0.0 and every < low:  # gsd_every = 0: none
             raise _custom(
                 key,
-                f"{key} = {_fmt(every)} is out of range: must be >= (run.settle + run.average) "
+                f"{key} = {_fmt(every)} is out of range: must be >= ({span}) "
                 f"/ {MAX_STOPS:.0e} = {_num(low)} (at most {MAX_STOPS:.0e} stops a run)",
             )
 

@@ -57,6 +57,11 @@ POLL_COLLISIONS = 2**20
 JUDGE_GROWTH = 0.02
 #: Extending a run may change exactly these settings, and only upwards.
 EXTENDABLE = ("average", "average_strain")
+#: A drifting averaging window is lengthened by the factor its tests call for times this
+#: margin (the factor comes from error estimates that are themselves uncertain), and by at
+#: least :data:`LENGTHEN_LEAST` (``run.average_limit``).
+LENGTHEN_MARGIN = 1.25
+LENGTHEN_LEAST = 1.5
 #: A strain within this fraction of its target counts as reached.
 STRAIN_TOL = 1e-9
 #: Chunk of the compiled loop between returns, in collisions per particle (it returns at every
@@ -97,6 +102,10 @@ class Experiment:
         self.starts = {"settle": self._mark(), "average": None}
         self.settle_end = float(run.settle)  # collisions per particle (the first length)
         self.average_end = float(run.settle + run.average)  # at least this many
+        # the averaging's lengths are run.average's times this (> 1 once lengthened for a
+        # window that drifted, up to run.average_limit)
+        self.average_scale = 1.0
+        self.lengthened = 0  # how many times
         self.rate = RateMeter(sim.n, run.control_memory)
         self.history = History(BASE_COLUMNS + tuple(self._history_columns()))
         self.last_control = (sim.now, sim.increments)
@@ -167,7 +176,41 @@ class Experiment:
         run = self.config.run
         if phase == "settle":
             return float(run.settle), float(run.settle_strain) if self.sheared else 0.0
-        return float(run.average), float(run.average_strain) if self.sheared else 0.0
+        strain = float(run.average_strain) if self.sheared else 0.0
+        return self.average_scale * float(run.average), self.average_scale * strain
+
+    def met(self, phase: str, scale: float = 1.0) -> bool:
+        """Both lengths of ``phase`` (times ``scale``) reached."""
+        cpp_len, strain_len = self.lengths(phase)
+        cpp, strain, _ = self.done_in(phase)
+        return (cpp >= scale * cpp_len - 0.5 / self.sim.n
+                and strain >= scale * strain_len * (1.0 - STRAIN_TOL))  # fmt: skip
+
+    def settling_over(self) -> bool:
+        """Settling ends: both lengths reached and, under ``run.settle_limit``, the drift test
+        passed (``converged_at`` set) or that many times both lengths run."""
+        limit = self.config.run.settle_limit
+        if not self.met("settle"):
+            return False
+        if limit is None or self.met("settle", limit):
+            return True
+        return math.isfinite(getattr(self, "converged_at", math.nan))
+
+    def _lengthen_averaging(self) -> bool:
+        """At the end of the averaging's lengths, under ``run.average_limit``: if the window
+        fails its drift test, multiply both lengths by the factor the flow's verdict asks for
+        (:meth:`_averaging_factor`, with a margin, at least :data:`LENGTHEN_LEAST`), up to the
+        limit; True if the averaging goes on."""
+        limit = self.config.run.average_limit
+        if limit is None or self.average_scale >= limit:
+            return False
+        factor = self._averaging_factor()
+        if factor is None or not factor > 1.0:
+            return False
+        factor = max(LENGTHEN_MARGIN * factor, LENGTHEN_LEAST)
+        self.average_scale = min(self.average_scale * factor, float(limit))
+        self.lengthened += 1
+        return True
 
     def done_in(self, phase: str) -> tuple[float, float, float]:
         """Collisions per particle, strain and time since ``phase`` began."""
@@ -175,12 +218,6 @@ class Experiment:
         if start is None:
             return 0.0, 0.0, 0.0
         return self.cpp - start["cpp"], self.strain - start["strain"], self.sim.now - start["time"]
-
-    def met(self, phase: str) -> bool:
-        """Both lengths of ``phase`` reached."""
-        cpp_len, strain_len = self.lengths(phase)
-        cpp, strain, _ = self.done_in(phase)
-        return cpp >= cpp_len - 0.5 / self.sim.n and strain >= strain_len * (1.0 - STRAIN_TOL)
 
     def progress(self) -> float:
         """Fraction of the run done, 0 to 1 (half for each phase, each the lagging length)."""
@@ -241,6 +278,12 @@ class Experiment:
         """The flow's own stops ahead (times)."""
         return []
 
+    def _averaging_factor(self) -> float | None:
+        """How many times longer the averaging window must be to pass its drift test: 1 if it
+        passes (:func:`granflow.flows.convergence.lengthening`); None for a flow with no such
+        test (``run.average_limit`` then never lengthens it)."""
+        return None
+
     def _controls_while_averaging(self) -> bool:
         """Whether the flow acts at control steps while averaging (a flow with nothing to
         control then has no control steps: they would only stop the event loop)."""
@@ -300,16 +343,21 @@ class Experiment:
         times = list(self._time_stops())
         budget = None
         if self.phase == "settle":
-            marks = [self.starts["settle"]["cpp"] + self.lengths("settle")[0]]
+            limit = self.config.run.settle_limit
+            cpp_len, strain_len = self.lengths("settle")
+            marks = [self.starts["settle"]["cpp"] + cpp_len]
+            if limit is not None:  # where settling ends if the drift test never passes
+                marks.append(self.starts["settle"]["cpp"] + limit * cpp_len)
             if self.next_control_time == math.inf:
                 marks.append(self.next_control_cpp)
             else:
                 times.append(self.next_control_time)
             marks = [m for m in marks if not self.reached(m)]
             budget = max(min(marks) - self.cpp, 0.5 / sim.n) if marks else None
-            strain_left = self.lengths("settle")[1] - self.done_in("settle")[1]
-            if self.sheared and strain_left > 0:
-                times.append(sim.now + strain_left / self.strain_rate)
+            strain_done = self.done_in("settle")[1]
+            for length in (strain_len, (limit or 1.0) * strain_len):
+                if self.sheared and length - strain_done > 0:
+                    times.append(sim.now + (length - strain_done) / self.strain_rate)
         else:
             if self._controls_while_averaging():
                 times.append(self.control_grid.next)
@@ -368,7 +416,7 @@ class Experiment:
             self.samples += 1
             self._sample()
             if self.met("average"):
-                self.complete = True
+                self.complete = not self._lengthen_averaging()
 
     def _start_averaging(self):
         """Fix the averaging intervals (see the module notes) and open the window."""
@@ -410,7 +458,7 @@ class Experiment:
         next_checkpoint = self.next_mark(checkpoint_every) if marks else math.inf
         poll_every = POLL_COLLISIONS / self.sim.n
         while not self.complete:
-            if self.phase == "settle" and self.met("settle"):
+            if self.phase == "settle" and self.settling_over():
                 self._start_averaging()
                 continue
             budget, t_stop = self._next_stop()

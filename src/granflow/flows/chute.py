@@ -100,6 +100,7 @@ import xarray as xr
 from granflow import engine as eg
 from granflow.flows.base import Experiment
 from granflow.flows.chute_cell import FLOOR_START_GAP
+from granflow.flows.convergence import DRIFT_LENGTHENING
 from granflow.flows.couette import ConvergenceWarning
 from granflow.measure.blocking import TimeSeries, integrated_autocorrelation_time, jackknife
 from granflow.measure.strips import StripProfiles
@@ -463,6 +464,16 @@ class ChuteRun(Experiment):
                 )
         return self
 
+    def _averaging_factor(self):
+        """The drift test of the averaging window that ``run`` applies at the end: a window
+        that drifts (or holds too few control steps to be tested) is made twice as long."""
+        if self.regime != "steady" or self.window is None:
+            return None
+        sel = np.nonzero(self.history["cpp"] >= self.window["cpp"])[0]
+        if sel.size < 4 or self._drifting(sel):
+            return DRIFT_LENGTHENING
+        return 1.0
+
     def _start_averaging(self):
         """Decide the regime; average only a steady flow (the base fixes the intervals)."""
         if self.regime is None:
@@ -692,6 +703,8 @@ class ChuteRun(Experiment):
             "averaged_collisions_per_particle": (self.cpp - w["cpp"], "1",
                                                  "collisions per disk in the averaging phase"),
             "averaging_time": (tau, "sqrt(R / g)", "duration of the averaging phase"),
+            "averaging_lengthened": (self.average_scale, "1", "the averaging's length over "
+                                     "run.average's (run.average_limit)"),
             "samples": (self.profiles.n_samples, "1", "profile samples"),
             "pair_collisions": (int(counts[eg.C_PAIR]), "1", "disk-disk collisions averaging"),
             "floor_collisions": (floor_collisions, "1",

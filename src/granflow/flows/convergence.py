@@ -50,6 +50,7 @@ import numpy as np
 from granflow.measure.blocking import block_error, strip_errors
 
 __all__ = [
+    "DRIFT_LENGTHENING",
     "JUDGE_MIN_CPP",
     "JUDGE_MIN_STEPS",
     "JUDGE_MIN_STRAIN",
@@ -60,6 +61,7 @@ __all__ = [
     "History",
     "drift",
     "drift_test",
+    "lengthening",
 ]
 
 #: Drift significant beyond this many standard errors (module notes).
@@ -155,7 +157,8 @@ def drifts(times, values) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 @dataclass
 class DriftTest:
     """One quantity's verdict: drift across the window, its error, the window mean, the
-    absolute tolerance it was held to and whether it passed."""
+    absolute tolerance it was held to, whether it passed, and whether the window had to
+    resolve the tolerance (:data:`TOLERANCES`)."""
 
     name: str
     drift: float
@@ -163,6 +166,7 @@ class DriftTest:
     mean: float
     tolerance: float
     passed: bool
+    resolve: bool = True
 
     def as_tuple(self):
         return (self.name, self.drift, self.error, self.mean, self.tolerance, self.passed)
@@ -187,11 +191,40 @@ def _verdict(name, d, se, mean, kind):
     tol, relative, resolve = TOLERANCES[kind or name]
     tol = tol * abs(mean) if relative else tol
     if not (math.isfinite(d) and math.isfinite(se)):
-        return DriftTest(name, d, se, mean, tol, False)
+        return DriftTest(name, d, se, mean, tol, False, resolve)
     passed = abs(d) <= tol and (abs(d) <= SIGNIFICANT * se or abs(d) <= 0.5 * tol)
     if resolve:
         passed = passed and 2.0 * se <= tol
-    return DriftTest(name, d, se, mean, tol, bool(passed))
+    return DriftTest(name, d, se, mean, tol, bool(passed), resolve)
+
+
+#: How much longer a window that drifts is made (a transient still in it weighs half as much
+#: in a window twice as long), and one too short to be tested at all.
+DRIFT_LENGTHENING = 2.0
+
+
+def lengthening(tests) -> float:
+    """How many times longer a window must be for its drift tests ``tests`` to pass: 1 when
+    they all pass. A test that fails only because the window does not resolve its tolerance
+    (``2 s_d > tol``) needs ``(2 s_d / tol)^2`` (``s_d`` falls as the window's length to the
+    power -1/2, blocking having taken care of the correlations); a drift beyond its tolerance,
+    or a significant one, :data:`DRIFT_LENGTHENING`, as does a window with no tests (too short
+    to be tested)."""
+    if not tests:
+        return DRIFT_LENGTHENING
+    factor = 1.0
+    for t in tests:
+        if t.passed:
+            continue
+        d, se, tol = abs(t.drift), t.error, t.tolerance
+        if not (math.isfinite(d) and math.isfinite(se) and tol > 0.0):
+            factor = max(factor, DRIFT_LENGTHENING)
+            continue
+        if not (d <= tol and (d <= SIGNIFICANT * se or d <= 0.5 * tol)):
+            factor = max(factor, DRIFT_LENGTHENING)
+        if t.resolve and 2.0 * se > tol:
+            factor = max(factor, (2.0 * se / tol) ** 2)
+    return factor
 
 
 class History:

@@ -59,7 +59,7 @@ import numpy as np
 from granflow import engine as eg
 from granflow.errors import RunError
 from granflow.flows.base import STRAIN_TOL, Experiment, JudgedSettling
-from granflow.flows.convergence import STRESS_TOL, drift_tests
+from granflow.flows.convergence import STRESS_TOL, drift_tests, lengthening
 from granflow.flows.couette_sampling import free_samples, sample_between
 from granflow.flows.window import AveragingWindow
 from granflow.measure.blocking import block_error
@@ -480,6 +480,13 @@ class CouetteRun(JudgedSettling, Experiment):
             self.window.sampled(self._totals())
         else:
             self.window.skipped()
+
+    def _averaging_factor(self):
+        """The window's drift tests as results.nc gives them (steady_while_averaging)."""
+        from granflow.flows.couette_results import CouetteAverages, steady_tests
+
+        est = self.window.estimate(CouetteAverages(self), clock="time")
+        return lengthening(steady_tests(est))
 
     # ------------------------------------------------------------------ results
     def results(self):

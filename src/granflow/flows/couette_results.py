@@ -323,6 +323,8 @@ def couette_results(run) -> xr.Dataset:
         "averaged_collisions_per_particle": (avg_cpp, "1",
                                              "collisions per disk in the averaging phase"),
         "averaging_strain": (avg_strain, "1", "shear strain of the averaging phase"),
+        "averaging_lengthened": (run.average_scale, "1",
+                                 "the averaging's lengths over run.average's (run.average_limit)"),
         "averaging_time": (avg_time, "R / U", "duration of the averaging phase"),
         "converged_at": (run.converged_at, "1",
                          "collisions per disk when the settling was judged steady (nan: never)"),

@@ -76,7 +76,7 @@ from granflow import engine as eg
 from granflow.errors import RunError
 from granflow.flows.assembly import add_scalars, merge_measurements
 from granflow.flows.base import Experiment, JudgedSettling
-from granflow.flows.convergence import drift_test
+from granflow.flows.convergence import drift_test, lengthening
 from granflow.flows.couette import ConvergenceWarning
 from granflow.flows.shear_cell import ShearCell
 from granflow.initial import maxwellian_velocities, random_box_positions, spatial_order
@@ -285,6 +285,10 @@ class ShearRun(JudgedSettling, Experiment):
         if sel.sum() < 8:
             return []
         return self._tests(sel, "T_bulk")
+
+    def _averaging_factor(self):
+        """The window's drift tests as results.nc gives them (steady_while_averaging)."""
+        return lengthening(self.averaging_tests())
 
     # ------------------------------------------------------------------ running
     def run(self, callback=None, checkpoint=None, checkpoint_every=None):
@@ -524,6 +528,8 @@ class ShearRun(JudgedSettling, Experiment):
             "averaged_collisions_per_particle": (avg_cpp, "1",
                                                  "collisions per disk in the averaging phase"),
             "averaging_strain": (avg_strain, "1", "shear strain of the averaging phase"),
+            "averaging_lengthened": (self.average_scale, "1", "the averaging's lengths over "
+                                     "run.average's (run.average_limit)"),
             "averaging_time": (avg_time, "R / U", "duration of the averaging phase"),
             "converged_at": (self.converged_at, "1",
                              "collisions per disk when the settling was judged steady (nan: "

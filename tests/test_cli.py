@@ -374,3 +374,21 @@ def test_a_chute_run_prints_its_summary_with_the_regime(tmp_path):
     regime = str(xr.open_dataset(tmp_path / "out" / "results.nc")["regime"].values)
     assert result.exit_code == 0, result.output
     assert re.search(rf"regime\s*\S*\s*{regime}", result.output), result.output
+
+
+def test_the_summary_says_when_the_averaging_was_lengthened(tmp_path):
+    cfg = {
+        "cell": {"kind": "couette", "particles": 120, "length": 24.0, "wall": "B",
+                 "normal_stress": 0.002},
+        "run": {"seed": 3, "settle": 40, "average": 60, "settle_strain": 0, "average_strain": 0,
+                "average_limit": 6.0, "progress": False},
+        "output": {"snapshot": False},
+    }  # fmt: skip
+    path = tmp_path / "lengthened.toml"
+    path.write_text(tomli_w.dumps(cfg))
+    result = invoke("run", str(path), "-o", str(tmp_path / "out"))
+    assert result.exit_code == 0, result.output
+    scale = float(xr.open_dataset(tmp_path / "out" / "results.nc")["averaging_lengthened"])
+    assert scale > 1.0  # this window drifts at 60 collisions per particle (test_lengthening)
+    text = " ".join(result.output.split())
+    assert f"averaging lengthened {scale:.3g} times" in text, result.output

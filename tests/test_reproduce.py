@@ -78,6 +78,8 @@ def test_every_study_is_a_valid_sweep_full_and_quick(name):
         assert cb.run.average == pytest.approx(QUICK["run"] * ca.run.average)
         assert cb.run.sample_every == pytest.approx(QUICK["sampling"] * ca.run.sample_every)
         assert cb.measure.every == pytest.approx(QUICK["sampling"] * ca.measure.every)
+        # quick: no lengthening past the (shortened) lengths
+        assert cb.run.settle_limit is None and cb.run.average_limit is None
         if cb.cell.gap is None:
             assert cb.cell.start_solid_fraction <= ca.cell.start_solid_fraction
 

@@ -247,6 +247,9 @@ def _summary(results, output, screen=None):
         caption.append(f"averaged over a strain of {float(results['averaging_strain']):.3g} "
                        f"({float(results['averaged_collisions_per_particle']):.0f} collisions "
                        "per particle)")  # fmt: skip
+    if float(results.get("averaging_lengthened", 1.0)) > 1.0:
+        caption.append(f"averaging lengthened {float(results['averaging_lengthened']):.3g} "
+                       "times for its drift test (run.average_limit)")  # fmt: skip
     if "run_seconds" in results.attrs:
         caption.append(f"run time {results.attrs['run_seconds']:.1f} s")
     table.caption = "; ".join(caption)

@@ -173,6 +173,10 @@ def _shrink(data: dict[str, Any]) -> None:
             vals = [v * factor for v in vary[dotted]]
             vary[dotted] = [max(2, round(v)) for v in vals] if as_int else [float(v) for v in vals]
 
+    # no lengthening: a quick study is a short look, its lengths fixed
+    for key in ("settle_limit", "average_limit"):
+        base.get("run", {}).pop(key, None)
+        vary.pop(f"run.{key}", None)
     scale("cell.length", size, 60.0)
     scale("cell.particles", size, None, as_int=True)
     for dotted, default in _CPP_SETTINGS.items():

@@ -27,6 +27,7 @@ import numpy as np
 
 from granflow import engine as eg
 from granflow.config import load_config
+from granflow.errors import RunError
 from granflow.flows.chute import chute_simulation
 from granflow.measure.strips import StripProfiles
 from granflow.measure.surface import mass_height
@@ -107,7 +108,13 @@ def main(argv=None) -> int:
     Simulation.box(64, 0.3, seed=1).run(collisions=1.0)  # load the kernels before timing
     records = []
     for n in sizes:
-        cfg, nu, c_coll, c_sec, c_events, tc_share = chute_case(n, args.settle, args.seconds)
+        try:
+            cfg, nu, c_coll, c_sec, c_events, tc_share = chute_case(n, args.settle, args.seconds)
+        except RunError as err:  # a start whose flow froze (a disk held against the floor)
+            records.append({"n": n, "error": str(err)})
+            if not args.json:
+                print(f"N = {n:6d}  not timed: {err}", flush=True)
+            continue
         b_coll, b_sec, b_events = box_case(n, nu, cfg.material, args.seconds)
         chute_rate, box_rate = c_coll / c_sec, b_coll / b_sec
         records.append({

@@ -31,7 +31,7 @@ import xarray as xr
 from granflow import engine as eg
 from granflow import invariants
 from granflow.config import load_config
-from granflow.errors import ConfigError
+from granflow.errors import ConfigError, RunError
 from granflow.flows.base import load_checkpoint
 from granflow.flows.chute import (
     ARREST_ENERGY,
@@ -378,3 +378,21 @@ def test_bagnold_fit_recovers_a_known_profile():
         assert fit == pytest.approx((alpha, 0.3, 7.0), rel=1e-5)
     # too few strips clear of floor and surface: no fit
     assert all(math.isnan(v) for v in bagnold_fit(y[:3], y[:3], 4.0))
+
+
+def test_a_bounce_that_stops_advancing_time_is_an_error_not_a_hang():
+    # one disk on a flat inelastic floor with no TC guard: its bounces shrink geometrically
+    # and pile up at one instant (Zeno), where the run refuses to go on
+    cfg = load_config({
+        "cell": {"kind": "chute", "particles": 1, "length": 4.0, "angle": 26.0, "floor": "A",
+                 "start_solid_fraction": 0.3},
+        "run": {"tc": 0.0},
+    })  # fmt: skip
+    sim = chute_simulation(cfg)
+    with pytest.raises(RunError, match="time stopped advancing"):
+        sim.run(time_span=1000.0, chunk=1e6)
+    assert sim.now < 1000.0
+    # with the TC guard the bounces turn elastic before they vanish, and time goes on
+    guarded = chute_simulation(load_config({**cfg.to_dict(), "run": {"tc": 1e-4}}))
+    guarded.run(time_span=50.0, chunk=1e6)
+    assert guarded.now == pytest.approx(50.0)

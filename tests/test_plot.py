@@ -372,7 +372,9 @@ def test_scalars_vs_with_error_bars_both_ways(sweep):
 def test_scalars_vs_by_a_dimension_and_without_errors(results, sweep):
     ax = plot.scalars_vs(sweep, "nu_bulk", "friction", by="seed")
     assert len(_errorbars(ax)) == 2
-    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["seed = 1", "seed = 2"]
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    crossed = bool((sweep.converged < 1).any())  # the tiny run behind it never converged
+    assert sorted(labels) == sorted(["seed = 1", "seed = 2"] + [plot.UNCONVERGED_LABEL] * crossed)
     assert not _errorbars(ax)[0].has_yerr  # friction has no _err
     ax = plot.scalars_vs(results, "nu_bulk", "f_yy")
     (bars,) = _errorbars(ax)
@@ -385,6 +387,23 @@ def test_scalars_vs_by_a_dimension_and_without_errors(results, sweep):
         plot.scalars_vs(results, "nu_bulk", "u")
     with pytest.raises(ValueError, match="not a dimension"):
         plot.scalars_vs(sweep, by="material.restitution")
+
+
+def test_scalars_vs_crosses_the_points_that_did_not_converge(sweep):
+    flags = np.ones(sweep.nu_bulk.shape)
+    flags.flat[[1, 4]] = 0.0  # two runs failed their drift tests
+    marked = sweep.assign(converged=(sweep.nu_bulk.dims, flags))
+    ax = plot.scalars_vs(marked, "nu_bulk", "f_xy")
+    crosses = [ln for ln in ax.lines if ln.get_marker() == "x"]
+    assert len(crosses) == 1
+    nu, fxy = marked.nu_bulk.values.ravel(), marked.f_xy.values.ravel()
+    np.testing.assert_allclose(sorted(crosses[0].get_xdata()), sorted(nu[[1, 4]]))
+    np.testing.assert_allclose(sorted(crosses[0].get_ydata()), sorted(fxy[[1, 4]]))
+    assert plot.UNCONVERGED_LABEL in [t.get_text() for t in ax.get_legend().get_texts()]
+    # every run converged: no cross, no legend of its own
+    ax = plot.scalars_vs(sweep.assign(converged=(sweep.nu_bulk.dims, np.ones(flags.shape))),
+                         "nu_bulk", "f_xy")  # fmt: skip
+    assert not [ln for ln in ax.lines if ln.get_marker() == "x"] and ax.get_legend() is None
 
 
 # --------------------------------------------------------------------------------------------

@@ -426,9 +426,29 @@ def _label(ds, name):
     return f"{text} ({units})" if units and units != "1" else text
 
 
+#: The label of the cross drawn over a point whose run failed its drift tests (``converged``
+#: is 0: it had not settled, or its averaging window drifts; averaged over seeds, below 1).
+UNCONVERGED_LABEL = "not converged (drift test)"
+
+
+def mark_unconverged(ax, xs, ys, converged) -> int:
+    """Draw a cross over each point whose ``converged`` flag is below 1 (0 for a run that
+    failed its drift tests; a mean over seeds below 1 when one of them did), one legend
+    entry for all of them on ``ax``; returns how many were marked."""
+    bad = np.asarray(converged, dtype=np.float64) < 1.0
+    if not bad.any():
+        return 0
+    labelled = UNCONVERGED_LABEL in ax.get_legend_handles_labels()[1]
+    ax.plot(np.asarray(xs)[bad], np.asarray(ys)[bad], "x", color="k", markersize=7,
+            zorder=5, label=None if labelled else UNCONVERGED_LABEL)  # fmt: skip
+    return int(bad.sum())
+
+
 def scalars_vs(ds, x="nu_bulk", y="f_xy", ax=None, by=None):
     """The scalar ``y`` against the scalar ``x`` over the points of a sweep (or the single
-    point of a run), with error bars both ways from ``<x>_err`` and ``<y>_err`` where present.
+    point of a run), with error bars both ways from ``<x>_err`` and ``<y>_err`` where present,
+    and a cross over each point whose run did not converge (``converged`` = 0:
+    :func:`mark_unconverged`).
 
     ``by`` names a sweep dimension (e.g. ``material.restitution``) to draw one series per
     value of it, as figure 6 draws one per e_p; otherwise all points form one series.
@@ -448,13 +468,15 @@ def scalars_vs(ds, x="nu_bulk", y="f_xy", ax=None, by=None):
     groups = [(None, ds)] if by is None else [
         (f"{SETTING_LABELS.get(by, by)} = {_format(ds[by].values[k]) if by in ds.coords else k}",
          ds.isel({by: k})) for k in range(ds.sizes[by])]  # fmt: skip
+    marked = 0
     for i, (group_label, sub) in enumerate(groups):
-        xs, ys, xe, ye = [], [], [], []
+        xs, ys, xe, ye, conv = [], [], [], [], []
         for _, p in points(sub, [x, y]):
             xs.append(_scalar(p, x, math.nan))
             ys.append(_scalar(p, y, math.nan))
             xe.append(_scalar(p, f"{x}_err", math.nan))
             ye.append(_scalar(p, f"{y}_err", math.nan))
+            conv.append(_scalar(p, "converged", 1.0))
         xs, ys, xe, ye = (np.asarray(a, dtype=np.float64) for a in (xs, ys, xe, ye))
         order = np.argsort(xs)
         ax.errorbar(xs[order], ys[order],
@@ -462,9 +484,10 @@ def scalars_vs(ds, x="nu_bulk", y="f_xy", ax=None, by=None):
                     yerr=None if np.all(np.isnan(ye)) else np.nan_to_num(ye[order]),
                     fmt="o", markersize=4, capsize=2, color=_colour(i),
                     label=group_label)  # fmt: skip
+        marked += mark_unconverged(ax, xs, ys, conv)
     ax.set_xlabel(_label(ds, x))
     ax.set_ylabel(_label(ds, y))
-    if by is not None:
+    if by is not None or marked:
         _legend(ax)
     return ax
 

@@ -23,7 +23,7 @@ from granflow import engine as eg
 from granflow import invariants
 from granflow.calendar import new_queue, queue_nbytes, queue_rebuild
 from granflow.engine import DONE_TIME, ERR_ESCAPE, ERR_OVERLAP, run_events
-from granflow.errors import ConfigError, StateError
+from granflow.errors import ConfigError, RunError, StateError
 from granflow.io import load_npz, save_npz
 from granflow.memory import packed
 from granflow.sections import CELL_SIDE, Material
@@ -57,6 +57,13 @@ DERIVED_ATTRIBUTES = frozenset({"_n", "_increments", "_fixed_lists"})
 MATERIAL_FIELDS = tuple(Material.model_fields)
 #: the settings the engine moves on as it runs: the Lees-Edwards offset's reference
 LE_STATE = [eg.P_LE_T, eg.P_LE_CELL, eg.P_LE_ROW0]
+
+
+#: Collisions per disk (and at least :data:`FROZEN_LEAST`) at one instant after which a run
+#: is stopped as frozen (:meth:`Simulation._check_time_moves`): no flow collides that often
+#: between two representable times (at t ~ 10 they are 2e-15 apart).
+FROZEN_COLLISIONS = 16
+FROZEN_LEAST = 2**20
 
 
 class Simulation:
@@ -406,11 +413,30 @@ class Simulation:
         self.wall_seconds += perf_counter() - t0
         self.now = now
         self._count_increments()
+        self._check_time_moves()
         if code == ERR_OVERLAP:
             raise StateError(f"overlapping disks found at t = {now:.17g}: the state is corrupt")
         if code == ERR_ESCAPE:
             raise StateError(f"a disk crossed a wall at t = {now:.17g}: the state is corrupt")
         return code
+
+    def _check_time_moves(self):
+        """Refuse to go on once :data:`FROZEN_COLLISIONS` collisions a disk have come at one
+        instant (the float time bit for bit the same): collisions that no longer advance time
+        (a Zeno cascade: a disk held against a fixed disk or a wall by gravity, whose contact
+        lasts, or a collapsing cluster) would keep the run busy forever."""
+        still = getattr(self, "_still", None)
+        if still is None or self.now != still[0]:
+            self._still = (self.now, self._increments)
+            return
+        stuck = self._increments - still[1]
+        if stuck >= max(FROZEN_COLLISIONS * self._n, FROZEN_LEAST):
+            raise RunError(
+                f"time stopped advancing at t = {self.now:.17g}: {stuck} disk-collisions at that "
+                "one instant (a disk held in contact by gravity, or a collapsing cluster: a "
+                "lasting contact that hard-disk dynamics cannot follow); a larger run.tc may "
+                "help"
+            )
 
     # ------------------------------------------------------------------------------ reading
     def positions(self):
@@ -597,6 +623,7 @@ class Simulation:
         self.now = now
         self._ncol[...] = ncol
         self._ncol_synced = self.increments
+        self._still = None  # the same times come again, with the counters running on
 
     @classmethod
     def load(cls, path):

@@ -159,7 +159,9 @@ def legend_below(fig, ax, ncol=3):
                fontsize="small", frameon=False)  # fmt: skip
 
 
-def _errorbars(ax, ds: xr.Dataset, x: str, y: str, **style):
+def _errorbars(ax, ds: xr.Dataset, x: str, y: str, mark: bool = True, **style):
+    """``y`` against ``x`` with their errors, a cross over each point that did not converge
+    (``mark``)."""
     xs = np.asarray(ds[x].values, dtype=float)
     ys = np.asarray(ds[y].values, dtype=float)
     xe = ds.get(f"{x}_err")
@@ -169,6 +171,10 @@ def _errorbars(ax, ds: xr.Dataset, x: str, y: str, **style):
                 xerr=None if xe is None else np.nan_to_num(np.asarray(xe)[order]),
                 yerr=None if ye is None else np.nan_to_num(np.asarray(ye)[order]),
                 capsize=2, markersize=4, **style)  # fmt: skip
+    if mark and "converged" in ds:
+        from granflow.plot import mark_unconverged
+
+        mark_unconverged(ax, xs, ys, np.asarray(ds["converged"].values, dtype=float))
 
 
 def _theory_grid(lo=0.05, hi=0.8, n=120) -> np.ndarray:

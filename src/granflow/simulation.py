@@ -53,7 +53,7 @@ SAVED_ATTRIBUTES = frozenset({
 CLOCK_ATTRIBUTES = frozenset({"wall_seconds"})
 #: attributes a loaded state recomputes from the saved ones (the disk count, the increments,
 #: the fixed disks' cell lists)
-DERIVED_ATTRIBUTES = frozenset({"_n", "_increments", "_fixed_lists"})
+DERIVED_ATTRIBUTES = frozenset({"_n", "_increments", "_fixed_lists", "_still"})
 MATERIAL_FIELDS = tuple(Material.model_fields)
 #: the settings the engine moves on as it runs: the Lees-Edwards offset's reference
 LE_STATE = [eg.P_LE_T, eg.P_LE_CELL, eg.P_LE_ROW0]

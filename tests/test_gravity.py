@@ -274,6 +274,35 @@ def test_inelastic_chute_energy_and_momentum_bookkeeping():
     np.testing.assert_allclose(p - p0, impulse, rtol=1e-10, atol=1e-9 * sim.n)
 
 
+def test_a_disk_sliding_over_a_fixed_disk_goes_on_over_it():
+    """A disk in contact with a floor disk, moving along its surface (not approaching to
+    round-off) while gravity presses it in: the contact would come again at once, without
+    time advancing (a chute of 2000 disks froze so at t = 11.79). It leaves at the normal speed
+    gravity gives it over tc instead, and goes on over the bump; every such push is the floor's
+    work and momentum, so energy and momentum still balance."""
+    a = math.radians(26.0)
+    gx, gy = math.sin(a), -math.cos(a)
+    n = np.array([0.7518796992455091, 0.6593003244823128])  # from the fixed disk to the disk
+    pos = np.array([5.0, 0.0]) + 2.0 * n
+    vel = 3.6e-5 * np.array([-n[1], n[0]])  # along the surface, uphill
+    sim = lone_disk(pos[0], pos[1], vel[0], vel[1], gravity=(gx, gy), material=INELASTIC,
+                    floor_disks=[5.0], tc=1e-4)  # fmt: skip
+    e0 = total_energy(sim)
+    sim.run(time_span=5.0, chunk=1e6)
+    assert sim.now == pytest.approx(5.0)
+    assert sim.counts[eg.C_FIXED] > 1000  # micro-bounces at the TC scale, each advancing time
+    x, y = sim.positions()[0]
+    assert x > 7.0 and y == pytest.approx(1.0, abs=0.5)  # down the bump's far side and on
+    assert min(sim.min_gap()) >= -1e-12
+    work_x = gx * (x - pos[0])
+    change = total_energy(sim) - e0 - work_x
+    budget = -sim.acc[eg.A_DISS] + sim.acc[eg.A_WALL_WORK]
+    assert change == pytest.approx(budget, rel=1e-9, abs=1e-12)
+    p = sim.velocities()[0] - vel
+    impulse = np.array([gx, gy]) * sim.now - sim.acc[[eg.A_LO_X, eg.A_LO_Y]]
+    np.testing.assert_allclose(p, impulse, rtol=1e-10, atol=1e-12)
+
+
 @pytest.mark.parametrize(("spacing", "angle"), [(2.2, 25.0), (None, 0.0), (3.0, 15.0)])
 def test_dense_inelastic_bed_never_overlaps(spacing, angle):
     sim = bed(300, spacing=spacing, angle=angle, tc=1e-4)

@@ -51,7 +51,12 @@ Gravity and the floor of a chute (the new event sources; a flow builds its cell 
   floor hold the whole momentum flux into it;
 * the TC guard (``P_TC``) covers every collision alike: a disk whose previous collision was
   less than ``tc`` ago collides elastically (smoothly) with a disk, a wall or a fixed disk, and
-  the guard's use is counted in ``C_TC``.
+  the guard's use is counted in ``C_TC``;
+* a lasting contact with a fixed disk (in contact, not approaching to round-off, pressed in
+  by gravity: a disk sliding over a floor disk) would be met again at once, without time
+  advancing; under the TC guard the disk leaves at the normal speed gravity gives it over
+  ``tc`` instead (the floor's impulse and work, counted in ``C_TC``), so it goes on over the
+  bump in micro-bounces at the guard's time scale.
 
 Lees-Edwards images (uniform simple shear, ``prm[P_SHEAR] = gamma > 0`` in a box periodic in
 y, the kernels compiled for ``SHEAR``; the other kernels hold none of this code, and a
@@ -824,7 +829,8 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     nxu = rx / dist
                     nyu = ry / dist
                     e0 = ui * ui + vi * vi + beta * r * r * wi * wi
-                    if tc_model > 0.0 and now - ti_last < tc_model:
+                    guarded = tc_model > 0.0 and now - ti_last < tc_model
+                    if guarded:
                         # the TC guard, as for pairs: elastic and smooth
                         counts[C_TC] += 1
                         un, vn, wn, p_n, p_t = collide_wall_rough(
@@ -838,6 +844,19 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                         un, vn, wn, p_n, p_t = collide_wall_rough(
                             ui, vi, wi, nxu, nyu, 0.0, 0.0, r, e_f, b_w, mu_w, beta
                         )
+                    g_in = gx * nxu + gy * nyu
+                    if p_n == 0.0 and g_in > 0.0 and tc_model > 0.0:
+                        # a lasting contact: in contact, not approaching (to round-off), and
+                        # pressed in by gravity, the disk would meet the fixed disk again at
+                        # once, and again, without time advancing; it leaves instead at the
+                        # normal speed gravity gives it over tc (the TC guard's time scale),
+                        # its tangential motion kept
+                        g_n = un * nxu + vn * nyu
+                        p_n = -g_n - g_in * tc_model
+                        un += p_n * nxu
+                        vn += p_n * nyu
+                        if not guarded:
+                            counts[C_TC] += 1  # the guard's use, counted once a collision
                     # impulse on the disk P_n n + P_t t, t = (-n_y, n_x); the floor takes -J
                     jx = p_n * nxu - p_t * nyu
                     jy = p_n * nyu + p_t * nxu

@@ -198,3 +198,68 @@ def test_a_run_checkpointed_while_lengthened_resumes_exactly(tmp_path):
         res = resumed.results()
     for name in res_whole.data_vars:
         np.testing.assert_array_equal(res[name].values, res_whole[name].values, err_msg=name)
+
+
+# --- the other judged flows ------------------------------------------------------------------
+
+
+def _shear(**run):
+    from granflow.flows.shear import ShearRun
+
+    cfg = load_config({
+        "cell": {"kind": "shear", "particles": 100, "solid_fraction": 0.5, "shear_rate": 1.0},
+        "material": {"restitution": 0.8},
+        "run": {"settle": 50, "average": 20, "settle_strain": 0, "average_strain": 0,
+                "strips": 4, "seed": 2, "progress": False, **run},
+    })  # fmt: skip
+    sim = ShearRun(cfg)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sim.run()
+        return sim, sim.results()
+
+
+def test_the_shear_cell_lengthens_as_the_couette_cell_does():
+    run, res = _shear(average_limit=8.0)
+    scale = run.average_scale
+    assert run.lengthened >= 1 and 1.5 <= scale <= 8.0  # 20 collisions a disk: too short
+    assert float(res.averaging_lengthened) == scale
+    longer, res_longer = _shear(average=20 * scale)
+    assert run.sim.now == longer.sim.now
+    np.testing.assert_array_equal(run.sim.state[eg.S_KIN], longer.sim.state[eg.S_KIN])
+    for name in res.data_vars:
+        if name != "averaging_lengthened":
+            np.testing.assert_array_equal(res[name].values, res_longer[name].values,
+                                          err_msg=name)  # fmt: skip
+
+
+def _chute(**run):
+    from granflow.flows.chute import ChuteRun, chute_simulation
+
+    cfg = load_config({
+        "cell": {"kind": "chute", "particles": 60, "length": 15.0, "angle": 26.0,
+                 "floor": "bumpy", "floor_spacing": 3.0, "start_solid_fraction": 0.5},
+        "material": {"restitution": 0.6, "wall_restitution": 0.8},
+        "run": {"seed": 1, "settle": 0, "average": 1000, "sample_every": 10,
+                "control_every": 100, "strips": 8, "tc": 1e-4, "progress": False, **run},
+        "output": {"snapshot": False},
+    })  # fmt: skip
+    sim = chute_simulation(cfg)
+    sim.run(time_span=120.0, chunk=1000.0)  # the flow develops (as tests/test_chute.py)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        chute = ChuteRun(cfg, sim).run()
+        return chute, chute.results()
+
+
+def test_the_chute_lengthens_a_window_too_short_to_test():
+    run, res = _chute(average_limit=4.0)
+    assert res["regime"].item() == "steady"
+    assert run.lengthened >= 1 and run.average_scale >= 2.0  # 10 control steps: untestable
+    assert float(res.averaging_lengthened) == run.average_scale
+    longer, res_longer = _chute(average=1000 * run.average_scale)
+    assert run.sim.now == longer.sim.now
+    for name in res.data_vars:
+        if name != "averaging_lengthened" and res[name].dtype.kind in "biuf":
+            np.testing.assert_array_equal(res[name].values, res_longer[name].values,
+                                          err_msg=name)  # fmt: skip

@@ -263,3 +263,34 @@ def test_the_chute_lengthens_a_window_too_short_to_test():
         if name != "averaging_lengthened" and res[name].dtype.kind in "biuf":
             np.testing.assert_array_equal(res[name].values, res_longer[name].values,
                                           err_msg=name)  # fmt: skip
+
+
+def test_a_checkpoint_from_before_the_limits_resumes(tmp_path):
+    from granflow.flows.base import load_checkpoint
+
+    cfg = _config()
+    _, res_whole = _run(cfg)
+    path = tmp_path / "old.gfc"
+
+    class Saved(Exception):
+        pass
+
+    def save_while_averaging(run):
+        if run.phase == "average" and run.samples > 10:
+            # an experiment written before the lengthening existed holds neither attribute
+            del run.average_scale, run.lengthened
+            run.save_checkpoint(path)
+            raise Saved
+
+    run = CouetteRun(cfg)
+    with warnings.catch_warnings(), pytest.raises(Saved):
+        warnings.simplefilter("ignore")
+        run.run(callback=save_while_averaging)
+    resumed = load_checkpoint(path)
+    assert "average_scale" not in vars(resumed) and resumed.average_scale == 1.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        resumed.run()
+        res = resumed.results()
+    for name in res_whole.data_vars:
+        np.testing.assert_array_equal(res[name].values, res_whole[name].values, err_msg=name)

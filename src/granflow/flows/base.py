@@ -87,6 +87,10 @@ class Experiment:
 
     #: True for a flow sheared at the upper wall's speed across the gap (strain lengths apply)
     sheared = False
+    #: the averaging's lengths over run.average's, and how many times they were lengthened
+    #: (instance values once set; these defaults serve a checkpoint written before them)
+    average_scale = 1.0
+    lengthened = 0
     phase: str
 
     # ------------------------------------------------------------------ set-up

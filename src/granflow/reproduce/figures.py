@@ -148,12 +148,16 @@ def nu_3d_axis(ax):
     return top
 
 
-def legend_below(fig, ax, ncol=3):
-    """Move ``ax``'s legend under the figure (profiles: the curves fill the panels)."""
+def legend_below(fig, ax, ncol=3, artists=False):
+    """Move ``ax``'s legend under the figure (profiles: the curves fill the panels); with
+    ``artists``, its entries drawn afresh from the axes' artists (error bars keep their
+    markers)."""
     leg = ax.get_legend()
     if leg is None:
         return
     handles, labels = leg.legend_handles, [t.get_text() for t in leg.get_texts()]
+    if artists:
+        handles, labels = ax.get_legend_handles_labels()
     leg.remove()
     fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.02), ncol=ncol,
                fontsize="small", frameon=False)  # fmt: skip
@@ -450,6 +454,7 @@ def _stress_figure(ctx: Context, name: str, js_func, label: str):
     ax.set_ylim(0.05, None)
     nu_3d_axis(ax)
     ax.legend(fontsize="x-small", loc="upper left")
+    legend_below(fig, ax, ncol=2, artists=True)  # the dense points reach the top left
     ax.set_title(f"{label}, type B, " + r"$\epsilon_w$ = 0.8", fontsize="medium", pad=28)
     data = _keep(ds, ("nu_bulk", name, "kinetic_fraction_xy", "kinetic_fraction_yy",
                       "converged_at"))  # fmt: skip

@@ -508,3 +508,43 @@ def test_the_sweep_resumes_from_the_runner_checkpoint():
     from granflow import runner, sweep
 
     assert sweep.RESUME_FILES == (runner.CHECKPOINT,)
+
+
+_RELEASE = threading.Event()
+
+
+def _run_then_lose(config, point_dir, index=0, topic=None):
+    """run_point, whose result for point 0 does not come back until the test is over (a
+    module-level function: dask pickles its tasks by reference, even on threads)."""
+    result = run_point(config, point_dir, index, topic)
+    if index == 0:
+        _RELEASE.wait()
+    return result
+
+
+def test_a_point_whose_result_dask_never_hands_back_is_read_from_its_file(
+    tmp_path, monkeypatch, time_limit
+):
+    # dask can lose a rerun task's result after a worker died (seen: every point finished on
+    # disk, one future pending for good); the sweep then reads the point from its results.nc
+    import granflow.sweep as sweep_module
+
+    _RELEASE.clear()
+    monkeypatch.setattr(sweep_module, "run_point", _run_then_lose)
+    monkeypatch.setattr(sweep_module, "LOST_GRACE", 1.0)
+    monkeypatch.setattr(sweep_module, "LOST_POLL", 0.2)
+    messages = []
+    with distributed.Client(processes=False, n_workers=1, threads_per_worker=2,
+                            dashboard_address=None) as threads:  # fmt: skip
+        try:
+            with time_limit(TIME_LIMIT):
+                ds = run_sweep(sweep_of(seeds=[1, 2]), tmp_path, client=threads,
+                               log=messages.append)  # fmt: skip
+        finally:
+            _RELEASE.set()
+    assert ds.attrs["failed"] == 0 and ds.attrs["points"] == 2
+    lost = [m for m in messages if "did not hand back its result" in m]
+    assert len(lost) == 1 and lost[0].startswith("point 0:"), messages
+    first = sorted(load_sweep(sweep_of(seeds=[1, 2])).points, key=lambda p: p.index)[0]
+    on_disk = read_netcdf(tmp_path / first.name / "results.nc")
+    assert float(ds.f_xy.values.ravel()[0]) == float(on_disk.f_xy)

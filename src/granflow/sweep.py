@@ -75,6 +75,12 @@ RESUME_FILES = ("checkpoint.gfc",)  # granflow.runner.CHECKPOINT (not imported: 
 ALLOWED_FAILURES = 10
 #: Times a point whose futures died with KilledWorker is submitted again by the sweep itself
 RESUBMITS = 2
+#: Seconds a point's results.nc may stand finished while dask has not handed its task's
+#: result back before the sweep reads the point from the file (dask can lose the message of a
+#: task rerun after a worker died: the future then never completes); checked every
+#: :data:`LOST_POLL` seconds
+LOST_GRACE = 20.0
+LOST_POLL = 1.0
 #: Sweeps larger than this are refused (a typo in a grid multiplies quickly)
 MAX_POINTS = 100_000
 SWEEP_KEYS = ("base", "mode", "seeds", "vary")
@@ -770,6 +776,7 @@ def _execute(client, sweep: Sweep, todo: list[Point], outdir: Path, tally: _Tall
                              pure=False, retries=0)  # fmt: skip
 
     outcome: dict[int, dict[str, Any]] = {}
+    started = time.time()  # results.nc written from now on come from this sweep's runs
     attempts = {p.index: 0 for p in todo}
     pending: dict[Any, Point] = {}
     try:
@@ -778,33 +785,50 @@ def _execute(client, sweep: Sweep, todo: list[Point], outdir: Path, tally: _Tall
         with contextlib.suppress(ImportError):
             import h5netcdf  # noqa: F401  (for sweep.nc; imported while the points run)
         done_iter = distributed.as_completed(list(pending))
-        for future in done_iter:
-            p = pending.pop(future)
-            try:
-                result = future.result()
-            except distributed.KilledWorker as err:
-                attempts[p.index] += 1
-                if attempts[p.index] <= RESUBMITS:
-                    log(f"point {p.index}: its worker died; submitting it again")
-                    again = submit(p, attempts[p.index])
-                    pending[again] = p
-                    done_iter.add(again)
+        last_check = time.monotonic()
+        while not done_iter.is_empty():
+            ready = done_iter.next_batch(block=False)
+            if not ready:
+                if time.monotonic() - last_check >= LOST_POLL:
+                    last_check = time.monotonic()
+                    for future, p, result in _lost(pending, outdir, started):
+                        log(f"point {p.index}: dask did not hand back its result; read from "
+                            f"{outdir / p.name / 'results.nc'}")  # fmt: skip
+                        pending.pop(future)
+                        future.cancel()
+                        outcome[p.index] = result
+                        tally.finished(p.index, True)
+                time.sleep(0.05)
+                continue
+            for future in ready:
+                if future not in pending:  # a lost point's future, cancelled once read
                     continue
-                result = {"status": "failed", "error": "its worker died every time it ran "
-                          f"(out of memory? crashed?): {_one_line(err)}"}  # fmt: skip
-            except (KeyboardInterrupt, SystemExit):
-                raise
-            except BaseException as err:  # lost by the scheduler (cancelled, ...)
-                result = {"status": "failed", "error": f"lost by dask: {_one_line(err)}"}
-            future.release()
-            outcome[p.index] = result
-            ok = result["status"] != "failed"
-            tally.finished(p.index, ok)
-            if tally.bar is None and result["status"] != "skipped":
-                word = "failed" if not ok else result["status"]
-                extra_text = f": {result['error']}" if not ok else ""
-                log(f"point {p.index} ({p.label}) {word} "
-                    f"[{tally.done}/{tally.total}]{extra_text}")  # fmt: skip
+                p = pending.pop(future)
+                try:
+                    result = future.result()
+                except distributed.KilledWorker as err:
+                    attempts[p.index] += 1
+                    if attempts[p.index] <= RESUBMITS:
+                        log(f"point {p.index}: its worker died; submitting it again")
+                        again = submit(p, attempts[p.index])
+                        pending[again] = p
+                        done_iter.add(again)
+                        continue
+                    result = {"status": "failed", "error": "its worker died every time it ran "
+                              f"(out of memory? crashed?): {_one_line(err)}"}  # fmt: skip
+                except (KeyboardInterrupt, SystemExit):
+                    raise
+                except BaseException as err:  # lost by the scheduler (cancelled, ...)
+                    result = {"status": "failed", "error": f"lost by dask: {_one_line(err)}"}
+                future.release()
+                outcome[p.index] = result
+                ok = result["status"] != "failed"
+                tally.finished(p.index, ok)
+                if tally.bar is None and result["status"] != "skipped":
+                    word = "failed" if not ok else result["status"]
+                    extra_text = f": {result['error']}" if not ok else ""
+                    log(f"point {p.index} ({p.label}) {word} "
+                        f"[{tally.done}/{tally.total}]{extra_text}")  # fmt: skip
     finally:
         if pending:
             client.cancel(list(pending))
@@ -812,6 +836,28 @@ def _execute(client, sweep: Sweep, todo: list[Point], outdir: Path, tally: _Tall
             with contextlib.suppress(Exception):
                 client.unsubscribe_topic(topic)
     return outcome
+
+
+def _lost(pending: Mapping[Any, Point], outdir: Path, since: float):
+    """The pending points whose results.nc, written since ``since`` (by this sweep's runs:
+    a point finished before is left to its task, which skips it), has stood finished for
+    :data:`LOST_GRACE` seconds (and is readable, for this point's config) while their future
+    has not completed: each as ``(future, point, outcome)``, the outcome read from the file."""
+    found = []
+    now = time.time()
+    for future, p in pending.items():
+        path = outdir / p.name / "results.nc"
+        try:
+            written = path.stat().st_mtime
+        except OSError:
+            continue
+        if written < since or now - written < LOST_GRACE or future.done():
+            continue
+        ds = finished_results(outdir / p.name, p.config)
+        if ds is not None:
+            found.append((future, p, {"status": "done", "resumed": False, "seconds": None,
+                                      "error": None, "results": ds}))  # fmt: skip
+    return found
 
 
 def run_sweep(

@@ -277,8 +277,9 @@ def test_a_checkpoint_from_before_the_limits_resumes(tmp_path):
 
     def save_while_averaging(run):
         if run.phase == "average" and run.samples > 10:
-            # an experiment written before the lengthening existed holds neither attribute
-            del run.average_scale, run.lengthened
+            # as one written before the lengthening existed, the experiment holds neither
+            # attribute (an averaging never lengthened leaves them to the class)
+            assert not {"average_scale", "lengthened"} & set(vars(run))
             run.save_checkpoint(path)
             raise Saved
 

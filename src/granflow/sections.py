@@ -483,14 +483,10 @@ def check_run_length(config: Any) -> None:
                     "a drift test, so they cannot end by one; leave it unset for cell.kind = box",
                 )
     # the longest the run may be asked for: each phase's lengths times its limit, if set
-    settle_key = "run.settle_limit" if run.settle_limit is not None else "run.settle"
-    average_key = "run.average_limit" if run.average_limit is not None else "run.average"
-    span = " + ".join(
-        (
-            "run.settle * run.settle_limit" if run.settle_limit is not None else "run.settle",
-            "run.average * run.average_limit" if run.average_limit is not None else "run.average",
-        )
-    )
+    limited = {p: getattr(run, f"{p}_limit") is not None for p in ("settle", "average")}
+    settle_key, average_key = (f"run.{p}_limit" if on else f"run.{p}" for p, on in limited.items())
+    span = " + ".join(f"run.{p} * run.{p}_limit" if on else f"run.{p}"
+                      for p, on in limited.items())  # fmt: skip
     total = run.settle_most + run.average_most
     if total * n > MAX_INCREMENTS:
         key = settle_key if run.settle_most >= run.average_most else average_key

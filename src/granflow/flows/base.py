@@ -87,8 +87,9 @@ class Experiment:
 
     #: True for a flow sheared at the upper wall's speed across the gap (strain lengths apply)
     sheared = False
-    #: the averaging's lengths over run.average's, and how many times they were lengthened
-    #: (instance values once set; these defaults serve a checkpoint written before them)
+    #: the averaging's lengths over run.average's (> 1 once lengthened for a window that
+    #: drifted, up to run.average_limit) and how many times they were: instance values once
+    #: set (these defaults also serve a checkpoint written before them)
     average_scale = 1.0
     lengthened = 0
     phase: str
@@ -106,10 +107,6 @@ class Experiment:
         self.starts = {"settle": self._mark(), "average": None}
         self.settle_end = float(run.settle)  # collisions per particle (the first length)
         self.average_end = float(run.settle + run.average)  # at least this many
-        # the averaging's lengths are run.average's times this (> 1 once lengthened for a
-        # window that drifted, up to run.average_limit)
-        self.average_scale = 1.0
-        self.lengthened = 0  # how many times
         self.rate = RateMeter(sim.n, run.control_memory)
         self.history = History(BASE_COLUMNS + tuple(self._history_columns()))
         self.last_control = (sim.now, sim.increments)

@@ -451,8 +451,7 @@ class ChuteRun(Experiment):
         super().run(callback, checkpoint, checkpoint_every)
         self.stats_at_end = self.sim.stats()
         if self.regime == "steady" and self.window is not None and not self.averaging_drift:
-            sel = np.nonzero(self.history["cpp"] >= self.window["cpp"])[0]
-            drifting = self._drifting(sel) if sel.size >= 4 else []
+            drifting = self._window_drifting()
             if drifting:
                 self.averaging_drift = ", ".join(drifting)
                 warnings.warn(
@@ -464,15 +463,19 @@ class ChuteRun(Experiment):
                 )
         return self
 
+    def _window_drifting(self):
+        """The watched quantities that drift over the averaging window's control steps (none
+        listed when it holds too few of them to be tested: then None)."""
+        sel = np.nonzero(self.history["cpp"] >= self.window["cpp"])[0]
+        return self._drifting(sel) if sel.size >= 4 else None
+
     def _averaging_factor(self):
         """The drift test of the averaging window that ``run`` applies at the end: a window
         that drifts (or holds too few control steps to be tested) is made twice as long."""
         if self.regime != "steady" or self.window is None:
             return None
-        sel = np.nonzero(self.history["cpp"] >= self.window["cpp"])[0]
-        if sel.size < 4 or self._drifting(sel):
-            return DRIFT_LENGTHENING
-        return 1.0
+        drifting = self._window_drifting()
+        return DRIFT_LENGTHENING if drifting is None or drifting else 1.0
 
     def _start_averaging(self):
         """Decide the regime; average only a steady flow (the base fixes the intervals)."""

@@ -192,10 +192,16 @@ def _verdict(name, d, se, mean, kind):
     tol = tol * abs(mean) if relative else tol
     if not (math.isfinite(d) and math.isfinite(se)):
         return DriftTest(name, d, se, mean, tol, False, resolve)
-    passed = abs(d) <= tol and (abs(d) <= SIGNIFICANT * se or abs(d) <= 0.5 * tol)
+    passed = _drift_within(abs(d), se, tol)
     if resolve:
         passed = passed and 2.0 * se <= tol
     return DriftTest(name, d, se, mean, tol, bool(passed), resolve)
+
+
+def _drift_within(d, se, tol) -> bool:
+    """A drift ``|d|`` within its tolerance and not significant, or below half of it (module
+    notes, step 3, without the resolution)."""
+    return d <= tol and (d <= SIGNIFICANT * se or d <= 0.5 * tol)
 
 
 #: How much longer a window that drifts is made (a transient still in it weighs half as much
@@ -220,7 +226,7 @@ def lengthening(tests) -> float:
         if not (math.isfinite(d) and math.isfinite(se) and tol > 0.0):
             factor = max(factor, DRIFT_LENGTHENING)
             continue
-        if not (d <= tol and (d <= SIGNIFICANT * se or d <= 0.5 * tol)):
+        if not _drift_within(d, se, tol):
             factor = max(factor, DRIFT_LENGTHENING)
         if t.resolve and 2.0 * se > tol:
             factor = max(factor, (2.0 * se / tol) ** 2)

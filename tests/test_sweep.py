@@ -10,9 +10,11 @@ import importlib
 import io
 import os
 import signal
+import sys
 import threading
 import time
 import tomllib
+import traceback
 import urllib.error
 import urllib.request
 from pathlib import Path
@@ -417,6 +419,34 @@ def test_two_runs_of_one_point_at_once_run_it_once(client, tmp_path, time_limit)
     assert not list(Path(out).glob(".*.tmp"))
 
 
+def _stacks() -> str:
+    """Every thread's stack in this process (run on a worker by the stall report)."""
+    return "\n".join(f"thread {ident}:\n" + "".join(traceback.format_stack(frame))
+                     for ident, frame in sys._current_frames().items())  # fmt: skip
+
+
+def _task_states(dask_scheduler) -> dict[str, str]:
+    return {str(key): ts.state for key, ts in dask_scheduler.tasks.items()}
+
+
+def stall_report(client, outdir, messages) -> str:
+    """What a stalled sweep was doing: its messages, each point's files and log, the
+    scheduler's task states and every worker's stacks (so that a stall explains itself)."""
+    lines = [f"messages: {messages}"]
+    for d in point_dirs(outdir):
+        files = sorted(f.name for f in d.iterdir())
+        log = (d / LOG_NAME).read_text() if (d / LOG_NAME).exists() else ""
+        lock = (d / ".lock").read_text() if (d / ".lock").exists() else ""
+        lines += [f"{d.name}: {files}; lock {lock.strip()!r}", log]
+    try:
+        lines.append(f"tasks: {client.run_on_scheduler(_task_states)}")
+        for worker, stacks in client.run(_stacks).items():
+            lines.append(f"worker {worker}:\n{stacks}")
+    except Exception as err:  # the report must not hide the stall
+        lines.append(f"(no scheduler or worker state: {err!r})")
+    return "\n".join(lines)
+
+
 def kill_a_worker_mid_sweep(client, tmp_path, time_limit):
     """Run a sweep of four points on ``client``, SIGKILL the worker running one of them once
     it has written a checkpoint, and check that every point ends present exactly once."""
@@ -429,7 +459,7 @@ def kill_a_worker_mid_sweep(client, tmp_path, time_limit):
     points = load_sweep(sweep).points
     done, messages = [], []
     runner = threading.Thread(target=lambda: done.append(
-        run_sweep(sweep, tmp_path, client=client, log=messages.append)))  # fmt: skip
+        run_sweep(sweep, tmp_path, client=client, log=messages.append)), daemon=True)  # fmt: skip
     runner.start()
     # wait for a point that has written a checkpoint but no results
     victim = None
@@ -446,9 +476,9 @@ def kill_a_worker_mid_sweep(client, tmp_path, time_limit):
     holder = int((tmp_path / victim.name / ".lock").read_text().split()[0])
     assert holder in client.run(os.getpid).values()
     os.kill(holder, signal.SIGKILL)
+    runner.join(TIME_LIMIT)
+    assert done, f"the sweep did not finish:\n{stall_report(client, tmp_path, messages)}"
     with time_limit(TIME_LIMIT):
-        runner.join(TIME_LIMIT)
-        assert done, "the sweep did not finish"
         client.wait_for_workers(2, timeout=TIME_LIMIT)  # the nanny starts a new one
     ds = done[0]
     assert holder not in client.run(os.getpid).values()

@@ -425,6 +425,23 @@ def _stacks() -> str:
                      for ident, frame in sys._current_frames().items())  # fmt: skip
 
 
+def _kernels_cached() -> bool:
+    return importlib.import_module("granflow._jit").kernels_cached()
+
+
+def _cache_state() -> dict:
+    jit = importlib.import_module("granflow._jit")
+    env = {k: v for k, v in os.environ.items() if k.startswith(("NUMBA", "GRANFLOW", "XDG"))}
+    files = sorted(str(f.relative_to(jit.KERNEL_CACHE)) for f in jit.KERNEL_CACHE.rglob("*.nbi"))
+    return {"KERNEL_CACHE": str(jit.KERNEL_CACHE), "CACHING": jit.CACHING, "env": env,
+            "index files": files[:40], "of": len(files)}  # fmt: skip
+
+
+def cache_report(client) -> str:
+    """Each worker's kernel cache: where, whether it is written, what it holds."""
+    return "\n".join(f"{w}: {state}" for w, state in client.run(_cache_state).items())
+
+
 def _task_states(dask_scheduler) -> dict[str, str]:
     return {str(key): ts.state for key, ts in dask_scheduler.tasks.items()}
 
@@ -440,6 +457,7 @@ def stall_report(client, outdir, messages) -> str:
         lines += [f"{d.name}: {files}; lock {lock.strip()!r}", log]
     try:
         lines.append(f"tasks: {client.run_on_scheduler(_task_states)}")
+        lines.append(cache_report(client))
         for worker, stacks in client.run(_stacks).items():
             lines.append(f"worker {worker}:\n{stacks}")
     except Exception as err:  # the report must not hide the stall
@@ -472,6 +490,9 @@ def kill_a_worker_mid_sweep(client, tmp_path, time_limit):
                 break
         time.sleep(0.05)
     assert victim is not None
+    # the victim has run its events, so its kernels are in the shared cache: the worker that
+    # replaces the killed one loads them, and waits for no compilation
+    assert all(client.run(_kernels_cached).values()), cache_report(client)
     # the worker holding the victim's lock is the one running it
     holder = int((tmp_path / victim.name / ".lock").read_text().split()[0])
     assert holder in client.run(os.getpid).values()

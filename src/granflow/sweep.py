@@ -81,6 +81,11 @@ RESUBMITS = 2
 #: :data:`LOST_POLL` seconds
 LOST_GRACE = 20.0
 LOST_POLL = 1.0
+#: Seconds between a waiting worker's looks at the kernel cache while another compiles, and
+#: how long the cache must have gone unwritten (the compiling run is then past the kernels it
+#: compiles in a burst) before the waiting ones go on without the lock
+COMPILE_POLL = 2.0
+COMPILE_QUIET = 10.0
 #: Sweeps larger than this are refused (a typo in a grid multiplies quickly)
 MAX_POINTS = 100_000
 SWEEP_KEYS = ("base", "mode", "seeds", "vary")
@@ -506,7 +511,8 @@ def _announce(topic: str | None, index: int, state: str) -> None:
 @contextlib.contextmanager
 def _compiling_alone(topic: str | None, index: int) -> Iterator[None]:
     """While the kernels are not compiled yet, one worker of the cluster at a time runs (and
-    so compiles them into the shared cache); the others wait, then load them."""
+    so compiles them into the shared cache); the others wait until the cache holds them, then
+    load them."""
     from granflow._jit import JIT_DISABLED, kernels_cached
 
     if JIT_DISABLED or kernels_cached():
@@ -521,14 +527,35 @@ def _compiling_alone(topic: str | None, index: int) -> Iterator[None]:
         yield
         return
     _announce(topic, index, "compiling")
-    lock.acquire()
-    if kernels_cached():  # compiled by the worker that held the lock
-        lock.release()
-        yield
-        return
+    # the holder keeps the lock for its whole run, but its kernels are cached within a
+    # minute or two: the others look at the cache while they wait, so none waits for a long
+    # run to end (a kernel it compiles later, they compile too), nor on a dead holder's lock
+    held = False
+    while not held and not (kernels_cached() and _cache_quiet(COMPILE_QUIET)):
+        held = lock.acquire(timeout=COMPILE_POLL)
+    if held and kernels_cached():  # compiled by the worker that held the lock before
+        _release(lock)
+        held = False
     try:
         yield
     finally:
+        if held:
+            _release(lock)
+
+
+def _cache_quiet(seconds: float) -> bool:
+    """Has no file of the kernel cache been written for ``seconds``?"""
+    from granflow._jit import KERNEL_CACHE
+
+    newest = 0.0
+    for path in KERNEL_CACHE.rglob("*"):
+        with contextlib.suppress(OSError):
+            newest = max(newest, path.stat().st_mtime)
+    return time.time() - newest >= seconds
+
+
+def _release(lock) -> None:
+    with contextlib.suppress(Exception):  # its lease lapsed, or the scheduler is away
         lock.release()
 
 

@@ -268,6 +268,9 @@ def test_grid_with_seeds_merges_every_point(client, tmp_path, time_limit):
     assert ds.restitution.values.tolist() == [0.7] and ds.seed.values.tolist() == [1, 2]
     assert ds.attrs["failed"] == 0 and ds.attrs["points_ran"] == 4
     assert len(point_dirs(tmp_path)) == 4
+    # the kernels were cached and each point wrote its own files: no worker took a
+    # cluster-wide lock (xarray's per-file write lock would have opened a client on it)
+    assert not any(client.run(_has_client).values())
     on_disk = xr.open_dataset(tmp_path / "sweep.nc", engine="h5netcdf")
     for stress in (1e-3, 3e-3):
         for seed in (1, 2):
@@ -423,6 +426,10 @@ def _stacks() -> str:
     """Every thread's stack in this process (run on a worker by the stall report)."""
     return "\n".join(f"thread {ident}:\n" + "".join(traceback.format_stack(frame))
                      for ident, frame in sys._current_frames().items())  # fmt: skip
+
+
+def _has_client(dask_worker) -> bool:
+    return dask_worker._client is not None
 
 
 def _kernels_cached() -> bool:
@@ -599,3 +606,36 @@ def test_a_point_whose_result_dask_never_hands_back_is_read_from_its_file(
     first = sorted(load_sweep(sweep_of(seeds=[1, 2])).points, key=lambda p: p.index)[0]
     on_disk = read_netcdf(tmp_path / first.name / "results.nc")
     assert float(ds.f_xy.values.ravel()[0]) == float(on_disk.f_xy)
+
+
+_AS_COMPLETED = distributed.as_completed
+
+
+class _Deaf:
+    """``distributed.as_completed`` that never yields the future of point 0 (as one was seen
+    to do after a worker died: the future finished, the iterator kept it for good)."""
+
+    def __init__(self, futures):
+        self._inner = _AS_COMPLETED(futures)
+
+    def next_batch(self, block=True):
+        return [f for f in self._inner.next_batch(block) if "-point-0-" not in str(f.key)]
+
+    def __getattr__(self, name):
+        return getattr(self._inner, name)
+
+
+def test_a_finished_point_that_as_completed_never_yields_is_taken(
+    tmp_path, monkeypatch, time_limit
+):
+    import granflow.sweep as sweep_module
+
+    monkeypatch.setattr(distributed, "as_completed", _Deaf)
+    monkeypatch.setattr(sweep_module, "LOST_POLL", 0.2)
+    with distributed.Client(processes=False, n_workers=1, threads_per_worker=2,
+                            dashboard_address=None) as threads:  # fmt: skip
+        with time_limit(TIME_LIMIT):
+            ds = run_sweep(sweep_of(seeds=[1, 2]), tmp_path, client=threads)
+    assert ds.attrs["failed"] == 0 and ds.attrs["points"] == 2 and ds.attrs["points_ran"] == 2
+    assert int(ds.failed.values.sum()) == 0
+    assert all(np.isfinite(ds.f_xy.values.ravel()))

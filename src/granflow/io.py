@@ -12,6 +12,7 @@ import importlib.util
 import json
 import math
 import os
+import sys
 import tempfile
 from collections.abc import Iterator, Mapping
 from pathlib import Path
@@ -183,8 +184,23 @@ def write_netcdf(ds: Any, path: PathLike) -> None:
     # costs h5netcdf an attribute of its own (a fifth of the time of writing results.nc)
     encoding = {name: {"_FillValue": None} for name, var in out.variables.items()
                 if var.dtype.kind == "f"}  # fmt: skip
-    with atomic_path(path) as tmp:
+    with atomic_path(path) as tmp, _local_scheduler():
         out.to_netcdf(tmp, engine="h5netcdf", encoding=encoding)
+
+
+@contextlib.contextmanager
+def _local_scheduler():
+    """In a dask worker, xarray would lock each file it writes with a cluster-wide lock (a
+    client of the worker's own, a scheduler round trip per file, and a lease a dying writer
+    holds for half a minute); the file is a temporary one of this process alone, so it is
+    written under dask's local scheduler, whose lock is this process's."""
+    if "distributed" not in sys.modules:  # no dask cluster can be in use
+        yield
+        return
+    import dask
+
+    with dask.config.set(scheduler="synchronous"):
+        yield
 
 
 def read_netcdf(path: PathLike) -> Any:

@@ -78,7 +78,8 @@ RESUBMITS = 2
 #: Seconds a point's results.nc may stand finished while dask has not handed its task's
 #: result back before the sweep reads the point from the file (dask can lose the message of a
 #: task rerun after a worker died: the future then never completes); checked every
-#: :data:`LOST_POLL` seconds
+#: :data:`LOST_POLL` seconds, as is every pending future's state (a finished one that
+#: ``as_completed`` has not yielded is taken then)
 LOST_GRACE = 20.0
 LOST_POLL = 1.0
 #: Seconds between a waiting worker's looks at the kernel cache while another compiles, and
@@ -813,18 +814,21 @@ def _execute(client, sweep: Sweep, todo: list[Point], outdir: Path, tally: _Tall
             import h5netcdf  # noqa: F401  (for sweep.nc; imported while the points run)
         done_iter = distributed.as_completed(list(pending))
         last_check = time.monotonic()
-        while not done_iter.is_empty():
+        # until every point has its outcome (not until as_completed is empty: after a worker
+        # died, it was seen to hold a future that had finished and never yield it)
+        while pending:
             ready = done_iter.next_batch(block=False)
+            if not ready and time.monotonic() - last_check >= LOST_POLL:
+                last_check = time.monotonic()
+                ready = [future for future in pending if future.done()]
+                for future, p, result in _lost(pending, outdir, started):
+                    log(f"point {p.index}: dask did not hand back its result; read from "
+                        f"{outdir / p.name / 'results.nc'}")  # fmt: skip
+                    pending.pop(future)
+                    future.cancel()
+                    outcome[p.index] = result
+                    tally.finished(p.index, True)
             if not ready:
-                if time.monotonic() - last_check >= LOST_POLL:
-                    last_check = time.monotonic()
-                    for future, p, result in _lost(pending, outdir, started):
-                        log(f"point {p.index}: dask did not hand back its result; read from "
-                            f"{outdir / p.name / 'results.nc'}")  # fmt: skip
-                        pending.pop(future)
-                        future.cancel()
-                        outcome[p.index] = result
-                        tally.finished(p.index, True)
                 time.sleep(0.05)
                 continue
             for future in ready:

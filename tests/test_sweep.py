@@ -254,6 +254,78 @@ def test_the_embedded_cluster_listens_on_loopback_only(cluster, client):
     assert set(env.values()) == {str(KERNEL_CACHE.parent)}
 
 
+def test_the_embedded_cluster_warms_its_workers_and_keeps_dask_quiet(tmp_path, time_limit):
+    from granflow import _jit
+
+    # the kernels compiled (or loaded) and cached here first: the workers find them cached
+    run_config(load_config(BASE), tmp_path / "first", log=lambda m: None)
+    assert _jit.kernels_cached()
+
+    def state(dask_worker):
+        import sys
+
+        import dask
+
+        from granflow import sweep_worker
+
+        warm = sweep_worker.WARM.wait(TIME_LIMIT)
+        engine = sys.modules.get("granflow.engine")
+        return {
+            "warm": warm,
+            "point_started": sweep_worker.POINT_STARTED.is_set(),
+            "modules": [m for m in ("granflow.runner", "xarray", "h5netcdf", "h5py")
+                        if m in sys.modules],
+            "run_events_loaded": len(engine.run_events.overloads) if engine else 0,
+            "callbacks": sorted(dask_worker.periodic_callbacks),
+            "memory_monitor": dask_worker.memory_manager.memory_monitor_interval,
+            "tick": dask.config.get("distributed.admin.tick.interval"),
+            "numba_threads": os.environ.get("NUMBA_NUM_THREADS"),
+        }  # fmt: skip
+
+    before = os.environ.get("GRANFLOW_CACHE_DIR")
+    os.environ["GRANFLOW_CACHE_DIR"] = str(_jit.KERNEL_CACHE.parent)
+    try:
+        with time_limit(TIME_LIMIT), local_cluster(1) as cluster:
+            with distributed.Client(cluster) as c:
+                states = list(c.run(state).values())
+                pids = list(c.run(os.getpid).values())
+                stealing = c.run_on_scheduler(lambda dask_scheduler: (
+                    "stealing" in dask_scheduler.extensions))  # fmt: skip
+    finally:
+        if before is None:
+            del os.environ["GRANFLOW_CACHE_DIR"]
+        else:
+            os.environ["GRANFLOW_CACHE_DIR"] = before
+    (s,) = states
+    # warm before any point ran: the runner, xarray and h5netcdf imported, the engine's
+    # kernel loaded from the cache
+    assert s["warm"] and not s["point_started"]
+    assert s["modules"] == ["granflow.runner", "xarray", "h5netcdf", "h5py"]
+    assert s["run_events_loaded"] >= 1
+    # no statistical profiler, the monitors slowed, no numba thread pool beside the point
+    assert "profile" not in s["callbacks"] and "heartbeat" in s["callbacks"]
+    assert s["memory_monitor"] == 1.0 and s["tick"] == "1s"
+    assert s["numba_threads"] == "1"
+    assert not stealing  # one point per single-threaded worker: nothing to steal
+    # closed: the worker process has ended
+    assert not any(psutil.pid_exists(pid) for pid in pids)
+
+
+def test_the_merge_warm_up_writes_beside_a_dask_client_without_errors(client, caplog):
+    # where a dask client is about, xarray would lock a file it writes with a dask lock,
+    # which cannot lock a file in memory (the scheduler logs errors): the warm-up does not
+    # go through xarray's writer
+    import logging
+
+    from granflow.sweep_worker import warm_xarray
+
+    assert distributed.default_client() is client
+    with caplog.at_level(logging.ERROR):
+        warm_xarray()
+        client.run_on_scheduler(lambda: None)  # the scheduler has handled what came in
+    assert not [r for r in caplog.records if r.levelno >= logging.ERROR], caplog.text
+
+
 # --------------------------------------------------------------------------------------------
 # Sweeps
 

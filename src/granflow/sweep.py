@@ -87,6 +87,23 @@ LOST_POLL = 1.0
 #: compiles in a burst) before the waiting ones go on without the lock
 COMPILE_POLL = 2.0
 COMPILE_QUIET = 10.0
+#: dask settings of the embedded cluster, beyond its defaults. A point is one long,
+#: single-threaded, CPU-bound task queued at the scheduler: there is nothing to steal, and
+#: dask's statistical profiler (which samples every thread's stack a hundred times a second),
+#: its event-loop watch (fifty times a second) and its memory and system monitors (ten and
+#: two times a second) each wake a thread that takes the worker's core from its point, and
+#: the scheduler's and nannies' from the points of all. Measured on an idle two-worker
+#: cluster: 30 ms of processor time per second in each worker and 44 in the sweep's process
+#: at dask's defaults, 4.5 and 12 with these (any one of the fast timers alone keeps the
+#: event loops waking). The memory monitor still enforces the workers' memory limits, once
+#: a second. See benchmarks/bench_sweep.py --timeline.
+QUIET_CLUSTER: dict[str, Any] = {
+    "distributed.scheduler.work-stealing": False,
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "2s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
 #: Sweeps larger than this are refused (a typo in a grid multiplies quickly)
 MAX_POINTS = 100_000
 SWEEP_KEYS = ("base", "mode", "seeds", "vary")
@@ -573,6 +590,9 @@ def run_point(config: Mapping[str, Any], point_dir: str, index: int = 0,
     run it otherwise. Its own failure is returned, not raised: ``{"status": "failed",
     "error": ...}``; else ``"done"`` or ``"skipped"``, with ``resumed``, ``seconds`` and its
     ``results`` (the Dataset in results.nc)."""
+    from granflow import sweep_worker
+
+    sweep_worker.POINT_STARTED.set()  # the worker's warm-up leaves the kernels to the point
     from granflow.io import netcdf_attrs
     from granflow.runner import run_config
 
@@ -637,7 +657,9 @@ def local_cluster(workers: int | None = None, dashboard: bool = False):
     """The embedded cluster: ``workers`` (default: one per core) single-threaded worker
     processes, each with a nanny that restarts it if it dies; the scheduler, workers and
     nannies listen on 127.0.0.1 only; the dashboard is off unless asked for (then on
-    127.0.0.1 too). The workers share the compiled-kernel cache (``GRANFLOW_CACHE_DIR``)."""
+    127.0.0.1 too). The workers share the compiled-kernel cache (``GRANFLOW_CACHE_DIR``), warm
+    up while the cluster starts (:mod:`granflow.sweep_worker`), and run with dask's
+    :data:`QUIET_CLUSTER` settings."""
     distributed = _distributed()
     import dask
 
@@ -658,11 +680,15 @@ def local_cluster(workers: int | None = None, dashboard: bool = False):
                  "NUMBA_DISABLE_JIT"):  # fmt: skip
         if name in os.environ:
             env[name] = os.environ[name]
+    # one thread per worker, and one worker per core: no thread pool of numba's beside it
+    # (dask's nanny sets the BLAS and OpenMP ones to one thread)
+    env.setdefault("NUMBA_NUM_THREADS", "1")
     settings: dict[str, Any] = {
         "distributed.scheduler.allowed-failures": ALLOWED_FAILURES,
         # one task per single-threaded worker: the others wait at the scheduler, so a dying
         # worker takes only the point it was running with it
         "distributed.scheduler.worker-saturation": 1.0,
+        **QUIET_CLUSTER,
     }
     if not dashboard:
         # dask's scheduler always runs an HTTP server; without the dashboard it serves only
@@ -680,6 +706,8 @@ def local_cluster(workers: int | None = None, dashboard: bool = False):
             worker_dashboard_address=None,
             silence_logs=logging.ERROR,
             env=env,
+            # each worker imports the runner and loads the kernels while the cluster starts
+            preload=["granflow.sweep_worker"],
         )
 
 
@@ -773,12 +801,49 @@ def _progress_bar(console):
         TimeRemainingColumn(),
         console=console,
         transient=False,
+        # points take seconds to hours: twice a second is plenty, and every refresh takes
+        # the parent's thread a millisecond from a core the workers share
+        refresh_per_second=2,
     )
 
 
-def _execute(client, sweep: Sweep, todo: list[Point], outdir: Path, tally: _Tally,
-             log: Callable[[str], None]) -> dict[int, dict[str, Any]]:  # fmt: skip
-    """Run ``todo`` on ``client``; every point's outcome by index."""
+class _Warm:
+    """The imports and first uses of xarray, h5netcdf and h5py that merging and writing
+    sweep.nc would otherwise pay for after the last point (about a second of the
+    parent's time), done in a thread once a core is idle; :meth:`join` before the merge."""
+
+    def __init__(self):
+        self.thread: threading.Thread | None = None
+
+    def start(self) -> None:
+        if self.thread is None:
+            self.thread = threading.Thread(target=self._run, name="granflow-merge-warm",
+                                           daemon=True)  # fmt: skip
+            self.thread.start()
+
+    @staticmethod
+    def _run() -> None:
+        with contextlib.suppress(Exception):  # a warm-up only: the merge imports them anyway
+            from granflow.sweep_worker import warm_xarray
+
+            warm_xarray()
+
+    def join(self) -> None:
+        if self.thread is not None:
+            self.thread.join()
+
+
+def _execute(
+    client,
+    sweep: Sweep,
+    todo: list[Point],
+    outdir: Path,
+    tally: _Tally,
+    log: Callable[[str], None],
+    merge_warm: _Warm,
+) -> dict[int, dict[str, Any]]:
+    """Run ``todo`` on ``client``; every point's outcome by index. ``merge_warm`` is started
+    once fewer points remain unfinished than the cluster has threads."""
     distributed = _distributed()
     token = uuid.uuid4().hex[:8]
     topic = f"granflow-sweep-{token}"
@@ -808,10 +873,14 @@ def _execute(client, sweep: Sweep, todo: list[Point], outdir: Path, tally: _Tall
     attempts = {p.index: 0 for p in todo}
     pending: dict[Any, Point] = {}
     try:
+        slots = max(1, sum(client.nthreads().values()))
+    except Exception:  # the scheduler is away: the merge is prepared when the points end
+        slots = 0
+    try:
         for p in todo:
             pending[submit(p, 0)] = p
-        with contextlib.suppress(ImportError):
-            import h5netcdf  # noqa: F401  (for sweep.nc; imported while the points run)
+        if len(pending) < slots:
+            merge_warm.start()  # a core has no point to run
         done_iter = distributed.as_completed(list(pending))
         last_check = time.monotonic()
         # until every point has its outcome (not until as_completed is empty: after a worker
@@ -826,6 +895,8 @@ def _execute(client, sweep: Sweep, todo: list[Point], outdir: Path, tally: _Tall
                         f"{outdir / p.name / 'results.nc'}")  # fmt: skip
                     pending.pop(future)
                     future.cancel()
+                    if len(pending) < slots:
+                        merge_warm.start()
                     outcome[p.index] = result
                     tally.finished(p.index, True)
             if not ready:
@@ -835,6 +906,8 @@ def _execute(client, sweep: Sweep, todo: list[Point], outdir: Path, tally: _Tall
                 if future not in pending:  # a lost point's future, cancelled once read
                     continue
                 p = pending.pop(future)
+                if len(pending) < slots:
+                    merge_warm.start()  # a core has no point left to run
                 try:
                     result = future.result()
                 except distributed.KilledWorker as err:
@@ -947,13 +1020,15 @@ def run_sweep(
         bar = _progress_bar(console or Console(stderr=True))
     tally = _Tally(len(sw.points), bar)
     closing: list[threading.Thread] = []
+    merge_warm = _Warm()
     try:
         with contextlib.ExitStack() as stack:
             if bar is not None:
                 stack.enter_context(bar)
             cl = stack.enter_context(_connect(client, scheduler, workers, dashboard, log,
                                               closing))  # fmt: skip
-            outcome = _execute(cl, sw, list(sw.points), out, tally, log)
+            outcome = _execute(cl, sw, list(sw.points), out, tally, log, merge_warm)
+        merge_warm.join()
         return _finish(sw, outcome, out)
     finally:
         for thread in closing:
@@ -1137,7 +1212,10 @@ def merge_results(sweep: Sweep, results: Mapping[int, Any], errors: Mapping[int,
                 continue
             if all(k in ds.attrs and _same(np.asarray(ds.attrs[k]), np.asarray(v)) for ds in done):
                 attrs[k] = v
-    return xr.Dataset(variables, coords=out_coords, attrs=attrs)
+    # coordinates first: h5netcdf writes a dimension's coordinate before the variables along
+    # it, rather than a placeholder it replaces afterwards (a tenth of writing sweep.nc)
+    merged = xr.Dataset(coords=out_coords, attrs=attrs)
+    return merged.assign(variables)
 
 
 def _stack(sweep, results, pos, shape, name, var) -> np.ndarray:

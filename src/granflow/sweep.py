@@ -714,8 +714,8 @@ def local_cluster(workers: int | None = None, dashboard: bool = False):
 @contextlib.contextmanager
 def _connect(client, scheduler, workers, dashboard, log, closing: list) -> Iterator[Any]:
     """A client: the one given, one of the scheduler at ``scheduler``, or one of a new
-    embedded cluster. The embedded cluster is closed in a thread appended to ``closing``
-    (its worker processes take a second or two to exit; the results are merged meanwhile)."""
+    embedded cluster. The embedded cluster and its client are closed in a thread appended to
+    ``closing`` (that takes a few tenths of a second; the results are merged meanwhile)."""
     if client is not None:
         yield client
         return
@@ -732,18 +732,26 @@ def _connect(client, scheduler, workers, dashboard, log, closing: list) -> Itera
             c.close()
         return
     cluster = local_cluster(workers, dashboard)
+    c = None
     try:
         c = distributed.Client(cluster)
-        try:
-            if dashboard and log is not None:
-                log(f"dashboard: {cluster.dashboard_link}")
-            yield c
-        finally:
-            c.close()
+        if dashboard and log is not None:
+            log(f"dashboard: {cluster.dashboard_link}")
+        yield c
     finally:
-        closer = threading.Thread(target=cluster.close, name="granflow-cluster-close")
+        closer = threading.Thread(target=_close, args=(c, cluster), name="granflow-cluster-close")
         closer.start()
         closing.append(closer)
+
+
+def _close(client, cluster) -> None:
+    """Close the embedded cluster's client, then the cluster (in a thread: the results are
+    merged meanwhile)."""
+    try:
+        if client is not None:
+            client.close()
+    finally:
+        cluster.close()
 
 
 class _Tally:

@@ -8,7 +8,11 @@ Each side runs in a fresh Python process, as a user would run it, start-up inclu
 * serial: one process calling ``granflow.runner.run_config`` on each point in turn;
 * sweep: one process calling ``granflow.sweep.run_sweep(sweep, dir, workers=...)``: it starts
   an embedded cluster of ``--workers`` processes, runs the points on it (the workers' imports
-  included), merges them, writes sweep.nc and closes the cluster.
+  included), merges them, writes sweep.nc and closes the cluster;
+* the machine's floor: ``--workers`` copies of the serial process at once, each with its
+  share of the points, no dask at all. No sweep can beat it; on a machine whose cores slow
+  each other down (shared caches, memory bandwidth, a hypervisor) its ratio is above
+  1 / workers, and the sweep's ratio is best read beside it.
 
     python benchmarks/bench_sweep.py --timeline          # where a sweep's seconds go
 
@@ -195,6 +199,24 @@ def timed(script: str, *args: str) -> dict:
     return record
 
 
+def split(points: int, settle: float, average: float, workers: int, tmp: str) -> dict:
+    """The machine's own floor for any split of the work: the serial script in ``workers``
+    plain processes at once, each with its share of the points (no dask): the wall time from
+    the first launch to the last exit, and the simulation time summed over them."""
+    seeds = list(range(1, points + 1))
+    shares = [seeds[k::workers] for k in range(workers)]
+    t0 = time.perf_counter()
+    procs = []
+    for k, share in enumerate(s for s in shares if s):
+        args = [json.dumps({**sweep_of(1, settle, average), "seeds": share}), f"{tmp}/split{k}"]
+        command = [sys.executable, "-c", SERIAL, *args]
+        procs.append(subprocess.Popen(command, stdout=subprocess.PIPE, text=True))
+    outs = [json.loads(p.communicate()[0].strip().splitlines()[-1]) for p in procs]
+    if any(p.returncode for p in procs):
+        raise RuntimeError("a split process failed")
+    return {"wall": time.perf_counter() - t0, "runs": sum(sum(o["runs"]) for o in outs)}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description="sweep against serial wall time")
     parser.add_argument("--points", type=int, default=8)
@@ -225,6 +247,7 @@ def main(argv=None) -> int:
         for k in range(args.repeat):
             serial = timed(SERIAL, sweep, f"{tmp}/serial{k}")
             swept = timed(SWEEP, sweep, f"{tmp}/sweep{k}", str(args.workers))
+            floor = split(args.points, args.settle, args.average, args.workers, f"{tmp}/{k}")
             t_serial, t_sweep = serial["process"], swept["process"]
             records.append({
                 "points": args.points,
@@ -241,6 +264,9 @@ def main(argv=None) -> int:
                 "serial_run_seconds": sum(serial["runs"]),
                 "sweep_run_seconds": sum(swept["runs"]),
                 "sweep_steps": {k: swept[k] for k in ("imports", "run_sweep")},
+                "split_seconds": floor["wall"],
+                "split_ratio": floor["wall"] / t_serial,
+                "split_run_seconds": floor["runs"],
                 "load_average": os.getloadavg()[0],
             })  # fmt: skip
     if args.json:
@@ -257,6 +283,10 @@ def main(argv=None) -> int:
               f"{r['sweep_steps']['run_sweep']:.2f} s; overhead beyond the points' own wall "
               f"times {r['overhead_per_point_own']:.3f} s per point; serial start-up "
               f"{r['serial_start_seconds']:.2f} s")  # fmt: skip
+        print(f"  this machine's floor: {r['workers']} plain processes at once, each with its "
+              f"share of the points (no dask), {r['split_seconds']:.2f} s: ratio "
+              f"{r['split_ratio']:.3f}; simulation {r['split_run_seconds']:.2f} s "
+              "summed")  # fmt: skip
     return 0
 
 

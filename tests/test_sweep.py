@@ -330,6 +330,32 @@ def test_the_merge_warm_up_writes_beside_a_dask_client_without_errors(client, ca
 # Sweeps
 
 
+def test_a_variable_some_points_lack_is_merged_with_nan_at_those():
+    # a chute that was not averaged (still accelerating) has no averages: the others keep
+    # theirs, along with their profiles, and that point holds NaN
+    from granflow.sweep import merge_results
+
+    sw = load_sweep(sweep_of(seeds=[1, 2, 3]))
+    y = np.linspace(0.5, 4.5, 5)
+    results = {}
+    for p in sw.points:
+        seed = p.values["run.seed"]
+        data = {"collisions_per_particle": ((), 10.0 * seed)}
+        if seed != 2:
+            data |= {"flow_rate": ((), 1.5 * seed), "u": (("y",), seed * y)}
+        results[p.index] = xr.Dataset(data, coords={"y": ("y", y)} if seed != 2 else {})
+    ds = merge_results(sw, results, {})
+    assert ds.seed.values.tolist() == [1, 2, 3]
+    assert ds.collisions_per_particle.values.tolist() == [10.0, 20.0, 30.0]
+    np.testing.assert_array_equal(ds.flow_rate.values, [1.5, np.nan, 4.5])
+    assert ds.u.dims == ("seed", "y")
+    np.testing.assert_array_equal(ds.u.values[0], y)
+    assert np.isnan(ds.u.values[1]).all()
+    np.testing.assert_array_equal(ds.u.values[2], 3 * y)
+    np.testing.assert_array_equal(ds.y.values, y)
+    assert ds.failed.values.tolist() == [0, 0, 0]
+
+
 def test_grid_with_seeds_merges_every_point(client, tmp_path, time_limit):
     sweep = sweep_of(seeds=[1, 2], vary={"cell.normal_stress": [1e-3, 3e-3],
                                          "material.restitution": [0.7]})  # fmt: skip

@@ -1099,15 +1099,24 @@ def merge_results(sweep: Sweep, results: Mapping[int, Any], errors: Mapping[int,
     names_taken: set[str] = set()
     dim_map: dict[str, str] = {}
     if done:
-        ref = done[0]
-        # plain Variables (a Dataset builds a DataArray on every lookup)
+        # plain Variables (a Dataset builds a DataArray on every lookup). A variable that only
+        # some points have (a chute that was not averaged has no averages) is taken from
+        # those, NaN at the others: each name's reference is the first point that has it
         tables = [ds.variables for ds in done]
-        rv = tables[0]
-        sizes = {d: n for d, n in ref.sizes.items() if all(ds.sizes.get(d) == n for ds in done)}
+        rv: dict[str, Any] = {}
+        for t in tables:
+            for name, var in t.items():
+                rv.setdefault(name, var)
+        coord_names = list(dict.fromkeys(c for ds in done for c in ds.coords))
+        lengths: dict[str, set[int]] = {}
+        for ds in done:
+            for d, n in ds.sizes.items():
+                lengths.setdefault(d, set()).add(n)
+        sizes = {d: next(iter(ns)) for d, ns in lengths.items() if len(ns) == 1}
 
         def agree(name: str, dims: tuple[str, ...]) -> bool:
-            return all(name in t and t[name].dims == dims and _same(t[name].values,
-                       rv[name].values) for t in tables)  # fmt: skip
+            return all(t[name].dims == dims and _same(t[name].values, rv[name].values)
+                       for t in tables if name in t)  # fmt: skip
 
         # result dimensions: keep an index coordinate that agrees across points; else index
         # the dimension by a 1-D coordinate that does; else leave it without one
@@ -1117,8 +1126,8 @@ def merge_results(sweep: Sweep, results: Mapping[int, Any], errors: Mapping[int,
             if d in rv and agree(d, (d,)):
                 index_names.add(d)
                 continue
-            for c in ref.coords:
-                if c not in ref.dims and rv[c].dims == (d,) and agree(c, (d,)):
+            for c in coord_names:
+                if c not in lengths and rv[c].dims == (d,) and agree(c, (d,)):
                     dim_map[d] = c
                     index_names.add(c)
                     break
@@ -1134,12 +1143,12 @@ def merge_results(sweep: Sweep, results: Mapping[int, Any], errors: Mapping[int,
                 continue
             if var.dtype.kind not in "biuf":
                 continue
-            if not all(name in t and t[name].dims == var.dims and t[name].shape == var.shape
-                       for t in tables):  # fmt: skip
+            if not all(t[name].dims == var.dims and t[name].shape == var.shape
+                       for t in tables if name in t):  # fmt: skip
                 continue
             new_dims = tuple(dim_map.get(d, d) for d in var.dims)
             out_name = renamed.get(name, name)
-            is_coord = name in ref.coords
+            is_coord = name in coord_names
             if is_coord and agree(name, var.dims):
                 coords[out_name] = (new_dims, var.values, dict(var.attrs))
                 continue
@@ -1227,14 +1236,19 @@ def merge_results(sweep: Sweep, results: Mapping[int, Any], errors: Mapping[int,
 
 
 def _stack(sweep, results, pos, shape, name, var) -> np.ndarray:
-    complete = len(results) == len(sweep.points)
+    """``name`` of every point along the sweep's dimensions; NaN at a point that failed or
+    has no such variable."""
+    complete = len(results) == len(sweep.points) and all(
+        name in ds.variables for ds in results.values()
+    )
     dtype = var.dtype if complete else np.result_type(var.dtype, np.float64)
     if dtype.kind == "b" and not complete:
         dtype = np.dtype(np.float64)
     fill = 0 if complete else np.nan
     arr = np.full((*shape, *var.shape), fill, dtype=dtype)
     for index, ds in results.items():
-        arr[pos[index]] = ds.variables[name].values
+        if name in ds.variables:
+            arr[pos[index]] = ds.variables[name].values
     return arr
 
 

@@ -16,6 +16,7 @@ guard's share of the collisions and the collision rate.
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
 import sys
 from pathlib import Path
@@ -48,6 +49,18 @@ def _pm(value: float, err: float) -> str:
     return f"{value:.{digits}f} ± {err:.1g}"
 
 
+def _regime(outdir: Path, point) -> str:
+    """A point's regime as its results.nc records it (``failed`` if it has none)."""
+    from granflow.io import read_netcdf
+
+    if int(point["failed"]):
+        return "failed"
+    res = read_netcdf(outdir / str(point["point_dir"].values) / "results.nc")
+    regime = str(res["regime"].values) if "regime" in res else "?"
+    steady = float(res["steady_while_averaging"]) if "steady_while_averaging" in res else 1.0
+    return f"{regime} (drifting)" if regime == "steady" and steady < 1.0 else regime
+
+
 def report(outdir: Path) -> str:
     import numpy as np
     import xarray as xr
@@ -66,25 +79,48 @@ def report(outdir: Path) -> str:
         f"{list(SEEDS)}. Values are means over the seeds that were averaged; errors the larger",
         "of the runs' own (blocking) and the seeds' spread. `tc share` is the share of",
         "collisions the guard made elastic and smooth; `tc x rate` is tc over the mean time",
-        "between a disk's collisions; `averaged` counts the seeds whose flow was steady enough",
-        "to average (a run still accelerating after settling is not averaged); a run whose",
-        "time stopped (a lasting contact hard disks cannot follow) failed with that message.",
+        "between a disk's collisions. `regimes` gives each seed's: only a steady flow is",
+        'averaged ("drifting": it failed the drift test while averaged); an arrested flow',
+        "came to rest (a collapsing bed) and an accelerating one was still speeding up after",
+        "settling; a failed run's time stopped (a lasting contact hard disks cannot follow).",
         f"In a steady flow the friction on the floor is tan({angle:g} deg) = "
         f"{math.tan(math.radians(angle)):.4f}, whatever tc.",
         "",
     ]
-    head = ["tc", "averaged", "failed", "tc share", "tc x rate", *QUANTITIES]
+    head = ["tc", "regimes", "tc share", "tc x rate", *QUANTITIES]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for k, tc in enumerate(ds["tc"].values):
-        point = raw.isel(tc=k)
-        averaged = int(np.isfinite(point["flow_rate"].values).sum())
-        failed = int(point["failed"].values.sum())
         at = ds.isel(tc=k)
         rate = float(at["collision_rate"]) if "collision_rate" in at else math.nan
-        row = [f"{tc:g}", str(averaged), str(failed), f"{float(at['tc_share']):.3g}",
+        share = float(at["tc_share"])
+        row = [f"{tc:g}", ", ".join(_regime(outdir, raw.isel(tc=k, seed=j))
+                                    for j in range(raw.sizes["seed"])),
+               f"{share:.3g}" if math.isfinite(share) else "-",
                f"{tc * rate:.3g}" if math.isfinite(rate) else "-"]  # fmt: skip
         row += [_pm(float(at[q]), float(at.get(f"{q}_err", math.nan))) for q in QUANTITIES]
         lines.append("| " + " | ".join(row) + " |")
+    # the flow rate over the tc whose seeds were all steady and averaged
+    both = [k for k in range(ds.sizes["tc"])
+            if np.isfinite(raw["flow_rate"].isel(tc=k).values).all()]  # fmt: skip
+    if len(both) >= 2:
+        q = [float(ds["flow_rate"].isel(tc=k)) for k in both]
+        tcs = [float(ds["tc"].values[k]) for k in both]
+        rising = all(b > a for a, b in itertools.pairwise(q))
+        friction = [float(ds["friction_floor"].isel(tc=k)) for k in both]
+        lines += [
+            "",
+            "## What it shows",
+            "",
+            f"Over the tc at which both seeds were averaged ({tcs[0]:g} to {tcs[-1]:g}), the",
+            f"flow rate goes from {q[0]:.3g} to {q[-1]:.3g}"
+            + (", rising at every step: it has no plateau. The chute's flow rate is not"
+               " converged in tc; tc acts as a material property (the longer it is, the more"
+               " of the dense layers' collisions the guard makes elastic, and the faster the"
+               " flow), and a chute result holds for the tc it was run at." if rising else "."),
+            f"The floor's friction stays at tan(angle) (from {min(friction):.4f} to"
+            f" {max(friction):.4f}): the momentum balance holds whatever tc.",
+            "At shorter tc not every seed could be averaged (the regimes above).",
+        ]  # fmt: skip
     errors = sorted({str(e) for e in raw["error"].values.ravel() if str(e)})
     if errors:
         lines += ["", "Failures:", ""] + [f"* {e}" for e in errors]

@@ -148,6 +148,17 @@ def test_seed_mean_is_the_mean_with_the_standard_error():
     assert red["point_dirs"].values.tolist() == [["p0s1", "p0s2"], ["p1s1", "p1s2"]]
 
 
+def test_seed_mean_counts_only_the_seeds_with_a_value():
+    # a seed that failed or was not averaged holds NaN: the mean and its error are those of
+    # the others (one seed: its own error; two: the larger of spread and own errors)
+    ds = xr.Dataset({"a": (("point", "seed"), [[1.0, np.nan, 3.0], [4.0, np.nan, np.nan]]),
+                     "a_err": (("point", "seed"), [[0.1, np.nan, 0.1], [0.3, np.nan, np.nan]])},
+                    coords={"seed": [1, 2, 3]})  # fmt: skip
+    red = seed_mean(ds)
+    np.testing.assert_allclose(red["a"], [2.0, 4.0])
+    np.testing.assert_allclose(red["a_err"], [math.sqrt(2.0) / math.sqrt(2.0), 0.3])
+
+
 def _maxwellian_point(f):
     x = np.arange(0.05, 4.0, 0.1)
     return xr.Dataset({"f_X": ("X", f(x))}, coords={"X": x})

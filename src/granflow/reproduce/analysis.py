@@ -54,7 +54,8 @@ def seed_mean(ds: xr.Dataset) -> xr.Dataset:
     """``ds`` with its ``seed`` dimension averaged out: every numeric variable is the mean over
     the seeds, and ``<name>_err`` the standard error of that mean, the larger of the spread
     over seeds, s / sqrt(n), and the runs' own errors (a ``<name>_err`` of each run, combined
-    as sqrt(sum err^2) / n). Counts are summed; the point directories of every seed are kept
+    as sqrt(sum err^2) / n), n the number of seeds with a value (NaN marks a run that failed
+    or was not averaged). Counts are summed; the point directories of every seed are kept
     as ``point_dirs`` along ``seed_run``. A Dataset without seeds is returned with its own
     errors."""
     if "seed" not in ds.dims:
@@ -75,13 +76,16 @@ def seed_mean(ds: xr.Dataset) -> xr.Dataset:
         mean = var.mean("seed", skipna=True)
         mean.attrs = dict(var.attrs)
         out[name] = mean
+        # over the seeds that have a value (a failed or unaveraged run holds NaN)
+        have = var.count("seed") if var.dtype.kind == "f" else xr.full_like(mean, n, dtype=int)
         if n > 1 and var.dtype.kind == "f":
-            spread = var.std("seed", ddof=1, skipna=True) / math.sqrt(n)
+            spread = var.std("seed", ddof=1, skipna=True) / np.sqrt(have.where(have > 1))
         else:
             spread = xr.full_like(mean, np.nan, dtype=float)
         own = ds.get(f"{name}_err")
         if own is not None and "seed" in own.dims:
-            inner = np.sqrt((own**2).sum("seed", skipna=True)) / n
+            inner = np.sqrt((own.where(np.isfinite(var)) ** 2).sum("seed", skipna=True))
+            inner = (inner / have.where(have > 0)).where(have > 0)
             err = xr.where(np.isfinite(spread), np.fmax(spread, inner), inner)
         else:
             err = spread

@@ -40,15 +40,6 @@ def run(outdir: Path, workers: int | None) -> None:
     print(f"{int(ds.attrs.get('failed', 0))} failed", flush=True)
 
 
-def _pm(value: float, err: float) -> str:
-    if not math.isfinite(value):
-        return "-"
-    if not math.isfinite(err) or err <= 0:
-        return f"{value:.4g}"
-    digits = max(0, 1 - math.floor(math.log10(err)))
-    return f"{value:.{digits}f} ± {err:.1g}"
-
-
 def _regime(outdir: Path, point) -> str:
     """A point's regime as its results.nc records it (``failed`` if it has none)."""
     from granflow.io import read_netcdf
@@ -65,7 +56,7 @@ def report(outdir: Path) -> str:
     import numpy as np
     import xarray as xr
 
-    from granflow.reproduce.analysis import seed_mean
+    from granflow.reproduce.analysis import seed_mean, with_error
 
     raw = xr.load_dataset(outdir / "sweep.nc", engine="h5netcdf")
     ds = seed_mean(raw)
@@ -97,7 +88,7 @@ def report(outdir: Path) -> str:
                                     for j in range(raw.sizes["seed"])),
                f"{share:.3g}" if math.isfinite(share) else "-",
                f"{tc * rate:.3g}" if math.isfinite(rate) else "-"]  # fmt: skip
-        row += [_pm(float(at[q]), float(at.get(f"{q}_err", math.nan))) for q in QUANTITIES]
+        row += [with_error(float(at[q]), float(at.get(f"{q}_err", math.nan))) for q in QUANTITIES]
         lines.append("| " + " | ".join(row) + " |")
     # the flow rate over the tc whose seeds were all steady and averaged
     both = [k for k in range(ds.sizes["tc"])
@@ -135,8 +126,10 @@ def main(argv=None) -> int:
     parser.add_argument("--workers", type=int, default=None)
     args = parser.parse_args(argv)
     if args.report:
+        from granflow.io import write_text
+
         text = report(args.outdir)
-        (ROOT / "docs" / "chute_tc_study.md").write_text(text, encoding="utf-8")
+        write_text(ROOT / "docs" / "chute_tc_study.md", text)
         print(text)
     else:
         run(args.outdir, args.workers)

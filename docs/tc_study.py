@@ -28,6 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
+from granflow.reproduce.analysis import with_error
+
 ROOT = Path(__file__).resolve().parents[1]
 SEEDS = (1, 2)
 SETTLE_STRAIN, AVERAGE_STRAIN = 100.0, 200.0
@@ -69,13 +71,6 @@ def run(outdir: Path, workers: int) -> None:
 
         ds = run_sweep(sweep_spec(restitution, nu, n), outdir / name, workers=workers, log=log)
         print(f"[{name}] {int(ds.attrs.get('failed', 0))} failed", flush=True)
-
-
-def _pm(value: float, err: float) -> str:
-    if not math.isfinite(err) or err <= 0:
-        return f"{value:.4g}"
-    digits = max(0, 1 - math.floor(math.log10(err)))
-    return f"{value:.{digits}f} ± {err:.1g}" if abs(value) >= 1e-3 else f"{value:.3g} ± {err:.1g}"
 
 
 def _scalar(ds, name, k):
@@ -130,7 +125,7 @@ def report(outdir: Path) -> str:
                    f"{_scalar(ds, 'collision_rate', k):.3g}" if "collision_rate" in ds else "-",
                    f"{_scalar(ds, 'converged', k):.2g}"]  # fmt: skip
             for q in QUANTITIES:
-                row.append(_pm(_scalar(ds, q, k), _scalar(ds, f"{q}_err", k)))
+                row.append(with_error(_scalar(ds, q, k), _scalar(ds, f"{q}_err", k)))
             lines.append("| " + " | ".join(row) + " |")
         lines.append("")
         # the tc -> 0 value: weighted mean of the two smallest tc (first checking they agree)
@@ -181,8 +176,9 @@ def report(outdir: Path) -> str:
     ]
     for case, tc_rel, q, vk, ek, limit, limit_err, z, steady in verdicts:
         if math.isclose(tc_rel, DEFAULT_TC_RELATIVE):
-            lines.append(f"| {case} | {q} | {_pm(vk, ek)} | {_pm(limit, limit_err)} | "
-                         f"{z:+.2f} | {'yes' if steady else 'no'} |")  # fmt: skip
+            lines.append(f"| {case} | {q} | {with_error(vk, ek)} | "
+                         f"{with_error(limit, limit_err)} | {z:+.2f} | "
+                         f"{'yes' if steady else 'no'} |")  # fmt: skip
     # what the default costs: collisions per unit time against tc_relative = 1e-4
     lines += ["", "The price of a small tc is the time its recollisions take: collisions per disk",
               "per unit time, default over 1e-4:", ""]  # fmt: skip

@@ -159,6 +159,16 @@ def test_seed_mean_counts_only_the_seeds_with_a_value():
     np.testing.assert_allclose(red["a_err"], [math.sqrt(2.0) / math.sqrt(2.0), 0.3])
 
 
+def test_with_error_gives_the_error_one_digit_and_the_value_one_decimal_more():
+    from granflow.reproduce.analysis import with_error
+
+    assert with_error(19.4939, 0.134) == "19.49 ± 0.1"
+    assert with_error(0.48772, 0.0021) == "0.4877 ± 0.002"
+    assert with_error(36.221, 0.9) == "36.22 ± 0.9"
+    assert with_error(2.5e-4, 3e-5) == "0.00025 ± 3e-05"
+    assert with_error(1.5, math.nan) == "1.5" and with_error(math.nan, 0.1) == "-"
+
+
 def _maxwellian_point(f):
     x = np.arange(0.05, 4.0, 0.1)
     return xr.Dataset({"f_X": ("X", f(x))}, coords={"X": x})

@@ -25,6 +25,7 @@ __all__ = [
     "spearman",
     "wall_ratios",
     "wall_slip",
+    "with_error",
 ]
 
 #: Variables that are counts or flags: summed over seeds, never averaged with an error.
@@ -48,6 +49,18 @@ class Estimate(float):
             return "n/a"
         err = "?" if not math.isfinite(self.err) else f"{self.err:.2g}"
         return f"{float(self):.{digits}g} +- {err}"
+
+
+def with_error(value: float, err: float) -> str:
+    """``value ± err``: the error to one significant digit, the value to one decimal more
+    than that digit (values below 1e-3 to three significant digits); ``-`` for a value that
+    is not finite, the value alone without a usable error."""
+    if not math.isfinite(value):
+        return "-"
+    if not math.isfinite(err) or err <= 0:
+        return f"{value:.4g}"
+    digits = max(0, 1 - math.floor(math.log10(err)))
+    return f"{value:.{digits}f} ± {err:.1g}" if abs(value) >= 1e-3 else f"{value:.3g} ± {err:.1g}"
 
 
 def seed_mean(ds: xr.Dataset) -> xr.Dataset:

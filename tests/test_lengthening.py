@@ -47,12 +47,38 @@ def _config(cell=CELL, **run):
     })  # fmt: skip
 
 
-def _run(cfg):
-    run = CouetteRun(cfg)
+def _ran(run):
+    """``run`` (a flow's experiment) run to its end, its warnings silenced; it and its
+    results."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         run.run()
         return run, run.results()
+
+
+def _run(cfg):
+    return _ran(CouetteRun(cfg))
+
+
+class _Saved(Exception):
+    pass
+
+
+def _interrupted(cfg, path, when):
+    """The Couette run of ``cfg`` checkpointed to ``path`` at its first step where
+    ``when(run)`` holds, and stopped there: the experiment loaded back from that file."""
+
+    def save_and_stop(run):
+        if when(run):
+            run.save_checkpoint(path)
+            raise _Saved
+
+    from granflow.flows.base import load_checkpoint
+
+    with warnings.catch_warnings(), pytest.raises(_Saved):
+        warnings.simplefilter("ignore")
+        CouetteRun(cfg).run(callback=save_and_stop)
+    return load_checkpoint(path)
 
 
 # --- the factor ------------------------------------------------------------------------------
@@ -171,31 +197,13 @@ def test_the_box_has_no_limits(key):
 
 
 def test_a_run_checkpointed_while_lengthened_resumes_exactly(tmp_path):
-    from granflow.flows.base import load_checkpoint
-
     cfg = _config(average_limit=6.0)
     whole, res_whole = _run(cfg)
     assert whole.lengthened >= 1
-    path = tmp_path / "checkpoint.gfc"
-
-    class Saved(Exception):
-        pass
-
-    def save_once_lengthened(run):
-        if run.lengthened and not run.complete:
-            run.save_checkpoint(path)
-            raise Saved
-
-    run = CouetteRun(cfg)
-    with warnings.catch_warnings(), pytest.raises(Saved):
-        warnings.simplefilter("ignore")
-        run.run(callback=save_once_lengthened)
-    resumed = load_checkpoint(path)
+    resumed = _interrupted(cfg, tmp_path / "checkpoint.gfc",
+                           lambda run: run.lengthened and not run.complete)  # fmt: skip
     assert resumed.average_scale > 1.0
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        resumed.run()
-        res = resumed.results()
+    _, res = _ran(resumed)
     for name in res_whole.data_vars:
         np.testing.assert_array_equal(res[name].values, res_whole[name].values, err_msg=name)
 
@@ -212,11 +220,7 @@ def _shear(**run):
         "run": {"settle": 50, "average": 20, "settle_strain": 0, "average_strain": 0,
                 "strips": 4, "seed": 2, "progress": False, **run},
     })  # fmt: skip
-    sim = ShearRun(cfg)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        sim.run()
-        return sim, sim.results()
+    return _ran(ShearRun(cfg))
 
 
 def test_the_shear_cell_lengthens_as_the_couette_cell_does():
@@ -246,10 +250,7 @@ def _chute(**run):
     })  # fmt: skip
     sim = chute_simulation(cfg)
     sim.run(time_span=120.0, chunk=1000.0)  # the flow develops (as tests/test_chute.py)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        chute = ChuteRun(cfg, sim).run()
-        return chute, chute.results()
+    return _ran(ChuteRun(cfg, sim))
 
 
 def test_the_chute_lengthens_a_window_too_short_to_test():
@@ -266,32 +267,19 @@ def test_the_chute_lengthens_a_window_too_short_to_test():
 
 
 def test_a_checkpoint_from_before_the_limits_resumes(tmp_path):
-    from granflow.flows.base import load_checkpoint
-
     cfg = _config()
     _, res_whole = _run(cfg)
-    path = tmp_path / "old.gfc"
 
-    class Saved(Exception):
-        pass
-
-    def save_while_averaging(run):
+    def averaging(run):
         if run.phase == "average" and run.samples > 10:
             # as one written before the lengthening existed, the experiment holds neither
             # attribute (an averaging never lengthened leaves them to the class)
             assert not {"average_scale", "lengthened"} & set(vars(run))
-            run.save_checkpoint(path)
-            raise Saved
+            return True
+        return False
 
-    run = CouetteRun(cfg)
-    with warnings.catch_warnings(), pytest.raises(Saved):
-        warnings.simplefilter("ignore")
-        run.run(callback=save_while_averaging)
-    resumed = load_checkpoint(path)
+    resumed = _interrupted(cfg, tmp_path / "old.gfc", averaging)
     assert "average_scale" not in vars(resumed) and resumed.average_scale == 1.0
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        resumed.run()
-        res = resumed.results()
+    _, res = _ran(resumed)
     for name in res_whole.data_vars:
         np.testing.assert_array_equal(res[name].values, res_whole[name].values, err_msg=name)

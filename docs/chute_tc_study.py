@@ -15,7 +15,6 @@ guard's share of the collisions and the collision rate.
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import math
 import sys
@@ -119,22 +118,8 @@ def report(outdir: Path) -> str:
     return "\n".join(lines)
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("outdir", type=Path)
-    parser.add_argument("--report", action="store_true", help="write docs/chute_tc_study.md")
-    parser.add_argument("--workers", type=int, default=None)
-    args = parser.parse_args(argv)
-    if args.report:
-        from granflow.io import write_text
-
-        text = report(args.outdir)
-        write_text(ROOT / "docs" / "chute_tc_study.md", text)
-        print(text)
-    else:
-        run(args.outdir, args.workers)
-    return 0
-
-
 if __name__ == "__main__":
-    sys.exit(main())
+    from tc_study import main  # the TC study's command line (this script's directory)
+
+    sys.exit(main(doc=__doc__, run=run, report=report, page="chute_tc_study.md",
+                  workers=None))  # fmt: skip

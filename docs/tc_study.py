@@ -197,17 +197,20 @@ def report(outdir: Path) -> str:
     return "\n".join(lines)
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv=None, *, doc=__doc__, run=run, report=report, page="tc_study.md",
+         workers=2) -> int:  # fmt: skip
+    """A study's command line: ``OUTDIR`` runs it there, ``OUTDIR --report`` writes
+    ``docs/<page>`` from its runs (docs/chute_tc_study.py passes its own)."""
+    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
     parser.add_argument("outdir", type=Path)
-    parser.add_argument("--report", action="store_true", help="write docs/tc_study.md")
-    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--report", action="store_true", help=f"write docs/{page}")
+    parser.add_argument("--workers", type=int, default=workers)
     args = parser.parse_args(argv)
     if args.report:
         from granflow.io import write_text
 
         text = report(args.outdir)
-        write_text(ROOT / "docs" / "tc_study.md", text)
+        write_text(ROOT / "docs" / page, text)
         print(text)
     else:
         run(args.outdir, args.workers)

@@ -3,6 +3,11 @@
 * the plain samples taken inside the compiled loop (:mod:`granflow.flows.couette_sampling`)
   give the same trajectory and the same results, every variable bit for bit, as one stop per
   sample, at a fixed gap and under stress control;
+* the settling's control steps taken inside the compiled loop
+  (:mod:`granflow.flows.couette_control`) give the same trajectory, history, checkpoints and
+  results, bit for bit, as one stop per step: at a fixed gap, under stress control, with a
+  settling limit, an absolute TC duration, a gap that outgrows its cells, checkpoint marks;
+  its mean of v^2 and Enskog's rate equal numpy's and the experiment's to the last bit;
 * the settling history row in one compiled pass (:meth:`StripProfiles.summary_records`)
   equals the row built from :meth:`StripProfiles.instantaneous_records` on recorded states;
 * the results evaluated for every jackknife replica in one vectorised call equal the same
@@ -23,6 +28,8 @@ from hypothesis import strategies as st
 
 from granflow import engine as eg
 from granflow.config import load_config
+from granflow.flows import couette_control as cc
+from granflow.flows.base import enskog_rate
 from granflow.flows.convergence import drift, drifts
 from granflow.flows.couette import BANDS, CouetteRun, _band_cuts
 from granflow.flows.couette_results import CouetteAverages, _bulk_slope
@@ -41,13 +48,82 @@ def _config(cell, **run):
     })  # fmt: skip
 
 
-def _run(cfg, compiled):
+def _run(cfg, compiled, control=True, **run_args):
     run = CouetteRun(cfg)
     run.compiled_sampling = compiled
+    run.compiled_control = control
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        run.run()
+        run.run(**run_args)
         return run, run.results()
+
+
+def _assert_same_run(fast, res_fast, plain, res_plain):
+    assert fast.sim.now == plain.sim.now
+    for name, array in plain.sim.state_arrays().items():
+        np.testing.assert_array_equal(fast.sim.state_arrays()[name], array, err_msg=name)
+    np.testing.assert_array_equal(fast.history.rows[: fast.history.count],
+                                  plain.history.rows[: plain.history.count])  # fmt: skip
+    assert set(res_fast.data_vars) == set(res_plain.data_vars)
+    for name in res_plain.data_vars:
+        np.testing.assert_array_equal(res_fast[name].values, res_plain[name].values,
+                                      err_msg=name)  # fmt: skip
+
+
+SETTLING_CASES = {
+    "fixed gap": (FIXED, {}),
+    "stress control": (STRESS, {}),
+    "type B, settling limit": ({"cell": {**STRESS["cell"], "wall": "B"}}, {"settle_limit": 4.0}),
+    "absolute tc": (STRESS, {"tc": 1e-5, "tc_relative": None}),
+    # the gap opens past the cells' room: the step that grows them is the experiment's
+    "gap outgrowing its cells": ({"cell": {**STRESS["cell"], "normal_stress": 2e-5}}, {}),
+}
+
+
+@pytest.mark.parametrize("case", list(SETTLING_CASES), ids=list(SETTLING_CASES))
+def test_control_steps_in_the_compiled_loop_change_nothing(case):
+    cell, run_settings = SETTLING_CASES[case]
+    cfg = _config(cell, settle=120, average=20, **run_settings)
+    saved = {True: [], False: []}
+    runs = {}
+    for control in (False, True):
+
+        def checkpoint(run, control=control):
+            saved[control].append((run.cpp, run.strain))
+
+        runs[control] = _run(cfg, compiled=True, control=control, checkpoint_every=7.0,
+                             checkpoint=checkpoint)  # fmt: skip
+    (plain, res_plain), (fast, res_fast) = runs[False], runs[True]
+    assert len(plain.history) > 100
+    assert saved[True] == saved[False] and len(saved[True]) >= 17
+    _assert_same_run(fast, res_fast, plain, res_plain)
+    assert fast.converged_at == plain.converged_at or (
+        math.isnan(fast.converged_at) and math.isnan(plain.converged_at)
+    )
+    assert fast.tc == plain.tc and fast.next_control_time == plain.next_control_time
+
+
+def test_the_compiled_control_grows_the_cells_where_the_gap_outgrows_them():
+    # the case above is only a test of that step if the gap did outgrow its first cells
+    cell, run_settings = SETTLING_CASES["gap outgrowing its cells"]
+    cfg = _config(cell, settle=120, average=20, **run_settings)
+    start = CouetteRun(cfg)
+    room = float(start.sim.prm[eg.P_LY])
+    fast, _ = _run(cfg, compiled=True)
+    assert float(fast.sim.prm[eg.P_LY]) > room
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 3000), st.floats(1e-3, 1e3), st.integers(0, 2**32 - 1))
+def test_mean_square_is_numpys_to_the_last_bit(n, scale, seed):
+    kin = np.random.default_rng(seed).normal(scale=scale, size=(n, 8))
+    assert cc.mean_square(kin, eg.K_V, np.empty(n)) == float(np.mean(kin[:, eg.K_V] ** 2))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(0.0, 0.9), st.floats(0.0, 1e4))
+def test_the_compiled_enskog_rate_is_the_experiments_to_the_last_bit(nu, temperature):
+    assert cc.enskog_rate(nu, temperature, 2.0) == enskog_rate(nu, temperature)
 
 
 @pytest.mark.parametrize("cell", [FIXED, STRESS], ids=["fixed gap", "stress control"])

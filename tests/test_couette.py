@@ -157,9 +157,11 @@ def run_recorded(config, **recorder):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         run = CouetteRun(config)
-        # the recorder reads the state at every sample, so every sample is a stop (the
-        # compiled loop's samples give the same results: tests/test_averaging_speed.py)
+        # the recorder reads the state at every sample and control step, so each is a stop
+        # (the compiled loops' samples and steps give the same trajectory and results:
+        # tests/test_averaging_speed.py)
         run.compiled_sampling = False
+        run.compiled_control = False
         run.run(callback=rec)
     convergence = [w for w in caught if issubclass(w.category, ConvergenceWarning)]
     return run, run.results(), rec, convergence

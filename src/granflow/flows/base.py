@@ -299,6 +299,14 @@ class Experiment:
         """Advance as :meth:`_advance`, taking up to ``plain`` samples on the way."""
         raise NotImplementedError
 
+    def _settle_compiled(self, next_checkpoint: float, poll_every: float) -> bool:
+        """Take the settling's next iterations of :meth:`run` (each a step and its
+        :meth:`_after_step`) in the flow's compiled loop, up to the next point where the loop
+        must look (the checkpoint's mark ``next_checkpoint``, the poll's, the end of
+        settling); False where the flow has no such loop (or cannot use it now): then
+        :meth:`run` takes one iteration itself. Either way the trajectory is the same."""
+        return False
+
     def _judging_rate(self) -> float:
         """The collision rate per disk that fixes the averaging intervals: over the later half
         (in time) of the settling phase."""
@@ -462,17 +470,19 @@ class Experiment:
             if self.phase == "settle" and self.settling_over():
                 self._start_averaging()
                 continue
-            budget, t_stop = self._next_stop()
-            # the checkpoints' marks and the poll are stops too (never changing the trajectory)
-            extra = max(
-                min(next_checkpoint, self.next_mark(poll_every)) - self.cpp, 0.5 / self.sim.n
-            )
-            budget = extra if budget is None else min(budget, extra)
-            if self.phase == "average" and self.plain_ahead:
-                self._advance_sampling(budget, t_stop, self.plain_ahead)
-            else:
-                self._advance(budget, t_stop)
-            self._after_step()
+            if not (self.phase == "settle" and self._settle_compiled(next_checkpoint, poll_every)):
+                budget, t_stop = self._next_stop()
+                # the checkpoints' marks and the poll are stops too (never changing the
+                # trajectory)
+                extra = max(
+                    min(next_checkpoint, self.next_mark(poll_every)) - self.cpp, 0.5 / self.sim.n
+                )
+                budget = extra if budget is None else min(budget, extra)
+                if self.phase == "average" and self.plain_ahead:
+                    self._advance_sampling(budget, t_stop, self.plain_ahead)
+                else:
+                    self._advance(budget, t_stop)
+                self._after_step()
             if callback is not None:
                 callback(self)
             if self.reached(next_checkpoint):

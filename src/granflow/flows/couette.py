@@ -58,6 +58,7 @@ import numpy as np
 
 from granflow import engine as eg
 from granflow.errors import RunError
+from granflow.flows import couette_control as cc
 from granflow.flows.base import STRAIN_TOL, Experiment, JudgedSettling
 from granflow.flows.convergence import STRESS_TOL, drift_tests, lengthening
 from granflow.flows.couette_sampling import free_samples, sample_between
@@ -151,6 +152,9 @@ class CouetteRun(JudgedSettling, Experiment):
     sheared = True
     #: plain samples in the compiled loop (False: every sample a stop; the same results)
     compiled_sampling = True
+    #: the settling's control steps in the compiled loop (False: every step a stop; the same
+    #: trajectory, history and results)
+    compiled_control = True
 
     def __init__(self, config, sim: Simulation | None = None):
         self.config = config
@@ -355,6 +359,84 @@ class CouetteRun(JudgedSettling, Experiment):
     # ------------------------------------------------------------------ running
     def _time_stops(self):
         return [self.wall_stop]
+
+    def _settle_compiled(self, next_checkpoint, poll_every):
+        """The settling's iterations in :func:`granflow.flows.couette_control.settle_between`
+        (once the control steps are scheduled in time: the first comes by collisions)."""
+        if not self.compiled_control or self.next_control_time == math.inf:
+            return False
+        sim = self.sim
+        run = self.config.run
+        prof = self.profiles
+        if self._row is None:
+            self._history_row()  # builds the row's scratch
+        out, bulk, cuts = self._row
+        h = self.history
+        if h.rows.shape[0] - h.count < 64:
+            grown = np.empty((max(1024, 2 * h.rows.shape[0]), h.rows.shape[1]))
+            grown[: h.count] = h.rows[: h.count]
+            h.rows = grown
+        rows = np.array([h.count], dtype=np.int64)
+        ctl = np.empty(cc.K_SIZE)
+        t_a, strain_a, h_a = self.strain_anchor
+        start = self.starts["settle"]
+        cpp_len, strain_len = self.lengths("settle")
+        limit = run.settle_limit
+        ctl[[cc.K_T_LAST, cc.K_INC_LAST]] = self.last_control
+        ctl[[cc.K_RATE_C, cc.K_RATE_T]] = self.rate.collisions, self.rate.time
+        ctl[[cc.K_KIN0, cc.K_KIN1, cc.K_KIN2]] = self.kinetic
+        ctl[cc.K_ENSKOG] = self.enskog_time
+        ctl[cc.K_TC_REL] = math.nan if self.tc_relative is None else self.tc_relative
+        ctl[cc.K_TC] = self.tc
+        ctl[cc.K_NEXT_CONTROL] = self.next_control_time
+        ctl[cc.K_LAST_IMPULSE] = self._last_impulse
+        ctl[cc.K_EMA_IMPULSE] = self._ema_impulse
+        ctl[cc.K_EMA_TIME] = self._ema_time
+        ctl[cc.K_TARGET] = math.nan if self.target is None else self.target
+        ctl[cc.K_WALL_STOP] = self.wall_stop
+        ctl[[cc.K_T_A, cc.K_STRAIN_A, cc.K_H_A]] = t_a, strain_a, h_a
+        ctl[cc.K_STRAIN] = self.strain
+        ctl[cc.K_MEMORY] = run.control_memory
+        ctl[cc.K_MEMORY_STRAIN] = run.control_memory_strain
+        ctl[cc.K_EVERY] = run.control_every
+        ctl[cc.K_GAIN] = run.control_gain
+        ctl[cc.K_U] = self.wall_speed
+        ctl[cc.K_LENGTH] = self.length
+        ctl[cc.K_BETA] = self.config.material.inertia
+        ctl[[cc.K_CPP0, cc.K_STRAIN0]] = start["cpp"], start["strain"]
+        ctl[[cc.K_CPP_LEN, cc.K_STRAIN_LEN]] = cpp_len, strain_len
+        ctl[cc.K_LIMIT] = math.nan if limit is None else limit
+        ctl[cc.K_CONVERGED] = 0.0 if math.isnan(self.converged_at) else 1.0
+        ctl[cc.K_CHECKPOINT] = next_checkpoint
+        ctl[cc.K_POLL] = poll_every
+        ctl[cc.K_NEXT_JUDGE] = self.next_judge
+        ctl[cc.K_WALL_SPEED_MAX] = WALL_SPEED
+        ctl[cc.K_STRESS_UNIT] = STRESS_TO_PAPER
+        scratch = getattr(self, "_scratch", None)  # room for v^2 (not kept by checkpoints)
+        if scratch is None or scratch.shape[0] != sim.n:
+            scratch = self._scratch = np.empty(sim.n)
+        code = sim.run_with(cc.settle_between, math.inf, None, ctl, h.rows, rows,
+                            prof.edges_over_H, prof._edges, prof._sample_sums, bulk, cuts, out,
+                            prof.radius, scratch, 2.0)  # fmt: skip
+        h.count = int(rows[0])
+        self.last_control = (float(ctl[cc.K_T_LAST]), int(ctl[cc.K_INC_LAST]))
+        self.rate.collisions, self.rate.time = float(ctl[cc.K_RATE_C]), float(ctl[cc.K_RATE_T])
+        self.kinetic = [float(ctl[cc.K_KIN0]), float(ctl[cc.K_KIN1]), float(ctl[cc.K_KIN2])]
+        self.enskog_time = float(ctl[cc.K_ENSKOG])
+        self.tc = float(ctl[cc.K_TC])
+        self.next_control_time = float(ctl[cc.K_NEXT_CONTROL])
+        self._last_impulse = float(ctl[cc.K_LAST_IMPULSE])
+        self._ema_impulse = float(ctl[cc.K_EMA_IMPULSE])
+        self._ema_time = float(ctl[cc.K_EMA_TIME])
+        self.wall_stop = float(ctl[cc.K_WALL_STOP])
+        self.strain_anchor = (float(ctl[cc.K_T_A]), float(ctl[cc.K_STRAIN_A]),
+                              float(ctl[cc.K_H_A]))  # fmt: skip
+        self.strain = float(ctl[cc.K_STRAIN])
+        if code == -1 - cc.NEEDS_STEP:
+            self._after_step()
+        elif code == -1 - cc.NEEDS_JUDGE:
+            self._after_control()
+        return True
 
     def _after_step(self):
         if self.sim.now >= self.wall_stop:

@@ -3,10 +3,12 @@
 * the plain samples taken inside the compiled loop (:mod:`granflow.flows.couette_sampling`)
   give the same trajectory and the same results, every variable bit for bit, as one stop per
   sample, at a fixed gap and under stress control;
-* the settling's control steps taken inside the compiled loop
-  (:mod:`granflow.flows.couette_control`) give the same trajectory, history, checkpoints and
-  results, bit for bit, as one stop per step: at a fixed gap, under stress control, with a
-  settling limit, an absolute TC duration, a gap that outgrows its cells, checkpoint marks;
+* both phases in the compiled loops, the settling's control steps
+  (:mod:`granflow.flows.couette_control`) and the averaging's samples, distributions and
+  control steps (:mod:`granflow.flows.couette_sampling`), give the same trajectory, history,
+  checkpoints and results, bit for bit, as one stop per step and sample: at a fixed gap,
+  under stress control, with a settling limit, an absolute TC duration, a gap that outgrows
+  its cells, checkpoint marks;
   its mean of v^2 and Enskog's rate equal numpy's and the experiment's to the last bit;
 * the settling history row in one compiled pass (:meth:`StripProfiles.summary_records`)
   equals the row built from :meth:`StripProfiles.instantaneous_records` on recorded states;
@@ -83,7 +85,7 @@ SETTLING_CASES = {
 @pytest.mark.parametrize("case", list(SETTLING_CASES), ids=list(SETTLING_CASES))
 def test_control_steps_in_the_compiled_loop_change_nothing(case):
     cell, run_settings = SETTLING_CASES[case]
-    cfg = _config(cell, settle=120, average=20, **run_settings)
+    cfg = _config(cell, settle=120, average=40, **run_settings)
     saved = {True: [], False: []}
     runs = {}
     for control in (False, True):
@@ -91,7 +93,8 @@ def test_control_steps_in_the_compiled_loop_change_nothing(case):
         def checkpoint(run, control=control):
             saved[control].append((run.cpp, run.strain))
 
-        runs[control] = _run(cfg, compiled=True, control=control, checkpoint_every=7.0,
+        # both phases in the compiled loops, or every step and sample a stop
+        runs[control] = _run(cfg, compiled=control, control=control, checkpoint_every=7.0,
                              checkpoint=checkpoint)  # fmt: skip
     (plain, res_plain), (fast, res_fast) = runs[False], runs[True]
     assert len(plain.history) > 100

@@ -474,7 +474,7 @@ def test_resume_with_only_an_old_pickle_checkpoint_says_the_format_changed(tmp_p
 
 @pytest.mark.parametrize(("output", "saves"), [
     ({}, 1),  # 60 s of wall time by default: a short run saves once, at its end
-    ({"checkpoint_seconds": 1e-9}, "many"),  # at every stop
+    ({"checkpoint_seconds": 1e-9}, "many"),  # at every stop of the run's loop
     ({"checkpoint_every": 10.0}, 3),  # 10 and 20 collisions per particle, then the end
 ])  # fmt: skip
 def test_checkpoints_by_wall_clock_unless_counted_in_collisions(tmp_path, monkeypatch, output,
@@ -489,6 +489,17 @@ def test_checkpoints_by_wall_clock_unless_counted_in_collisions(tmp_path, monkey
         original(self, path)
 
     monkeypatch.setattr(CouetteRun, "save_checkpoint", counting)
+    stops = []  # the run's stops: where its callback is called
+    original_run = CouetteRun.run
+
+    def run(self, callback=None, **kwargs):
+        def counted(experiment):
+            stops.append(experiment.cpp)
+            callback(experiment)
+
+        return original_run(self, callback=counted, **kwargs)
+
+    monkeypatch.setattr(CouetteRun, "run", run)
     data = {**COUETTE, "output": {**COUETTE["output"], **output},
             "run": {**COUETTE["run"], "settle": 15, "average": 10, "settle_strain": 0,
                     "average_strain": 0}}  # fmt: skip
@@ -497,8 +508,8 @@ def test_checkpoints_by_wall_clock_unless_counted_in_collisions(tmp_path, monkey
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         run_config(load_config(data), tmp_path / "out", log=lambda m: None)
-    if saves == "many":
-        assert len(written) > 10
+    if saves == "many":  # one at every stop, and the last at the end
+        assert len(written) == len(stops) + 1 > 3
     else:
         assert len(written) == saves
     assert load_checkpoint(tmp_path / "out" / "checkpoint.gfc").cpp == written[-1]

@@ -329,6 +329,9 @@ def test_gsd_trajectory_is_written_and_readable(tmp_path, config_file, time_limi
             assert np.all(frame.particles.diameter == 2.0)
             steps.append(frame.configuration.step)
         assert steps == sorted(steps) and len(set(steps)) == len(steps)
+        # each at its mark (the marks are stops; a pair collision may pass one by a count)
+        marks = 10 * n * np.arange(1, 13)
+        assert np.all((np.array(steps) >= marks) & (np.array(steps) <= marks + 1)), steps
 
 
 def test_every_results_variable_has_units_and_a_long_name(tmp_path):

@@ -175,8 +175,8 @@ def _run(exp, config, outdir, resume, progress, log, signals):
         warnings.simplefilter("always")
         try:
             stop_if_signalled(exp)  # a signal while building or loading
-            exp.run(callback=step, checkpoint=save,
-                    checkpoint_every=config.output.checkpoint_every)  # fmt: skip
+            exp.run(callback=step, checkpoint=save, checkpoint_every=config.output.checkpoint_every,
+                    frame_every=gsd_every if gsd_every > 0 else None)  # fmt: skip
         finally:
             if writer is not None:
                 writer.close()

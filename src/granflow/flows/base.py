@@ -118,7 +118,6 @@ class Experiment:
         self.control_dt = math.nan
         self.rate_at_average = math.nan
         self.samples = 0
-        self.plain_ahead = 0  # samples the compiled loop takes before the next stop
         self.tc_relative = run.tc_relative_or_default
         self.kinetic = [0.0, 0.0, 0.0]  # weighted sums of nu and T_1, and of the weights
         self.enskog_time = 1.0 / enskog_rate(*self._kinetic_state())
@@ -290,21 +289,13 @@ class Experiment:
         control then has no control steps: they would only stop the event loop)."""
         return True
 
-    def _plain_samples(self) -> int:
-        """How many of the next samples the flow's compiled loop takes on its way to the next
-        stop (:meth:`_advance_sampling`); 0: every sample is a stop."""
-        return 0
-
-    def _advance_sampling(self, collisions, t_stop, plain) -> None:
-        """Advance as :meth:`_advance`, taking up to ``plain`` samples on the way."""
-        raise NotImplementedError
-
-    def _settle_compiled(self, next_checkpoint: float, poll_every: float) -> bool:
-        """Take the settling's next iterations of :meth:`run` (each a step and its
-        :meth:`_after_step`) in the flow's compiled loop, up to the next point where the loop
-        must look (the checkpoint's mark ``next_checkpoint``, the poll's, the end of
-        settling); False where the flow has no such loop (or cannot use it now): then
-        :meth:`run` takes one iteration itself. Either way the trajectory is the same."""
+    def _compiled_steps(self, next_checkpoint: float, poll_every: float) -> bool:
+        """Take the next iterations of :meth:`run` (each a step and its :meth:`_after_step`)
+        in the flow's compiled loop, up to the next point where the loop must look (the
+        checkpoint's mark ``next_checkpoint``, the poll's, the end of settling, a step the
+        loop leaves to the experiment); False where the flow has no such loop (or cannot use
+        it now): then :meth:`run` takes one iteration itself. Either way the trajectory and
+        the results are the same, bit for bit."""
         return False
 
     def _judging_rate(self) -> float:
@@ -370,10 +361,7 @@ class Experiment:
         else:
             if self._controls_while_averaging():
                 times.append(self.control_grid.next)
-            # the flow's compiled loop may take the next plain samples on its way
-            self.plain_ahead = self._plain_samples()
-            if not self.plain_ahead:
-                times.append(self.sample_grid.next)
+            times.append(self.sample_grid.next)
         return budget, min(times) if times else math.inf
 
     def _control_step(self):
@@ -454,37 +442,38 @@ class Experiment:
         self.last_control = (sim.now, sim.increments)
         self._open_window()
 
-    def run(self, callback=None, checkpoint=None, checkpoint_every=None):
-        """Run both phases to the end. ``callback(self)`` is called after every step (progress
-        bars; it may raise to stop the run there, a point a checkpoint can be taken at);
-        ``checkpoint(self)`` at every multiple of ``checkpoint_every`` collisions per particle
-        (None: never; the callback may take them instead).
+    def run(self, callback=None, checkpoint=None, checkpoint_every=None, frame_every=None):
+        """Run both phases to the end. ``callback(self)`` is called after every stop (progress
+        bars, trajectory frames; it may raise to stop the run there, a point a checkpoint can
+        be taken at); ``checkpoint(self)`` at every multiple of ``checkpoint_every``
+        collisions per particle (None: never; the callback may take them instead); the
+        multiples of ``frame_every`` (a trajectory's frames, which the callback writes) are
+        stops too.
 
-        The checkpoints' marks are stops, and so are multiples of :data:`POLL_COLLISIONS`
-        disk-collisions, so no step outlasts a few seconds of engine time; where the engine
-        stops never changes the trajectory."""
+        The checkpoints' and the frames' marks are stops, and so are multiples of
+        :data:`POLL_COLLISIONS` disk-collisions, so no step outlasts a few seconds of engine
+        time; where the engine stops never changes the trajectory."""
         marks = checkpoint is not None and checkpoint_every is not None
         next_checkpoint = self.next_mark(checkpoint_every) if marks else math.inf
+        next_frame = self.next_mark(frame_every) if frame_every else math.inf
         poll_every = POLL_COLLISIONS / self.sim.n
         while not self.complete:
             if self.phase == "settle" and self.settling_over():
                 self._start_averaging()
                 continue
-            if not (self.phase == "settle" and self._settle_compiled(next_checkpoint, poll_every)):
+            next_mark = min(next_checkpoint, next_frame)
+            if not self._compiled_steps(next_mark, poll_every):
                 budget, t_stop = self._next_stop()
-                # the checkpoints' marks and the poll are stops too (never changing the
-                # trajectory)
-                extra = max(
-                    min(next_checkpoint, self.next_mark(poll_every)) - self.cpp, 0.5 / self.sim.n
-                )
+                # the marks and the poll are stops too (never changing the trajectory)
+                extra = max(min(next_mark, self.next_mark(poll_every)) - self.cpp,
+                            0.5 / self.sim.n)  # fmt: skip
                 budget = extra if budget is None else min(budget, extra)
-                if self.phase == "average" and self.plain_ahead:
-                    self._advance_sampling(budget, t_stop, self.plain_ahead)
-                else:
-                    self._advance(budget, t_stop)
+                self._advance(budget, t_stop)
                 self._after_step()
             if callback is not None:
                 callback(self)
+            if self.reached(next_frame):
+                next_frame = self.next_mark(frame_every)
             if self.reached(next_checkpoint):
                 checkpoint(self)
                 next_checkpoint = self.next_mark(checkpoint_every)

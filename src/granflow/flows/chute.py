@@ -447,8 +447,8 @@ class ChuteRun(Experiment):
         sim = self.sim
         return sim.increments / (sim.n * sim.now) if sim.now > 0.0 else self.initial_rate()
 
-    def run(self, callback=None, checkpoint=None, checkpoint_every=None):
-        super().run(callback, checkpoint, checkpoint_every)
+    def run(self, callback=None, checkpoint=None, checkpoint_every=None, frame_every=None):
+        super().run(callback, checkpoint, checkpoint_every, frame_every)
         self.stats_at_end = self.sim.stats()
         if self.regime == "steady" and self.window is not None and not self.averaging_drift:
             drifting = self._window_drifting()

@@ -59,10 +59,12 @@ import numpy as np
 from granflow import engine as eg
 from granflow.errors import RunError
 from granflow.flows import couette_control as cc
+from granflow.flows import couette_sampling as cs
 from granflow.flows.base import STRAIN_TOL, Experiment, JudgedSettling
 from granflow.flows.convergence import STRESS_TOL, drift_tests, lengthening
-from granflow.flows.couette_sampling import free_samples, sample_between
+from granflow.flows.couette_sampling import average_between, free_samples
 from granflow.flows.window import AveragingWindow
+from granflow.measure._cells import CellScratch
 from granflow.measure.blocking import block_error
 from granflow.measure.distributions import (
     CollisionAngleHistogram,
@@ -72,7 +74,7 @@ from granflow.measure.paircorr import PairCorrelation
 from granflow.measure.strips import StripProfiles
 from granflow.memory import physical_memory
 from granflow.sections import MAX_CELLS, cells_along
-from granflow.simulation import Simulation, whole_collisions
+from granflow.simulation import Simulation
 
 if TYPE_CHECKING:
     pass
@@ -136,8 +138,9 @@ HISTORY = (
 )
 
 
-#: Plain samples the compiled loop takes at most between two stops.
-PLAIN_CAP = 256
+#: Samples the compiled loop takes at most between two returns (the window's merges come
+#: first: at most 2 MAX_RECORDS records).
+MERGE_CAP = 1 << 20
 
 
 class CouetteRun(JudgedSettling, Experiment):
@@ -360,25 +363,25 @@ class CouetteRun(JudgedSettling, Experiment):
     def _time_stops(self):
         return [self.wall_stop]
 
-    def _settle_compiled(self, next_checkpoint, poll_every):
-        """The settling's iterations in :func:`granflow.flows.couette_control.settle_between`
-        (once the control steps are scheduled in time: the first comes by collisions)."""
-        if not self.compiled_control or self.next_control_time == math.inf:
+    def _compiled_steps(self, next_mark, poll_every):
+        """Settling (once its control steps are scheduled in time: the first comes by
+        collisions) in :func:`granflow.flows.couette_control.settle_between`; averaging in
+        :func:`granflow.flows.couette_sampling.average_between`."""
+        if self.phase == "settle":
+            if not self.compiled_control or self.next_control_time == math.inf:
+                return False
+            self._settle_compiled(next_mark, poll_every)
+            return True
+        if not self.compiled_sampling or self.window is None:
             return False
-        sim = self.sim
+        self._average_compiled(next_mark, poll_every)
+        return True
+
+    def _control_state(self, next_mark, poll_every):
+        """The control's state and settings as the compiled loops read them
+        (:mod:`granflow.flows.couette_control`)."""
         run = self.config.run
-        prof = self.profiles
-        if self._row is None:
-            self._history_row()  # builds the row's scratch
-        out, bulk, cuts = self._row
-        h = self.history
-        if h.rows.shape[0] - h.count < 64:
-            grown = np.empty((max(1024, 2 * h.rows.shape[0]), h.rows.shape[1]))
-            grown[: h.count] = h.rows[: h.count]
-            h.rows = grown
-        rows = np.array([h.count], dtype=np.int64)
-        ctl = np.empty(cc.K_SIZE)
-        t_a, strain_a, h_a = self.strain_anchor
+        ctl = np.full(cc.K_SIZE, math.nan)
         start = self.starts["settle"]
         cpp_len, strain_len = self.lengths("settle")
         limit = run.settle_limit
@@ -394,7 +397,7 @@ class CouetteRun(JudgedSettling, Experiment):
         ctl[cc.K_EMA_TIME] = self._ema_time
         ctl[cc.K_TARGET] = math.nan if self.target is None else self.target
         ctl[cc.K_WALL_STOP] = self.wall_stop
-        ctl[[cc.K_T_A, cc.K_STRAIN_A, cc.K_H_A]] = t_a, strain_a, h_a
+        ctl[[cc.K_T_A, cc.K_STRAIN_A, cc.K_H_A]] = self.strain_anchor
         ctl[cc.K_STRAIN] = self.strain
         ctl[cc.K_MEMORY] = run.control_memory
         ctl[cc.K_MEMORY_STRAIN] = run.control_memory_strain
@@ -407,18 +410,17 @@ class CouetteRun(JudgedSettling, Experiment):
         ctl[[cc.K_CPP_LEN, cc.K_STRAIN_LEN]] = cpp_len, strain_len
         ctl[cc.K_LIMIT] = math.nan if limit is None else limit
         ctl[cc.K_CONVERGED] = 0.0 if math.isnan(self.converged_at) else 1.0
-        ctl[cc.K_CHECKPOINT] = next_checkpoint
+        ctl[cc.K_MARK] = next_mark
         ctl[cc.K_POLL] = poll_every
         ctl[cc.K_NEXT_JUDGE] = self.next_judge
         ctl[cc.K_WALL_SPEED_MAX] = WALL_SPEED
         ctl[cc.K_STRESS_UNIT] = STRESS_TO_PAPER
-        scratch = getattr(self, "_scratch", None)  # room for v^2 (not kept by checkpoints)
-        if scratch is None or scratch.shape[0] != sim.n:
-            scratch = self._scratch = np.empty(sim.n)
-        code = sim.run_with(cc.settle_between, math.inf, None, ctl, h.rows, rows,
-                            prof.edges_over_H, prof._edges, prof._sample_sums, bulk, cuts, out,
-                            prof.radius, scratch, 2.0)  # fmt: skip
-        h.count = int(rows[0])
+        ctl[cc.K_RATE_AVG] = self.rate_at_average
+        ctl[cc.K_MARGIN] = self.config.measure.bulk_margin
+        return ctl
+
+    def _take_control_state(self, ctl):
+        """Back from a compiled loop: the control's state it moved on."""
         self.last_control = (float(ctl[cc.K_T_LAST]), int(ctl[cc.K_INC_LAST]))
         self.rate.collisions, self.rate.time = float(ctl[cc.K_RATE_C]), float(ctl[cc.K_RATE_T])
         self.kinetic = [float(ctl[cc.K_KIN0]), float(ctl[cc.K_KIN1]), float(ctl[cc.K_KIN2])]
@@ -432,19 +434,45 @@ class CouetteRun(JudgedSettling, Experiment):
         self.strain_anchor = (float(ctl[cc.K_T_A]), float(ctl[cc.K_STRAIN_A]),
                               float(ctl[cc.K_H_A]))  # fmt: skip
         self.strain = float(ctl[cc.K_STRAIN])
+
+    def _squares(self):
+        """Room for the disks' v^2 (the stress control's r.m.s. velocity; not checkpointed)."""
+        scratch = getattr(self, "_scratch", None)
+        if scratch is None or scratch.shape[0] != self.sim.n:
+            scratch = self._scratch = np.empty(self.sim.n)
+        return scratch
+
+    def _settle_compiled(self, next_mark, poll_every):
+        """The settling's iterations in :func:`granflow.flows.couette_control.settle_between`,
+        then the step it left to the experiment, if any."""
+        prof = self.profiles
+        if self._row is None:
+            self._history_row()  # builds the row's scratch
+        out, bulk, cuts = self._row
+        h = self.history
+        if h.rows.shape[0] - h.count < 64:
+            grown = np.empty((max(1024, 2 * h.rows.shape[0]), h.rows.shape[1]))
+            grown[: h.count] = h.rows[: h.count]
+            h.rows = grown
+        rows = np.array([h.count], dtype=np.int64)
+        ctl = self._control_state(next_mark, poll_every)
+        code = self.sim.run_with(cc.settle_between, math.inf, None, ctl, h.rows, rows,
+                                 prof.edges_over_H, prof._edges, prof._sample_sums, bulk, cuts,
+                                 out, prof.radius, self._squares(), 2.0)  # fmt: skip
+        h.count = int(rows[0])
+        self._take_control_state(ctl)
         if code == -1 - cc.NEEDS_STEP:
             self._after_step()
         elif code == -1 - cc.NEEDS_JUDGE:
             self._after_control()
-        return True
 
     def _after_step(self):
         if self.sim.now >= self.wall_stop:
             self._stop_wall()
         super()._after_step()
 
-    def run(self, callback=None, checkpoint=None, checkpoint_every=None):
-        super().run(callback, checkpoint, checkpoint_every)
+    def run(self, callback=None, checkpoint=None, checkpoint_every=None, frame_every=None):
+        super().run(callback, checkpoint, checkpoint_every, frame_every)
         self.stats_at_end = self.sim.stats()
         return self
 
@@ -501,37 +529,45 @@ class CouetteRun(JudgedSettling, Experiment):
         # at a fixed gap the control has nothing to do: the wall and the bulk window stay put
         return self.target is not None
 
-    def _plain_samples(self):
-        if not self.compiled_sampling or self.window is None:
-            return 0
-        return free_samples(self.samples, self.distribution_every, self.window, PLAIN_CAP)
-
-    def _advance_sampling(self, collisions, t_stop, plain):
-        """Advance to ``t_stop`` taking up to ``plain`` samples in the compiled loop
-        (:mod:`granflow.flows.couette_sampling`), then give the window what they added."""
+    def _average_compiled(self, next_mark, poll_every):
+        """The averaging's iterations in :func:`granflow.flows.couette_sampling.average_between`
+        up to the next mark or the next step it leaves to the experiment, then that step; the
+        window is given what the loop's samples added."""
         sim = self.sim
         prof = self.profiles
         window = self.window
-        grid = self.sample_grid
         start = self.starts["average"]
         cpp_len, strain_len = self.lengths("average")
-        t_a, strain_a, h_a = self.strain_anchor
-        goal = np.array([start["cpp"], start["strain"], cpp_len, strain_len * (1.0 - STRAIN_TOL),
-                         t_a, strain_a, h_a, self.wall_speed])  # fmt: skip
+        free = free_samples(window, MERGE_CAP)
+        goal = np.array([start["cpp"], start["strain"], cpp_len, strain_len * (1.0 - STRAIN_TOL)])
         scal = np.array([prof._height_sum, prof._n_samples, self.dh[0], self.dh[1], self.h_ref])
-        ints = np.array([plain, window.pending, window.record_len, 0, 0], dtype=np.int64)
-        marks = np.empty((plain // window.record_len + 1, window.layout.size))
-        budget = None if collisions is None else whole_collisions(collisions * sim.n)
-        sim.run_with(sample_between, t_stop, budget,
-                     np.array([grid.start, grid.step, float(grid.index)]), goal, self.length,
-                     prof.radius, prof.edges_over_H, prof._edges, prof._sample_sums, prof._sums,
-                     prof._densities, scal, ints, marks)  # fmt: skip
+        vel, pairs, contacts, dist, ready = self._distribution_scratch()
+        ints = np.zeros(11, dtype=np.int64)
+        ints[:3] = free, window.pending, window.record_len
+        ints[5:9] = self.samples, self.distribution_every, ready, self.target is not None
+        marks = np.empty((free // window.record_len + 1, window.layout.size))
+        sg, cg = self.sample_grid, self.control_grid
+        grid = np.array([sg.start, sg.step, float(sg.index), cg.start, cg.step, float(cg.index)])
+        ctl = self._control_state(next_mark, poll_every)
+        sim.run_with(average_between, math.inf, None, grid, goal, ctl, self.length, prof.radius,
+                     prof.edges_over_H, prof._edges, prof._sample_sums, prof._sums,
+                     prof._densities, scal, ints, marks, dist, vel, pairs, contacts,
+                     self._squares())  # fmt: skip
+        self._take_control_state(ctl)
         taken = int(ints[3])
         prof._height_sum = float(scal[0])
         prof._n_samples = int(scal[1])
         self.dh = (float(scal[2]), float(scal[3]))
-        grid.index += taken
+        sg.index = int(grid[2])
+        cg.index = int(grid[5])
         self.samples += taken
+        if ints[9] < 0:  # cannot happen: the velocity entries were sized for every H
+            raise RuntimeError("the velocity distribution's entries were too few")
+        self.velocity._n_samples = int(vel[-1][0])
+        self.pairs._n_samples = int(pairs[-1][0])
+        self.pairs._n_test += int(ints[10])
+        self.pairs._area_x = float(dist[cs.D_AREA_X])
+        self.pairs._band_area = float(dist[cs.D_BAND_AREA])
         written = 0
         for _ in range(taken):
             if window.needs_totals():
@@ -541,7 +577,60 @@ class CouetteRun(JudgedSettling, Experiment):
                 window.skipped()
         if written != ints[4]:  # cannot happen: the loop and the window disagree on records
             raise RuntimeError(f"{ints[4]} marks written, {written} expected")
-        self.strain = self._strain_now()
+        self._after_step()  # whatever it left due now (nothing if it stopped at a mark)
+
+    def _distribution_scratch(self):
+        """The distributions' arrays for the compiled loop, with room for every sample at a
+        gap above half today's: ``(velocity, pairs, contacts, settings, ready)``; ``ready`` 0
+        while the pair correlations have no scratch (their first sample finds the disks'
+        order by height afresh: the experiment takes it)."""
+        n = self.sim.n
+        h = self.height
+        prof = self.profiles
+        v = self.velocity
+        edges, sums, moments = v._strip_scratch(prof.nstrips)
+        h_min = 0.5 * h
+        # a disk meets at most 2R / (the narrowest strip) + 2 strips
+        narrowest = float(np.min(np.diff(prof.edges_over_H))) * h_min
+        per_disk = min(prof.nstrips, int(2.0 * v.radius / narrowest) + 2)
+        entries = v._scratch["entries"]
+        if entries[2].shape[0] < n * per_disk:
+            size = n * per_disk
+            entries = (np.empty(size, dtype=np.int64), np.empty(size, dtype=np.int64),
+                       np.empty(size))  # fmt: skip
+            v._scratch["entries"] = entries
+        vel = (edges, sums, moments, v._scratch["local"], v._count_table, v._count_sq_table,
+               v._total_table, v._added, *entries, np.array([v._n_samples]))  # fmt: skip
+        p = self.pairs
+        scratch = getattr(p, "_scratch", None)
+        ready = int(scratch is not None and scratch[0].shape[0] == n)
+        if not ready:
+            scratch = (np.empty(0), np.empty(0), np.empty(0, dtype=np.int64), np.empty(0),
+                       np.empty(0))  # fmt: skip
+        xs, ys, order, ysorted, avail = scratch
+        pairs = (p._counts_y, p._counts_x, p._area_y, avail, xs, ys, order, ysorted,
+                 np.array([p._n_samples]))  # fmt: skip
+        c = self.contacts
+        if getattr(c, "_scratch", None) is None:
+            c._scratch = CellScratch()
+        cs_ = c._scratch.ready(n)
+        contacts = (c._counts, cs_.x, cs_.y, cs_.index, cs_.start, cs_.order, cs_.cell_of)
+        dist = np.empty(14)
+        dist[cs.D_RADIUS] = v.radius
+        dist[cs.D_BR2] = v.beta * v.radius**2
+        dist[cs.D_X_MAX] = v.x_max
+        dist[cs.D_BINS] = v.bins
+        dist[cs.D_TEST_HW] = p.test_halfwidth
+        dist[cs.D_LAYER_HW] = p.layer_halfwidth
+        dist[cs.D_R_MAX] = p.r_max
+        dist[cs.D_R_BIN] = p.r_max / p.bins
+        dist[cs.D_CONTACT] = 2.0 * 1.0  # 2R of accumulate_contact_records' default R = 1
+        dist[cs.D_TOL] = CONTACT_TOL
+        dist[cs.D_H_MIN] = h_min
+        dist[cs.D_MARGIN] = self.config.measure.bulk_margin
+        dist[cs.D_AREA_X] = p._area_x
+        dist[cs.D_BAND_AREA] = p._band_area
+        return vel, pairs, contacts, dist, ready
 
     def _sample(self):
         # the compiled measurements read the engine's records (positions at sim.now)

@@ -7,9 +7,9 @@ of arithmetic, but a stop of the Python loop costs more than a collision per par
 engine at a few hundred disks. :func:`settle_between` takes those steps itself: it repeats the
 Python loop's iterations (the same stops, computed by the same formulas in the same order,
 so the trajectory and the history are the same to the last bit) and returns to the experiment
-only where it must act: a checkpoint's or the poll's mark, the end of settling, a drift test
-of the convergence judge, or a step it cannot take (no collision rate yet, a gap outgrowing
-its cell grid, a full history).
+only where it must act: a checkpoint's or a trajectory frame's mark, the poll's, the end of
+settling, a drift test of the convergence judge, or a step it cannot take (no collision rate
+yet, a gap outgrowing its cell grid, a full history).
 
 The two sums that are not plain arithmetic are written to match numpy's: the mean of v^2 of
 the stress control (numpy's pairwise summation, :func:`mean_square`) and Henderson's contact
@@ -28,16 +28,24 @@ from granflow.engine import DONE_TIME, run_events
 from granflow.flows.schedule import strain_increment, time_reached
 from granflow.measure.strips import _strip_summary
 
-__all__ = ["enskog_rate", "mean_square", "settle_between"]
+__all__ = [
+    "enskog_rate",
+    "mean_square",
+    "move_wall",
+    "settle_between",
+    "stop_wall",
+    "stress_control",
+]
 
 #: The control's state and settings, a float array shared with the experiment
 #: (:meth:`granflow.flows.couette.CouetteRun._control_state`).
 (K_T_LAST, K_INC_LAST, K_RATE_C, K_RATE_T, K_KIN0, K_KIN1, K_KIN2, K_ENSKOG, K_TC_REL,
  K_NEXT_CONTROL, K_LAST_IMPULSE, K_EMA_IMPULSE, K_EMA_TIME, K_TARGET, K_WALL_STOP, K_T_A,
  K_STRAIN_A, K_H_A, K_STRAIN, K_MEMORY, K_MEMORY_STRAIN, K_EVERY, K_GAIN, K_U, K_LENGTH,
- K_BETA, K_CPP0, K_STRAIN0, K_CPP_LEN, K_STRAIN_LEN, K_LIMIT, K_CONVERGED, K_CHECKPOINT,
- K_POLL, K_NEXT_JUDGE, K_WALL_SPEED_MAX, K_STRESS_UNIT, K_TC) = range(38)  # fmt: skip
-K_SIZE = 38
+ K_BETA, K_CPP0, K_STRAIN0, K_CPP_LEN, K_STRAIN_LEN, K_LIMIT, K_CONVERGED, K_MARK,
+ K_POLL, K_NEXT_JUDGE, K_WALL_SPEED_MAX, K_STRESS_UNIT, K_TC, K_RATE_AVG, K_MARGIN,
+ K_CODE) = range(41)  # fmt: skip
+K_SIZE = 41
 
 #: Why :func:`settle_between` returned (besides an error code of the event loop).
 AT_MARK = 0  # a checkpoint's or the poll's mark, or the end of settling: nothing to do there
@@ -179,12 +187,13 @@ def _settling_over(ctl, cpp, strain, n):
 def settle_between(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip_vir,
                    angle_hist, todo, fixed, sources, ctl, hist, rows, edges_over_H, edges, sums,
                    bulk, cuts, out, radius, scratch, two):  # fmt: skip
-    """Settle as the experiment's loop does, iteration by iteration, until it must act
-    (``ctl[K_CHECKPOINT]``'s or the poll's mark reached, settling over, a control step it
-    cannot take, the judge due); returns ``(code, now)`` with ``code`` the event loop's error
-    or ``-1 - reason`` (:data:`AT_MARK`, :data:`NEEDS_STEP`, :data:`NEEDS_JUDGE`). ``hist``
-    holds the history, ``rows[0]`` its rows (appended to, never past its room). ``t_stop``
-    and ``max_collisions`` are ignored: every stop comes from ``ctl``."""
+    """Settle as the experiment's loop does, iteration by iteration, until it must act (the
+    next mark, ``ctl[K_MARK]``: a checkpoint's or a trajectory frame's; the poll's; settling
+    over; a control step it cannot take; the judge due); returns ``(code, now)`` with
+    ``code`` the event loop's error or ``-1 - reason`` (:data:`AT_MARK`, :data:`NEEDS_STEP`,
+    :data:`NEEDS_JUDGE`). ``hist`` holds the history, ``rows[0]`` its rows (appended to,
+    never past its room). ``t_stop`` and ``max_collisions`` are ignored: every stop comes
+    from ``ctl``."""
     kin = state[eg.S_KIN]
     n = kin.shape[0]
     ylo = prm[eg.P_YLO]
@@ -213,19 +222,22 @@ def settle_between(state, now, t_stop, max_collisions, prm, iprm, counts, acc, s
                 t_next = min(t_next, now + (length - strain_done) / strain_rate)
         # the checkpoints' and the poll's marks (Experiment.run)
         poll = _next_multiple(cpp, ctl[K_POLL], n)
-        extra = max(min(ctl[K_CHECKPOINT], poll) - cpp, 0.5 / n)
+        extra = max(min(ctl[K_MARK], poll) - cpp, 0.5 / n)
         budget = min(budget, extra)
         # ---- the step (Experiment._advance, Simulation.run)
         if t_next < math.inf:
             t_target = now + max(t_next - now, 0.0)
         else:
             t_target = math.inf
-        if now < t_target:
-            code, now = run_events(state, now, t_target, _whole(budget * n), prm, iprm, counts,
-                                   acc, strip_vir, angle_hist, todo, fixed, sources)  # fmt: skip
-            if code != DONE_TIME and code != eg.DONE_EVENTS:
+        goal = inc + _whole(budget * n)
+        while now < t_target and goal - inc > 0:  # (Simulation.run)
+            code, now = run_events(state, now, t_target, goal - inc, prm, iprm, counts, acc,
+                                   strip_vir, angle_hist, todo, fixed, sources)  # fmt: skip
+            if failed(code):
                 return code, now
             inc = _increments(counts)
+            if code == DONE_TIME:
+                break
         cpp = inc / n
         height = eg.upper_wall_position(prm, now) - ylo
         strain = ctl[K_STRAIN_A] + strain_increment(ctl[K_U], now - ctl[K_T_A], ctl[K_H_A],
@@ -233,15 +245,9 @@ def settle_between(state, now, t_stop, max_collisions, prm, iprm, counts, acc, s
         ctl[K_STRAIN] = strain
         # ---- after the step (CouetteRun._after_step, Experiment._after_step)
         if now >= ctl[K_WALL_STOP]:  # the wall stops at the end of its move
-            ctl[K_T_A] = now
-            ctl[K_STRAIN_A] = strain
-            ctl[K_H_A] = height
-            y_now = eg.upper_wall_position(prm, now)
-            moved = eg.set_upper_wall_motion(state, now, 0.0, y_now, prm, iprm)
-            ctl[K_WALL_STOP] = math.inf
-            code, now = run_events(state, now, now, 0, prm, iprm, counts, acc, strip_vir,
-                                   angle_hist, moved, fixed, sources)  # fmt: skip
-            if code != DONE_TIME and code != eg.DONE_EVENTS:
+            code = stop_wall(state, now, prm, iprm, counts, acc, strip_vir, angle_hist, fixed,
+                             sources, ctl, strain, height)  # fmt: skip
+            if failed(code):
                 return code, now
         reason = AT_MARK
         if time_reached(now, ctl[K_NEXT_CONTROL]):
@@ -254,9 +260,71 @@ def settle_between(state, now, t_stop, max_collisions, prm, iprm, counts, acc, s
         if reason != AT_MARK:
             return -1 - reason, now
         cpp = inc / n
-        if (cpp >= ctl[K_CHECKPOINT] - 0.5 / n or cpp >= poll - 0.5 / n
+        if (cpp >= ctl[K_MARK] - 0.5 / n or cpp >= poll - 0.5 / n
                 or _settling_over(ctl, cpp, strain, n)):  # fmt: skip
             return -1 - AT_MARK, now
+
+
+@njit
+def stress_control(kin, acc, ctl, duration, rate, height, scratch):
+    """The stress control's next wall velocity (``CouetteRun._control``): the wall stress
+    averaged with the control's memory at collision rate ``rate``, and the wall's speed from
+    its error. Returns ``(velocity, ema_impulse, ema_time)``; nothing is changed."""
+    memory = max(ctl[K_MEMORY] / rate, ctl[K_MEMORY_STRAIN] / (ctl[K_U] / height))
+    keep = math.exp(-duration / memory)
+    ema_impulse = keep * ctl[K_EMA_IMPULSE] + abs(acc[eg.A_HI_Y] - ctl[K_LAST_IMPULSE])
+    ema_time = keep * ctl[K_EMA_TIME] + duration
+    sigma_avg = ctl[K_STRESS_UNIT] * ema_impulse / (ctl[K_LENGTH] * ema_time)
+    error = sigma_avg / ctl[K_TARGET] - 1.0
+    v_rms = math.sqrt(mean_square(kin, eg.K_V, scratch))
+    top = ctl[K_WALL_SPEED_MAX]
+    return min(max(ctl[K_GAIN] * error, -top), top) * v_rms, ema_impulse, ema_time
+
+
+@njit
+def outgrows(prm, now, velocity, duration):
+    """True if the wall's move would take it past the cells' room (``_set_wall_motion``)."""
+    return eg.upper_wall_position(prm, now) + velocity * (2.0 * duration) > prm[eg.P_LY]
+
+
+@njit
+def move_wall(state, now, prm, iprm, counts, acc, strip_vir, angle_hist, fixed, sources, ctl,
+              velocity, duration, strain, height):  # fmt: skip
+    """``CouetteRun._set_wall_motion`` (the cells have room): the strain's anchor, the wall's
+    motion for at most two durations, its disks' events; returns the event loop's code."""
+    ctl[K_T_A] = now
+    ctl[K_STRAIN_A] = strain
+    ctl[K_H_A] = height
+    y_now = eg.upper_wall_position(prm, now)
+    horizon = 2.0 * duration
+    y_end = y_now + velocity * horizon
+    reach = min(y_now, y_end) - 1e-9 * y_now
+    moved = eg.set_upper_wall_motion(state, now, velocity, reach, prm, iprm)
+    ctl[K_WALL_STOP] = now + horizon
+    code, _ = run_events(state, now, now, 0, prm, iprm, counts, acc, strip_vir, angle_hist,
+                         moved, fixed, sources)  # fmt: skip
+    return code
+
+
+@njit
+def stop_wall(state, now, prm, iprm, counts, acc, strip_vir, angle_hist, fixed, sources, ctl,
+              strain, height):  # fmt: skip
+    """``CouetteRun._stop_wall``: the wall at rest from ``now``; returns the loop's code."""
+    ctl[K_T_A] = now
+    ctl[K_STRAIN_A] = strain
+    ctl[K_H_A] = height
+    y_now = eg.upper_wall_position(prm, now)
+    moved = eg.set_upper_wall_motion(state, now, 0.0, y_now, prm, iprm)
+    ctl[K_WALL_STOP] = math.inf
+    code, _ = run_events(state, now, now, 0, prm, iprm, counts, acc, strip_vir, angle_hist,
+                         moved, fixed, sources)  # fmt: skip
+    return code
+
+
+@njit
+def failed(code):
+    """An error code of the event loop (neither of its two ways to finish)."""
+    return code != DONE_TIME and code != eg.DONE_EVENTS
 
 
 @njit
@@ -283,24 +351,16 @@ def _control_step(state, now, prm, iprm, counts, acc, strip_vir, angle_hist, fix
     if not (math.isfinite(rate) and rate > 0):
         return NEEDS_STEP
     # the stress control's wall motion, checked before anything is changed
-    memory = max(ctl[K_MEMORY] / rate, ctl[K_MEMORY_STRAIN] / (ctl[K_U] / height))
-    keep = math.exp(-duration / memory)
-    impulse_now = acc[eg.A_HI_Y]
     control = ctl[K_TARGET] == ctl[K_TARGET] and duration > 0
-    y_now = eg.upper_wall_position(prm, now)
-    velocity = 0.0
-    ema_impulse, ema_time = ctl[K_EMA_IMPULSE], ctl[K_EMA_TIME]
+    velocity, ema_impulse, ema_time = 0.0, 0.0, 0.0
     if control:
-        ema_impulse = keep * ema_impulse + abs(impulse_now - ctl[K_LAST_IMPULSE])
-        ema_time = keep * ema_time + duration
-        sigma_avg = ctl[K_STRESS_UNIT] * ema_impulse / (ctl[K_LENGTH] * ema_time)
-        error = sigma_avg / ctl[K_TARGET] - 1.0
-        v_rms = math.sqrt(mean_square(kin, eg.K_V, scratch))
-        top = ctl[K_WALL_SPEED_MAX]
-        velocity = min(max(ctl[K_GAIN] * error, -top), top) * v_rms
-        if y_now + velocity * (2.0 * duration) > prm[eg.P_LY]:
+        velocity, ema_impulse, ema_time = stress_control(kin, acc, ctl, duration, rate, height,
+                                                         scratch)  # fmt: skip
+        if outgrows(prm, now, velocity, duration):
             return NEEDS_STEP  # the cell grid must grow: the experiment's work
     # ---- commit: the rate, the history row, Enskog's time and the TC duration
+    memory = max(ctl[K_MEMORY] / rate, ctl[K_MEMORY_STRAIN] / (ctl[K_U] / height))
+    keep = math.exp(-duration / memory)
     ctl[K_T_LAST] = now
     ctl[K_INC_LAST] = float(inc)
     ctl[K_RATE_C] = rate_c
@@ -339,21 +399,13 @@ def _control_step(state, now, prm, iprm, counts, acc, strip_vir, angle_hist, fix
         row[13 + k] = out[3 + k]
     rows[0] += 1
     # ---- the stress control (CouetteRun._control, _set_wall_motion)
-    ctl[K_LAST_IMPULSE] = impulse_now
+    ctl[K_LAST_IMPULSE] = acc[eg.A_HI_Y]
     if control:
         ctl[K_EMA_IMPULSE] = ema_impulse
         ctl[K_EMA_TIME] = ema_time
-        ctl[K_T_A] = now
-        ctl[K_STRAIN_A] = strain
-        ctl[K_H_A] = height
-        horizon = 2.0 * duration
-        y_end = y_now + velocity * horizon
-        reach = min(y_now, y_end) - 1e-9 * y_now
-        moved = eg.set_upper_wall_motion(state, now, velocity, reach, prm, iprm)
-        ctl[K_WALL_STOP] = now + horizon
-        code, _ = run_events(state, now, now, 0, prm, iprm, counts, acc, strip_vir, angle_hist,
-                             moved, fixed, sources)  # fmt: skip
-        if code != DONE_TIME and code != eg.DONE_EVENTS:
+        code = move_wall(state, now, prm, iprm, counts, acc, strip_vir, angle_hist, fixed,
+                         sources, ctl, velocity, duration, strain, height)  # fmt: skip
+        if failed(code):
             return -1 - code
     if ctl[K_CONVERGED] == 0.0 and rows[0] >= ctl[K_NEXT_JUDGE]:
         return NEEDS_JUDGE

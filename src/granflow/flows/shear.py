@@ -291,8 +291,8 @@ class ShearRun(JudgedSettling, Experiment):
         return lengthening(self.averaging_tests())
 
     # ------------------------------------------------------------------ running
-    def run(self, callback=None, checkpoint=None, checkpoint_every=None):
-        super().run(callback, checkpoint, checkpoint_every)
+    def run(self, callback=None, checkpoint=None, checkpoint_every=None, frame_every=None):
+        super().run(callback, checkpoint, checkpoint_every, frame_every)
         self.stats_at_end = self.sim.stats()
         return self
 

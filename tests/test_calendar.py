@@ -225,7 +225,11 @@ def test_engine_keeps_every_disk_filed_in_the_couette_cell():
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
-        CouetteRun(config).run(callback=check)
+        run = CouetteRun(config)
+        # every control step and sample a stop of the Python loop, so the check sees each
+        # (the compiled loops take the same steps: tests/test_averaging_speed.py)
+        run.compiled_control = run.compiled_sampling = False
+        run.run(callback=check)
     assert len(checked) > 5
 
 

@@ -216,67 +216,87 @@ def _strip_velocity_sample(kin, now, wrap_x, wrap_y, edges, radius, period, sums
     if m > capacity:
         return m
     _local_values(sums, moments, br2, local)
-    for h in range(5):
-        totals[h] += _bin_entries(h, m, entry_disk, entry_strip, entry_weight, kin, local, br2,
-                                  x_max, nbins, counts, counts_sq)  # fmt: skip
+    _bin_all_entries(m, entry_disk, entry_strip, entry_weight, kin, local, br2, x_max, nbins,
+                     counts, counts_sq, totals)  # fmt: skip
     return 0
 
 
 @njit
-def _bin_entries(h, m, entry_disk, entry_strip, entry_weight, kin, local, br2, x_max, nbins,
-                 counts, counts_sq):  # fmt: skip
-    """Bin the first ``m`` (disk, strip, weight) entries in distribution ``h`` with the strips'
-    ``local`` values; returns the weight counted. Each bin is found from products where that
-    is sure to be the quotients' bin (:mod:`granflow.measure._bins`), else as :func:`_bin`
-    finds it; a strip whose variance is zero skips its disks (as :func:`_bin`)."""
-    if h <= _F_TOTAL:
-        lo, hi, nb = 0.0, x_max, nbins
-    else:
-        lo, hi, nb = -x_max, x_max, 2 * nbins
-    width = (hi - lo) / nb
-    inv_width = 1.0 / width
-    # the margin for any value within 2 x_max of 0; a value beyond lies far outside the range
-    slack = EDGE_SLACK * (2.0 * x_max + abs(lo) + hi) * inv_width
-    c = h - _F_U  # the component, for h >= _F_U
-    total = 0.0
+def _bin_all_entries(m, entry_disk, entry_strip, entry_weight, kin, local, br2, x_max, nbins,
+                     counts, counts_sq, totals):  # fmt: skip
+    """Bin the first ``m`` (disk, strip, weight) entries in all five distributions (X, X_tot,
+    then the u, v, w components) with the strips' ``local`` values, in one pass over the
+    entries; add the weight each counted to ``totals``. Each bin is found from products where
+    that is sure to be the quotients' bin (:mod:`granflow.measure._bins`), else as
+    :func:`_bin` finds it; a strip whose variance is zero skips its disks (as :func:`_bin`).
+    Each distribution's bins and total receive the entries' weights in the entries' order,
+    as five passes, one per distribution, would add them."""
+    width_x = x_max / nbins  # [0, x_max] over nbins: X and X_tot
+    inv_x = 1.0 / width_x
+    slack_x = EDGE_SLACK * (2.0 * x_max + 0.0 + x_max) * inv_x
+    width_c = (x_max - -x_max) / (2 * nbins)  # [-x_max, x_max] over 2 nbins: the components
+    inv_c = 1.0 / width_c
+    slack_c = EDGE_SLACK * (2.0 * x_max + x_max + x_max) * inv_c
+    t0 = t1 = t2 = t3 = t4 = 0.0
     for e in range(m):
         i = entry_disk[e]
         k = entry_strip[e]
         wt = entry_weight[e]
-        if h == _F_X:
-            var = local[k, 6]
-        elif h == _F_TOTAL:
-            var = local[k, 7]
-        else:
-            var = local[k, 3 + c]
-        if not (var > 0.0 and np.isfinite(var)):
-            continue
         du = kin[i, K_U] - local[k, _MU]
         dv = kin[i, K_V] - local[k, _MV]
-        if h == _F_X:
-            c2 = du * du + dv * dv
-            approx = np.sqrt(c2 * local[k, 8])
-        elif h == _F_TOTAL:
-            dw = kin[i, K_W] - local[k, _MW]
-            c2 = du * du + dv * dv + br2 * dw * dw
-            approx = np.sqrt(c2 * local[k, 9])
-        else:
-            c2 = du if c == 0 else (dv if c == 1 else kin[i, K_W] - local[k, _MW])
-            approx = c2 * local[k, 13 + c]
-        b = product_bin((approx - lo) * inv_width, nb, slack)
-        if b >= 0:
-            counts[h, b] += wt
-            counts_sq[h, b] += wt * wt
-            total += wt
-        elif b != UNDECIDED:
-            total += wt  # outside the range: counted in the total only
-        else:  # the exact quotient decides
-            if h <= _F_TOTAL:
-                value = np.sqrt(c2 / var)
+        dw = kin[i, K_W] - local[k, _MW]
+        uv2 = du * du + dv * dv
+        for h in range(5):
+            if h == _F_X:
+                var = local[k, 6]
+            elif h == _F_TOTAL:
+                var = local[k, 7]
             else:
-                value = c2 / local[k, 10 + c]
-            total += _bin(value, var, wt, lo, hi, width, nb, counts, counts_sq, h)
-    return total
+                var = local[k, 3 + h - _F_U]
+            if not (var > 0.0 and np.isfinite(var)):
+                continue
+            if h == _F_X:
+                c2 = uv2
+                approx = np.sqrt(c2 * local[k, 8])
+                lo, hi, nb, width, inv_width, slack = 0.0, x_max, nbins, width_x, inv_x, slack_x
+            elif h == _F_TOTAL:
+                c2 = uv2 + br2 * dw * dw
+                approx = np.sqrt(c2 * local[k, 9])
+                lo, hi, nb, width, inv_width, slack = 0.0, x_max, nbins, width_x, inv_x, slack_x
+            else:
+                c = h - _F_U
+                c2 = du if c == 0 else (dv if c == 1 else dw)
+                approx = c2 * local[k, 13 + c]
+                lo, hi, nb = -x_max, x_max, 2 * nbins
+                width, inv_width, slack = width_c, inv_c, slack_c
+            b = product_bin((approx - lo) * inv_width, nb, slack)
+            if b >= 0:
+                counts[h, b] += wt
+                counts_sq[h, b] += wt * wt
+                added = wt
+            elif b != UNDECIDED:
+                added = wt  # outside the range: counted in the total only
+            else:  # the exact quotient decides
+                if h <= _F_TOTAL:
+                    value = np.sqrt(c2 / var)
+                else:
+                    value = c2 / local[k, 10 + h - _F_U]
+                added = _bin(value, var, wt, lo, hi, width, nb, counts, counts_sq, h)
+            if h == 0:
+                t0 += added
+            elif h == 1:
+                t1 += added
+            elif h == 2:
+                t2 += added
+            elif h == 3:
+                t3 += added
+            else:
+                t4 += added
+    totals[0] += t0
+    totals[1] += t1
+    totals[2] += t2
+    totals[3] += t3
+    totals[4] += t4
 
 
 def _weighted_mean_var(p, weight):

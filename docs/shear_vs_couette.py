@@ -142,6 +142,9 @@ def couette(nu, settle, average, batches, seed):
                 "progress": False},
     })  # fmt: skip
     run = CouetteRun(cfg)
+    # the batches sample at every stop of the run's loop: every sample and control step a stop
+    # (the compiled loops take the same trajectory, without stopping)
+    run.compiled_sampling = run.compiled_control = False
     margin = cfg.measure.bulk_margin
     rec = Batches(run, batches, (lambda r: margin * r.height, lambda r: (1 - margin) * r.height))
     t0 = time.perf_counter()

@@ -84,9 +84,11 @@ LOST_GRACE = 20.0
 LOST_POLL = 1.0
 #: Seconds between a waiting worker's looks at the kernel cache while another compiles, and
 #: how long the cache must have gone unwritten (the compiling run is then past the kernels it
-#: compiles in a burst) before the waiting ones go on without the lock
+#: compiles in a burst) before the waiting ones go on without the lock: longer than the
+#: compilation of the largest kernel, a flow's compiled loop (about 20 s here), during which
+#: nothing is written
 COMPILE_POLL = 2.0
-COMPILE_QUIET = 10.0
+COMPILE_QUIET = 45.0
 #: dask settings of the embedded cluster, beyond its defaults. A point is one long,
 #: single-threaded, CPU-bound task queued at the scheduler: there is nothing to steal, and
 #: dask's statistical profiler (which samples every thread's stack a hundred times a second),

@@ -242,12 +242,18 @@ class History:
         self.count = 0
 
     def append(self, **values) -> None:
-        if self.count == self.rows.shape[0]:
-            grown = np.empty((max(64, 2 * self.count), len(self.columns)))
-            grown[: self.count] = self.rows[: self.count]
-            self.rows = grown
+        self.reserve(1)
         self.rows[self.count] = [values[c] for c in self.columns]
         self.count += 1
+
+    def reserve(self, free: int) -> None:
+        """Room for at least ``free`` more rows (``rows`` grows by doubling; a compiled loop
+        writes rows into it directly)."""
+        if self.rows.shape[0] - self.count < free:
+            grown = np.empty((max(64, 2 * self.rows.shape[0], self.count + free),
+                              len(self.columns)))  # fmt: skip
+            grown[: self.count] = self.rows[: self.count]
+            self.rows = grown
 
     def __getitem__(self, name) -> np.ndarray:
         return self.rows[: self.count, self.columns.index(name)]

@@ -153,7 +153,8 @@ class CouetteRun(JudgedSettling, Experiment):
     """
 
     sheared = True
-    #: plain samples in the compiled loop (False: every sample a stop; the same results)
+    #: the averaging's samples, distributions and control steps in the compiled loop (False:
+    #: every sample and step a stop; the same trajectory and results)
     compiled_sampling = True
     #: the settling's control steps in the compiled loop (False: every step a stop; the same
     #: trajectory, history and results)
@@ -450,10 +451,7 @@ class CouetteRun(JudgedSettling, Experiment):
             self._history_row()  # builds the row's scratch
         out, bulk, cuts = self._row
         h = self.history
-        if h.rows.shape[0] - h.count < 64:
-            grown = np.empty((max(1024, 2 * h.rows.shape[0]), h.rows.shape[1]))
-            grown[: h.count] = h.rows[: h.count]
-            h.rows = grown
+        h.reserve(64)  # the loop returns when the room is full
         rows = np.array([h.count], dtype=np.int64)
         ctl = self._control_state(next_mark, poll_every)
         code = self.sim.run_with(cc.settle_between, math.inf, None, ctl, h.rows, rows,

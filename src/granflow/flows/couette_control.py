@@ -145,7 +145,9 @@ def enskog_rate(nu, temperature, two):
 
 
 @njit
-def _increments(counts):
+def increments(counts):
+    """The disks' collision count (2 a pair, 1 a wall or a fixed disk), as
+    ``Simulation.increments`` counts it."""
     return (2 * counts[eg.C_PAIR] + counts[eg.C_WALL_LO] + counts[eg.C_WALL_HI]
             + counts[eg.C_FIXED])  # fmt: skip
 
@@ -197,7 +199,7 @@ def settle_between(state, now, t_stop, max_collisions, prm, iprm, counts, acc, s
     kin = state[eg.S_KIN]
     n = kin.shape[0]
     ylo = prm[eg.P_YLO]
-    inc = _increments(counts)
+    inc = increments(counts)
     while True:
         cpp = inc / n
         strain = ctl[K_STRAIN]
@@ -235,7 +237,7 @@ def settle_between(state, now, t_stop, max_collisions, prm, iprm, counts, acc, s
                                    strip_vir, angle_hist, todo, fixed, sources)  # fmt: skip
             if failed(code):
                 return code, now
-            inc = _increments(counts)
+            inc = increments(counts)
             if code == DONE_TIME:
                 break
         cpp = inc / n

@@ -54,12 +54,6 @@ S_HSUM, S_N, S_DH, S_DH2, S_HREF = range(5)
 
 
 @njit
-def _increments(counts):
-    return (2 * counts[eg.C_PAIR] + counts[eg.C_WALL_LO] + counts[eg.C_WALL_HI]
-            + counts[eg.C_FIXED])  # fmt: skip
-
-
-@njit
 def _totals_row(row, sums, densities, scal, now, strain, acc, strip_vir, counts):
     """The running totals in the window's layout (``CouetteRun._totals``)."""
     k = 0
@@ -108,7 +102,7 @@ def average_between(state, now, t_stop, max_collisions, prm, iprm, counts, acc, 
     kin = state[eg.S_KIN]
     n = kin.shape[0]
     ylo = prm[eg.P_YLO]
-    inc = _increments(counts)
+    inc = cc.increments(counts)
     taken = 0
     written = 0
     code = DONE_TIME
@@ -130,7 +124,7 @@ def average_between(state, now, t_stop, max_collisions, prm, iprm, counts, acc, 
                                    acc, strip_vir, angle_hist, todo, fixed, sources)  # fmt: skip
             if cc.failed(code):
                 break
-            inc = _increments(counts)
+            inc = cc.increments(counts)
             if code == DONE_TIME:
                 break
         if cc.failed(code):

@@ -289,13 +289,13 @@ class Experiment:
         control then has no control steps: they would only stop the event loop)."""
         return True
 
-    def _compiled_steps(self, next_checkpoint: float, poll_every: float) -> bool:
+    def _compiled_steps(self, next_mark: float, poll_every: float) -> bool:
         """Take the next iterations of :meth:`run` (each a step and its :meth:`_after_step`)
-        in the flow's compiled loop, up to the next point where the loop must look (the
-        checkpoint's mark ``next_checkpoint``, the poll's, the end of settling, a step the
-        loop leaves to the experiment); False where the flow has no such loop (or cannot use
-        it now): then :meth:`run` takes one iteration itself. Either way the trajectory and
-        the results are the same, bit for bit."""
+        in the flow's compiled loop, up to the next point where the loop must look (the next
+        mark ``next_mark``, a checkpoint's or a trajectory frame's; the poll's; the end of
+        settling; a step the loop leaves to the experiment); False where the flow has no such
+        loop (or cannot use it now): then :meth:`run` takes one iteration itself. Either way
+        the trajectory and the results are the same, bit for bit."""
         return False
 
     def _judging_rate(self) -> float:

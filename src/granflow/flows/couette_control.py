@@ -268,12 +268,19 @@ def settle_between(state, now, t_stop, max_collisions, prm, iprm, counts, acc, s
 
 
 @njit
-def stress_control(kin, acc, ctl, duration, rate, height, scratch):
+def memory_time(ctl, rate, height):
+    """``Experiment.memory_time``: the control's memory in time at collision rate ``rate``,
+    ``run.control_memory`` collisions per particle or ``run.control_memory_strain``, the
+    longer (the shear rate U/H at gap ``height``)."""
+    return max(ctl[K_MEMORY] / rate, ctl[K_MEMORY_STRAIN] / (ctl[K_U] / height))
+
+
+@njit
+def stress_control(kin, acc, ctl, duration, keep, scratch):
     """The stress control's next wall velocity (``CouetteRun._control``): the wall stress
-    averaged with the control's memory at collision rate ``rate``, and the wall's speed from
-    its error. Returns ``(velocity, ema_impulse, ema_time)``; nothing is changed."""
-    memory = max(ctl[K_MEMORY] / rate, ctl[K_MEMORY_STRAIN] / (ctl[K_U] / height))
-    keep = math.exp(-duration / memory)
+    averaged with the control's memory (``keep``, the weight of the past over ``duration``),
+    and the wall's speed from its error. Returns ``(velocity, ema_impulse, ema_time)``;
+    nothing is changed."""
     ema_impulse = keep * ctl[K_EMA_IMPULSE] + abs(acc[eg.A_HI_Y] - ctl[K_LAST_IMPULSE])
     ema_time = keep * ctl[K_EMA_TIME] + duration
     sigma_avg = ctl[K_STRESS_UNIT] * ema_impulse / (ctl[K_LENGTH] * ema_time)
@@ -352,17 +359,16 @@ def _control_step(state, now, prm, iprm, counts, acc, strip_vir, angle_hist, fix
     rate = rate_c / (n * rate_t)
     if not (math.isfinite(rate) and rate > 0):
         return NEEDS_STEP
+    memory = memory_time(ctl, rate, height)
+    keep = math.exp(-duration / memory)
     # the stress control's wall motion, checked before anything is changed
     control = ctl[K_TARGET] == ctl[K_TARGET] and duration > 0
     velocity, ema_impulse, ema_time = 0.0, 0.0, 0.0
     if control:
-        velocity, ema_impulse, ema_time = stress_control(kin, acc, ctl, duration, rate, height,
-                                                         scratch)  # fmt: skip
+        velocity, ema_impulse, ema_time = stress_control(kin, acc, ctl, duration, keep, scratch)
         if outgrows(prm, now, velocity, duration):
             return NEEDS_STEP  # the cell grid must grow: the experiment's work
     # ---- commit: the rate, the history row, Enskog's time and the TC duration
-    memory = max(ctl[K_MEMORY] / rate, ctl[K_MEMORY_STRAIN] / (ctl[K_U] / height))
-    keep = math.exp(-duration / memory)
     ctl[K_T_LAST] = now
     ctl[K_INC_LAST] = float(inc)
     ctl[K_RATE_C] = rate_c

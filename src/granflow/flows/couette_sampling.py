@@ -201,8 +201,9 @@ def _control(state, now, prm, iprm, counts, acc, strip_vir, angle_hist, fixed, s
         return False
     velocity, ema_impulse, ema_time = 0.0, 0.0, 0.0
     if act:
-        velocity, ema_impulse, ema_time = cc.stress_control(kin, acc, ctl, duration, rate,
-                                                            height, scratch)  # fmt: skip
+        keep = math.exp(-duration / cc.memory_time(ctl, rate, height))
+        velocity, ema_impulse, ema_time = cc.stress_control(kin, acc, ctl, duration, keep,
+                                                            scratch)  # fmt: skip
         if cc.outgrows(prm, now, velocity, duration):
             return False
     ctl[cc.K_T_LAST] = now

@@ -26,9 +26,14 @@ from granflow._jit import njit
 from granflow.engine import DONE_TIME, run_events
 from granflow.flows import couette_control as cc
 from granflow.flows.schedule import strain_increment, time_reached
-from granflow.measure.distributions import _contact_counts, _strip_velocity_sample
+from granflow.measure.distributions import (
+    _bin_all_entries,
+    _contact_counts,
+    _local_values,
+    _strip_entries,
+)
 from granflow.measure.paircorr import _normal_parallel_sample
-from granflow.measure.strips import _accumulate, _scaled_edges
+from granflow.measure.strips import _add_sample, _scaled_edges, _strip_sums
 
 __all__ = ["average_between", "free_samples"]
 
@@ -158,15 +163,19 @@ def average_between(state, now, t_stop, max_collisions, prm, iprm, counts, acc, 
                     and strain - goal[GO_STRAIN0] >= goal[GO_STRAIN_LEN] - 1e-9):  # fmt: skip
                 break
             number = ints[I_SAMPLES] + taken + 1  # the sample's number in the experiment's count
-            if (number - 1) % ints[I_DIST_EVERY] == 0:
-                if not (ints[I_DIST_READY] == 1 and height >= dist[D_H_MIN]
-                        and height > 2.0 * dist[D_RADIUS]):  # fmt: skip
-                    break  # the experiment takes it, growing the scratch
+            due = (number - 1) % ints[I_DIST_EVERY] == 0
+            fits = (ints[I_DIST_READY] == 1 and height >= dist[D_H_MIN]
+                    and height > 2.0 * dist[D_RADIUS] and dist[D_RADIUS] == radius)  # fmt: skip
+            if due and not fits:
+                break  # the experiment takes it, growing the scratch (or raising)
+            _scaled_edges(edges_over_H, height, edges)
+            if due:  # this instant's strip sums come with the velocity sample's entries
                 if not _distributions(kin, now, length, height, dist, ints, velocity, pairs,
-                                      contacts, edges_over_H):  # fmt: skip
+                                      contacts, edges, sample_sums):  # fmt: skip
                     break
-            _accumulate(kin, now, 0.0, 0.0, edges_over_H, height, length, radius, 0.0, edges,
-                        sample_sums, sums, densities)  # fmt: skip
+            else:
+                _strip_sums(kin, now, 0.0, 0.0, edges, radius, 0.0, sample_sums)
+            _add_sample(sample_sums, edges, length, sums, densities)  # as _accumulate
             dh = height - scal[S_HREF]
             scal[S_HSUM] += height
             scal[S_N] += 1.0
@@ -223,11 +232,14 @@ def _control(state, now, prm, iprm, counts, acc, strip_vir, angle_hist, fixed, s
 
 
 @njit
-def _distributions(kin, now, length, height, dist, ints, velocity, pairs, contacts,
-                   edges_over_H):  # fmt: skip
+def _distributions(kin, now, length, height, dist, ints, velocity, pairs, contacts, edges,
+                   strip_sums):  # fmt: skip
     """One sample of the contact angles, the velocity distributions and the pair correlations
-    (``CouetteRun._sample``'s, each as its class adds it); False, with nothing counted, where
-    the contacts' cells need more room (the velocity entries hold any H above ``D_H_MIN``)."""
+    (``CouetteRun._sample``'s, each as its class adds it), and this instant's strip sums into
+    ``strip_sums`` (``edges``: the strips' edges at this H), found in the velocity sample's
+    pass over the disks: the same to the last bit as the profile sample's own pass. False,
+    with nothing counted, where the contacts' cells need more room (the velocity entries
+    hold any H above ``D_H_MIN``)."""
     margin = dist[D_MARGIN]
     c_counts, c_x, c_y, c_index, c_start, c_order, c_cell = contacts
     code = _contact_counts(kin, now, length, 0.0, margin * height, (1.0 - margin) * height,
@@ -235,16 +247,17 @@ def _distributions(kin, now, length, height, dist, ints, velocity, pairs, contac
                            c_index, c_start, c_order, c_cell)  # fmt: skip
     if code < 0:
         return False
-    (v_edges, v_sums, v_moments, v_local, v_count, v_count_sq, v_total, v_added, v_disk,
-     v_strip, v_weight, v_n) = velocity  # fmt: skip
-    _scaled_edges(edges_over_H, height, v_edges)
-    needed = _strip_velocity_sample(kin, now, 0.0, 0.0, v_edges, dist[D_RADIUS], 0.0, v_sums,
-                                    v_moments, v_local, dist[D_BR2], dist[D_X_MAX],
-                                    int(dist[D_BINS]), v_count, v_count_sq, v_total, v_added,
-                                    v_disk, v_strip, v_weight)  # fmt: skip
-    if needed != 0:  # cannot happen: the entries hold every H above D_H_MIN
+    # (its edges and sums are the Python path's: here the profile sample's serve)
+    (_, _, v_moments, v_local, v_count, v_count_sq, v_total, _, v_disk, v_strip, v_weight,
+     v_n) = velocity  # fmt: skip
+    m = _strip_entries(kin, now, 0.0, 0.0, edges, dist[D_RADIUS], 0.0, strip_sums, v_disk,
+                       v_strip, v_weight)  # fmt: skip
+    if m > v_weight.shape[0]:  # cannot happen: the entries hold every H above D_H_MIN
         ints[I_DIST_TAKEN] = -1 - ints[I_DIST_TAKEN]
         return False
+    _local_values(strip_sums, v_moments, dist[D_BR2], v_local)
+    _bin_all_entries(m, v_disk, v_strip, v_weight, kin, v_local, dist[D_BR2], dist[D_X_MAX],
+                     int(dist[D_BINS]), v_count, v_count_sq, v_total)  # fmt: skip
     v_n[0] += 1
     (p_counts_y, p_counts_x, p_area_y, p_avail, p_xs, p_ys, p_order, p_ysorted,
      p_n) = pairs  # fmt: skip

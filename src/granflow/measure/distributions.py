@@ -175,12 +175,30 @@ def _strip_velocity_sample(kin, now, wrap_x, wrap_y, edges, radius, period, sums
     given. The weight each distribution counted is added to ``totals`` at the end.
     ``local``, ``added`` and ``entry_*`` are scratch.
     """
+    m = _strip_entries(kin, now, wrap_x, wrap_y, edges, radius, period, sums, entry_disk,
+                       entry_strip, entry_weight)  # fmt: skip
+    if m > entry_weight.shape[0]:
+        return m
+    _local_values(sums, moments, br2, local)
+    _bin_all_entries(m, entry_disk, entry_strip, entry_weight, kin, local, br2, x_max, nbins,
+                     counts, counts_sq, totals)  # fmt: skip
+    return 0
+
+
+@njit
+def _strip_entries(kin, now, wrap_x, wrap_y, edges, radius, period, sums, entry_disk,
+                   entry_strip, entry_weight):  # fmt: skip
+    """The (disk, strip, area fraction) entries of the instant ``now``, in the order of
+    :func:`granflow.measure.strips._strip_sums`, into ``entry_*``; with ``sums`` of the
+    strips' shape, that instant's strip sums too, the same to the last bit as ``_strip_sums``
+    gives them (the same additions in the same order), so that a profile sample and a
+    distribution sample of one instant need one pass. Returns the number of entries (more
+    than ``entry_*`` hold: only the first that many written)."""
     nstrips = edges.shape[0] - 1
     capacity = entry_weight.shape[0]
     with_sums = sums.shape[0] > 0
     if with_sums:
         sums[:, :] = 0.0
-    # the (disk, strip, area fraction) entries, in the order of _strip_sums
     m = 0
     for image in range(3 if period > 0.0 else 1):
         for i in range(kin.shape[0]):
@@ -213,12 +231,7 @@ def _strip_velocity_sample(kin, now, wrap_x, wrap_y, edges, radius, period, sums
                         sums[k, 6] += wt * w * w
                         sums[k, 7] += wt * u * v
                 k += 1
-    if m > capacity:
-        return m
-    _local_values(sums, moments, br2, local)
-    _bin_all_entries(m, entry_disk, entry_strip, entry_weight, kin, local, br2, x_max, nbins,
-                     counts, counts_sq, totals)  # fmt: skip
-    return 0
+    return m
 
 
 @njit

@@ -177,6 +177,13 @@ def _accumulate(kin, now, wrap_x, wrap_y, edges_over_H, height, length, radius, 
     (w, w u, w v, w u^2, w u v, w v^2 over the strip area) into ``densities``."""
     _scaled_edges(edges_over_H, height, edges)
     _strip_sums(kin, now, wrap_x, wrap_y, edges, radius, period, sample)
+    _add_sample(sample, edges, length, totals, densities)
+
+
+@njit
+def _add_sample(sample, edges, length, totals, densities):
+    """``totals += sample`` and the per-area sums of ``sample`` into ``densities`` (the second
+    half of :func:`_accumulate`, for a sample whose strip sums are already in ``sample``)."""
     for k in range(sample.shape[0]):
         for c in range(_NSUMS):
             totals[k, c] += sample[k, c]

@@ -3,6 +3,7 @@ short run's results.nc and from synthetic sweep Datasets with and without error 
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -146,6 +147,19 @@ def test_points_of_a_zip_sweep_and_failed_points(results):
     assert r"$\epsilon_p$ = 0.6" in pts[0][0]
 
 
+def test_points_say_which_did_not_converge(sweep):
+    flags = np.ones(sweep.nu_bulk.shape)
+    flags.flat[[1, 4]] = 0.0  # two runs failed their drift tests
+    flags.flat[5] = 0.5  # a mean over seeds, one of which failed
+    marked = sweep.assign(converged=(sweep.nu_bulk.dims, flags))
+    labels = [label for label, _ in plot.points(marked, ["u"])]
+    assert [k for k, label in enumerate(labels) if label.endswith(", not converged")] == [1, 4, 5]
+    # and so do the legends of the figures drawn from them
+    axes = plot.profiles(marked)
+    texts = [t.get_text() for t in axes[-1].get_legend().get_texts()]
+    assert sum(t.endswith("not converged") for t in texts) == 3
+
+
 # --------------------------------------------------------------------------------------------
 # profiles
 
@@ -210,6 +224,32 @@ def test_readable_log_axis_over_decades():
     ax.figure.canvas.draw()
     shown = {t.get_text() for t in ax.get_xticklabels() if t.get_text()}
     assert {"0.0001", "0.001", "0.01", "0.002", "0.02"} <= shown
+
+
+def _shown_labels(ax):
+    ax.figure.canvas.draw()
+    lo, hi = ax.get_xlim()
+    return [t for t in ax.get_xticklabels() if t.get_text() and lo <= t.get_position()[0] <= hi]
+
+
+@pytest.mark.parametrize("width", [4.0, 11.0])
+def test_readable_log_axis_labels_never_overlap_on_a_narrow_panel(width):
+    # figure 3's temperature panel: three panels side by side, T over 2.2 decades
+    fig, axes = plt.subplots(1, 3, figsize=(width, 4.5), layout="constrained")
+    ax = axes[2]
+    ax.plot([1.5e-4, 2.5e-2], [0, 1])
+    ax.set_xscale("log")
+    ax.set_xlim(1.5e-4, 2.5e-2)
+    plot.readable_log_axis(ax.xaxis)
+    shown = _shown_labels(ax)
+    assert len(shown) >= 2, [t.get_text() for t in shown]
+    renderer = fig.canvas.get_renderer()
+    boxes = sorted((t.get_window_extent(renderer) for t in shown), key=lambda b: b.x0)
+    for left, right in itertools.pairwise(boxes):
+        assert left.x1 < right.x0, [t.get_text() for t in shown]
+    values = [float(t.get_text()) for t in shown]
+    assert all(np.isclose(v, round(v, -math.floor(math.log10(v)))) for v in values)
+    plt.close(fig)
 
 
 def test_profiles_of_a_sweep_one_line_per_point_with_error_bars(sweep):

@@ -22,6 +22,7 @@ give the same picture.
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from collections.abc import Mapping
@@ -140,8 +141,10 @@ def points(ds, names, scalars=("nu_bulk",)) -> list[tuple[str, xr.Dataset]]:
     The points are every combination of the dimensions of those variables that a single run
     does not have (:data:`DATA_DIMS`); a single run is one point. The label names each swept
     setting (its coordinate value, or the coordinates along a ``point`` dimension) and the
-    point's ``scalars`` where it has them (by default its bulk solid fraction ``nu_bulk``).
-    Points whose first variable is NaN throughout (a point that failed) are left out.
+    point's ``scalars`` where it has them (by default its bulk solid fraction ``nu_bulk``),
+    and ends in "not converged" where the point's ``converged`` flag is below 1 (its settling
+    or its averaging window failed the drift test). Points whose first variable is NaN
+    throughout (a point that failed) are left out.
     """
     ds = load(ds)
     present = [name for name in names if name in ds.variables]
@@ -165,6 +168,9 @@ def points(ds, names, scalars=("nu_bulk",)) -> list[tuple[str, xr.Dataset]]:
                 parts.append(f"{SCALAR_LABELS.get(name, name)} = {value:.3g}")
         if present and not np.any(np.isfinite(np.asarray(sub[present[0]].values, dtype=float))):
             continue
+        flag = _scalar(sub, "converged")
+        if flag is not None and flag < 1.0:  # (a mean over seeds: below 1 if one failed)
+            parts.append("not converged")
         out.append((", ".join(parts) or "measured", sub))
     return out
 
@@ -217,8 +223,9 @@ _PROFILE_TITLES = {"u": "velocity", "nu": "solid fraction", "T": "temperature", 
 
 def readable_log_axis(axis):
     """Log-scale tick labels in plain numbers (0.001, 0.002, 0.005, ...): at 1, 2 and 5 times
-    the powers of ten when the axis spans one to three decades, at the powers beyond, and at
-    three or four round values when it spans less than one decade."""
+    the powers of ten where those labels fit side by side on the axis as drawn, else at 1 and
+    3 times, else at the powers alone (the labels' widths estimated), and at three or four
+    round values when the axis spans less than one decade."""
     from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter
 
     lo, hi = sorted(axis.get_view_interval())
@@ -228,11 +235,66 @@ def readable_log_axis(axis):
         # ticks, so ask for a few round ones
         axis.set_major_locator(MaxNLocator(nbins=3, steps=[1, 2, 2.5, 5, 10]))
     else:
-        axis.set_major_locator(LogLocator(base=10.0, subs=(1.0, 2.0, 5.0) if decades < 3.0
-                                          else (1.0,)))  # fmt: skip
-    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.3g}"))
+        axis.set_major_locator(_fitting_log_locator_class()())
+    axis.set_major_formatter(FuncFormatter(_plain_number))
     axis.set_minor_locator(LogLocator(base=10.0, subs=np.arange(1.0, 10.0)))
     axis.set_minor_formatter(NullFormatter())
+
+
+def _plain_number(value, _position=None):
+    return f"{value:.3g}"
+
+
+@functools.cache
+def _fitting_log_locator_class():
+    """The locator's class, made on first use (matplotlib is imported only to draw)."""
+    from matplotlib.ticker import LogLocator
+
+    class FittingLogLocator(LogLocator):
+        """Base-10 log ticks at the densest of 1-2-5, 1-3 and 1 times the powers of ten whose
+        labels fit the axis's length as it is drawn (chosen at every draw, so a panel made
+        narrower by a layout gets fewer labels; the width of a label is estimated from its
+        characters and the tick labels' font size, at the ticks' places)."""
+
+        SUBS = ((1.0, 2.0, 5.0), (1.0, 3.0), (1.0,))
+
+        def __init__(self):
+            super().__init__(base=10.0, subs=self.SUBS[0])
+
+        def __call__(self):
+            vmin, vmax = sorted(self.axis.get_view_interval())
+            if vmin > 0.0:
+                for subs in self.SUBS:
+                    ticks = LogLocator(base=10.0, subs=subs).tick_values(vmin, vmax)
+                    if self._fits([t for t in ticks if vmin <= t <= vmax]):
+                        break
+                self.set_params(subs=subs)
+            return super().__call__()
+
+        def _fits(self, ticks):
+            """Do the labels of ``ticks`` (in view, increasing) clear each other?"""
+            axis = self.axis
+            if axis.axes is None or len(ticks) < 2:
+                return True
+            box = axis.axes.get_window_extent()
+            # (the first tick's label as made, not get_ticklabels(): that would call this)
+            points = axis.majorTicks[0].label1.get_fontsize()
+            pixels = points * axis.figure.dpi / 72.0
+            lo, hi = (math.log10(v) for v in sorted(axis.get_view_interval()))
+            length = box.width if axis.axis_name == "x" else box.height
+            at = [length * (math.log10(t) - lo) / (hi - lo) for t in ticks]
+            if axis.axis_name == "x":  # side by side: half of each label's width, and a gap
+                # (a digit is about 0.64 em wide in the usual sans-serif faces, a point 0.32)
+                half = [0.5 * pixels * sum(0.64 if c.isdigit() else 0.35
+                                           for c in _plain_number(t)) for t in ticks]  # fmt: skip
+                gap = 0.5 * pixels
+            else:  # stacked: half a line each
+                half = [0.6 * pixels] * len(ticks)
+                gap = 0.3 * pixels
+            pairs = zip(at, at[1:], half, half[1:], strict=False)
+            return all(b - a >= ha + hb + gap for a, b, ha, hb in pairs)
+
+    return FittingLogLocator
 
 
 def _spin_dataset(sub):

@@ -7,6 +7,8 @@ import freud
 import matplotlib
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from granflow.measure import PairCorrelation, RadialDistribution
 
@@ -16,6 +18,49 @@ matplotlib.use("Agg")
 def batch_mean_and_error(samples):
     samples = np.asarray(samples)
     return samples.mean(axis=0), samples.std(axis=0, ddof=1) / math.sqrt(len(samples))
+
+
+def _brute_force_pair_counts(x, y, length, height, bins, r_max, test_hw, layer_hw):
+    """The counts of P(|y - y0|) and P(|x - x0|) by their definition, pair by pair."""
+    dr = r_max / bins
+    counts_y = np.zeros(bins, dtype=np.int64)
+    counts_x = np.zeros(bins, dtype=np.int64)
+    for i in range(x.size):
+        if not abs(y[i] - 0.5 * height) < test_hw:
+            continue
+        for j in range(x.size):
+            if j == i:
+                continue
+            dy = abs(y[j] - y[i])
+            if dy < r_max:
+                counts_y[min(int(dy / dr), bins - 1)] += 1
+            if dy < layer_hw:
+                dx = x[j] - x[i]
+                if abs(dx) > 0.5 * length:
+                    dx -= length * np.round(dx / length)
+                if abs(dx) < r_max:
+                    counts_x[min(int(abs(dx) / dr), bins - 1)] += 1
+    return counts_y, counts_x
+
+
+@settings(max_examples=60, deadline=None)
+@given(n=st.integers(2, 120), seed=st.integers(0, 2**32 - 1), bins=st.integers(1, 60),
+       grid=st.booleans())  # fmt: skip
+def test_pair_counts_are_those_of_their_definition(n, seed, bins, grid):
+    # heights on a grid of quarter bins put many separations on bin edges and many disks at
+    # equal heights, where a count by runs of the height order could go wrong
+    rng = np.random.default_rng(seed)
+    length, height, r_max = 24.0, 30.0, 10.0
+    x = rng.uniform(0.0, length, n)
+    y = rng.uniform(1.0, height - 1.0, n)
+    if grid:
+        step = 0.25 * r_max / bins
+        y = np.clip(np.round(y / step) * step, 1.0, height - 1.0)
+    pc = PairCorrelation(bins, r_max, test_halfwidth=6.0, layer_halfwidth=2.0)
+    pc.accumulate(x, y, length, height)
+    counts_y, counts_x = _brute_force_pair_counts(x, y, length, height, bins, r_max, 6.0, 2.0)
+    np.testing.assert_array_equal(pc._counts_y, counts_y)
+    np.testing.assert_array_equal(pc._counts_x, counts_x)
 
 
 def test_poisson_gas_gives_the_number_density_even_where_the_walls_cut():

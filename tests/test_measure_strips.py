@@ -314,3 +314,28 @@ def test_bad_kernel_input():
         StripProfiles(10.0, 2).accumulate([0.0], [1.0], [0.0], [0.0], [0.0], length=0.0)
     with pytest.raises(ValueError, match="u has length"):
         StripProfiles(10.0, 2).accumulate([0.0], [1.0], [0.0, 1.0], [0.0], [0.0], length=5.0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(nstrips=st.integers(1, 60), seed=st.integers(0, 2**32 - 1),
+       kind=st.sampled_from(["equal", "uneven", "repeated"]))  # fmt: skip
+def test_strip_below_is_the_binary_search(nstrips, seed, kind):
+    # the strip a disk's lower edge falls in, from a guess for equal strips put right edge
+    # by edge: the same as numpy's search for any sorted edges, on the edges themselves too
+    from granflow.measure.strips import strip_below, strip_scale
+
+    rng = np.random.default_rng(seed)
+    height = rng.uniform(1.0, 100.0)
+    if kind == "equal":
+        edges = np.linspace(0.0, 1.0, nstrips + 1) * height
+    else:
+        edges = np.sort(rng.uniform(0.0, height, nstrips + 1))
+        if kind == "repeated":
+            edges[rng.integers(0, nstrips + 1, size=nstrips // 2 + 1)] = edges[0]
+            edges = np.sort(edges)
+    ys = np.concatenate([rng.uniform(-2.0, height + 2.0, 200), edges, np.nextafter(edges, -1e9),
+                         np.nextafter(edges, 1e9)])  # fmt: skip
+    scale = strip_scale(edges)
+    for y in ys:
+        want = max(int(np.searchsorted(edges, y, side="right")) - 1, 0)
+        assert strip_below(edges, y, scale) == want

@@ -36,6 +36,8 @@ from granflow.measure.strips import (
     _positive,
     _scaled_edges,
     segment_fraction,
+    strip_below,
+    strip_scale,
     strip_y,
 )
 
@@ -199,6 +201,7 @@ def _strip_entries(kin, now, wrap_x, wrap_y, edges, radius, period, sums, entry_
     with_sums = sums.shape[0] > 0
     if with_sums:
         sums[:, :] = 0.0
+    scale = strip_scale(edges)
     m = 0
     for image in range(3 if period > 0.0 else 1):
         for i in range(kin.shape[0]):
@@ -209,7 +212,7 @@ def _strip_entries(kin, now, wrap_x, wrap_y, edges, radius, period, sums, entry_
                 continue
             u, v, w = kin[i, K_U], kin[i, K_V], kin[i, K_W]
             # (written out: a call passing the arrays costs more than this work, measured)
-            k = max(np.searchsorted(edges, y - radius, side="right") - 1, 0)
+            k = strip_below(edges, y - radius, scale)
             f_low = segment_fraction(edges[k] - y, radius)
             while k < nstrips and edges[k] < y + radius:
                 f_up = segment_fraction(edges[k + 1] - y, radius)

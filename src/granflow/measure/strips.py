@@ -70,6 +70,36 @@ def _first_strip(edges, y_low):
     return k
 
 
+@njit(inline="always")
+def strip_below(edges, y_low, scale):
+    """``max(searchsorted(edges, y_low, "right") - 1, 0)``: the last strip whose lower edge
+    is at most ``y_low`` (0 below every strip, ``nstrips`` above them all), found from a
+    guess for equal strips, ``(y_low - edges[0]) * scale`` with ``scale = nstrips / (edges[-1]
+    - edges[0])``, put right edge by edge (so exact for any sorted edges). A disk's height is
+    random from one sample to the next, and a binary search's branches with it: the guess,
+    right but for round-off, takes none it cannot predict."""
+    nstrips = edges.shape[0] - 1
+    q = (y_low - edges[0]) * scale
+    if q <= 0.0:
+        k = 0
+    elif q >= nstrips:
+        k = nstrips
+    else:
+        k = int(q)
+    while k > 0 and edges[k] > y_low:
+        k -= 1
+    while k < nstrips and edges[k + 1] <= y_low:
+        k += 1
+    return k
+
+
+@njit
+def strip_scale(edges):
+    """``scale`` of :func:`strip_below`: strips per unit height, were they equal."""
+    span = edges[-1] - edges[0]
+    return (edges.shape[0] - 1) / span if span > 0.0 else 0.0
+
+
 @njit
 def _strip_weights_coo(y, edges, radius):
     n = y.shape[0]
@@ -135,6 +165,7 @@ def _strip_sums(kin, now, wrap_x, wrap_y, edges, radius, period, sums):
     """
     sums[:, :] = 0.0
     nstrips = edges.shape[0] - 1
+    scale = strip_scale(edges)
     for image in range(3 if period > 0.0 else 1):
         for i in range(kin.shape[0]):
             _, y = centre(kin[i, K_X], kin[i, K_Y], kin[i, K_U], kin[i, K_V], kin[i, K_T], now,
@@ -145,7 +176,7 @@ def _strip_sums(kin, now, wrap_x, wrap_y, edges, radius, period, sums):
             u, v, w = kin[i, K_U], kin[i, K_V], kin[i, K_W]
             # the strips the disk overlaps (written out: a call passing the arrays costs
             # more than this work, measured)
-            k = max(np.searchsorted(edges, y - radius, side="right") - 1, 0)
+            k = strip_below(edges, y - radius, scale)
             f_low = segment_fraction(edges[k] - y, radius)
             while k < nstrips and edges[k] < y + radius:
                 f_up = segment_fraction(edges[k + 1] - y, radius)

@@ -61,15 +61,6 @@ def segment_fraction(h, radius):
     return min(max(f, 0.0), 1.0)
 
 
-@njit
-def _first_strip(edges, y_low):
-    """Index of the strip holding height ``y_low`` (0 if it lies below every strip)."""
-    k = np.searchsorted(edges, y_low, side="right") - 1
-    if k < 0:
-        k = 0
-    return k
-
-
 @njit(inline="always")
 def strip_below(edges, y_low, scale):
     """``max(searchsorted(edges, y_low, "right") - 1, 0)``: the last strip whose lower edge
@@ -98,6 +89,12 @@ def strip_scale(edges):
     """``scale`` of :func:`strip_below`: strips per unit height, were they equal."""
     span = edges[-1] - edges[0]
     return (edges.shape[0] - 1) / span if span > 0.0 else 0.0
+
+
+@njit
+def _first_strip(edges, y_low):
+    """Index of the strip holding height ``y_low`` (0 if it lies below every strip)."""
+    return strip_below(edges, y_low, strip_scale(edges))
 
 
 @njit

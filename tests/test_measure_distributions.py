@@ -5,6 +5,8 @@ import math
 import matplotlib
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy import stats
 
 from granflow.measure import (
@@ -250,3 +252,55 @@ def test_bad_contact_settings():
         contact_pair_distribution([0.0], [0.0], 10.0, 0, 0.1)
     with pytest.raises(ValueError, match="radius"):
         contact_pair_distribution([0.0], [0.0], 10.0, 4, 0.1, radius=-1.0)
+
+
+def _brute_force_contacts(x, y, length, period_y, nbins, tol):
+    """Every pair within ``tol`` of contact (2R = 2), by its definition: minimum image, the
+    line of centres from the lower index to the other."""
+    from granflow.measure.distributions import angle_bin, collision_angle
+
+    counts = np.zeros(nbins, dtype=np.int64)
+    for i in range(x.size):
+        for j in range(i + 1, x.size):
+            dx = x[j] - x[i]
+            if abs(dx) > 0.5 * length:
+                dx -= length * np.round(dx / length)
+            dy = y[j] - y[i]
+            if period_y is not None and abs(dy) > 0.5 * period_y:
+                dy -= period_y * np.round(dy / period_y)
+            r2 = dx * dx + dy * dy
+            if r2 < (2.0 + tol) ** 2 and abs(math.sqrt(r2) - 2.0) <= tol:
+                counts[angle_bin(collision_angle(dx, dy), nbins)] += 1
+    return counts
+
+
+@settings(max_examples=80, deadline=None)
+@given(n=st.integers(2, 120), seed=st.integers(0, 2**32 - 1), nbins=st.integers(1, 40),
+       length=st.sampled_from([4.4, 6.5, 9.0, 31.0]),
+       height=st.sampled_from([3.0, 5.0, 7.0, 26.0]), periodic=st.booleans(),
+       clumped=st.booleans())  # fmt: skip
+def test_contacts_are_every_pair_at_contact_once(n, seed, nbins, length, height, periodic,
+                                                 clumped):  # fmt: skip
+    # cells of one, two, three and more columns and rows, bounded and periodic in y; clumped
+    # disks sit at contact, and at the tolerance's edges, in chains crossing the periods
+    rng = np.random.default_rng(seed)
+    tol = 0.1
+    if periodic and height < 2.0 * (2.0 + tol):
+        height = 2.0 * (2.0 + tol)  # (a period holds at least two cutoffs)
+    if clumped:
+        x, y = np.empty(n), np.empty(n)
+        x[0], y[0] = rng.uniform(0, length), rng.uniform(0, height)
+        for k in range(1, n):
+            angle = rng.choice([0.0, math.pi / 2, math.pi / 3, rng.uniform(0, 2 * math.pi)])
+            step = 2.0 + rng.choice([-tol, 0.0, tol, rng.uniform(-2 * tol, 2 * tol)])
+            x[k] = x[k - 1] + step * math.cos(angle)
+            y[k] = y[k - 1] + step * math.sin(angle)
+        x = np.mod(x, length)
+        y = np.mod(y, height) if periodic else np.clip(y, 0.0, height)
+    else:
+        x = rng.uniform(0.0, length, n)
+        y = rng.uniform(0.0, height, n)
+    period_y = height if periodic else None
+    hist = contact_pair_distribution(x, y, length, nbins, tol, period_y=period_y)
+    np.testing.assert_array_equal(hist._counts, _brute_force_contacts(x, y, length, period_y,
+                                                                      nbins, tol))  # fmt: skip

@@ -947,7 +947,12 @@ def _contact_counts(kin, now, wrap_x, wrap_y, y_lo, y_hi, lx, ly, periodic_y, co
     ``|r - contact| <= tol``, among those with centres in [y_lo, y_hi] at time ``now``
     (minimum image in x, and in y if periodic). Each pair once, with its line of centres
     from the disk of lower index to the other. Returns 0, or ``-k`` when ``start`` cannot
-    hold the ``k`` cells needed (nothing counted)."""
+    hold the ``k`` cells needed (nothing counted).
+
+    Each pair is met once, by a half shell of cells: the pairs within a cell, then those of
+    the cell with its four neighbours ahead (right, and the three of the row above), so no
+    pair is met twice and none is skipped (``_check_contact``: a period holds at least two
+    cutoffs)."""
     m = 0
     for i in range(kin.shape[0]):
         x, y = centre(kin[i, K_X], kin[i, K_Y], kin[i, K_U], kin[i, K_V], kin[i, K_T], now,
@@ -962,40 +967,56 @@ def _contact_counts(kin, now, wrap_x, wrap_y, y_lo, y_hi, lx, ly, periodic_y, co
     if ncy == 0:
         return ncx
     nbins = counts.shape[0]
-    reach_x = 1 if ncx >= 3 else 0
-    reach_y = 1 if (ncy >= 3 or not periodic_y) else 0
     cut2 = cutoff * cutoff
-    for a in range(m):
-        cy = cell_of[a] // ncx
-        cx = cell_of[a] - cy * ncx
-        for oy in range(-reach_y, reach_y + 1):
-            ky = cy + oy  # (the wraps written out: an integer division costs more)
-            if ky < 0 or ky >= ncy:
-                if not periodic_y:
+    # the neighbours ahead, (dx, dy) in cells: with one column the row above is one cell;
+    # a periodic y has one row or at least three (fill_cells), and one row has none above
+    ahead = ((1, 0), (-1, 1), (0, 1), (1, 1))
+    for cy in range(ncy):
+        for cx in range(ncx):
+            c = cy * ncx + cx
+            for s in range(start[c], start[c + 1]):
+                a = order[s]
+                for t in range(s + 1, start[c + 1]):  # the cell's own pairs
+                    _count_contact(a, order[t], xs, ys, lx, ly, periodic_y, cut2, contact, tol,
+                                   counts, nbins)  # fmt: skip
+            for k in range(4):
+                ox, oy = ahead[k]
+                if ncx == 1 and ox != 0:
                     continue
-                ky += ncy if ky < 0 else -ncy
-            for ox in range(-reach_x, reach_x + 1):
-                kx = cx + ox
+                ky = cy + oy
+                if ky >= ncy:  # past the top row: the bottom one if periodic (and not itself)
+                    if not periodic_y or ncy == 1:
+                        continue
+                    ky -= ncy
+                kx = cx + ox  # (the wraps written out: an integer division costs more)
                 if kx < 0:
                     kx += ncx
                 elif kx >= ncx:
                     kx -= ncx
-                c = ky * ncx + kx
+                d = ky * ncx + kx
                 for s in range(start[c], start[c + 1]):
-                    b = order[s]
-                    if b <= a:
-                        continue
-                    # minimum image (round(dx / lx) is 0 wherever |dx| <= lx / 2)
-                    dx = xs[b] - xs[a]
-                    if abs(dx) > 0.5 * lx:
-                        dx -= lx * np.round(dx / lx)
-                    dy = ys[b] - ys[a]
-                    if periodic_y and abs(dy) > 0.5 * ly:
-                        dy -= ly * np.round(dy / ly)
-                    r2 = dx * dx + dy * dy
-                    if r2 < cut2 and abs(math.sqrt(r2) - contact) <= tol:
-                        counts[angle_bin(collision_angle(dx, dy), nbins)] += 1
+                    a = order[s]
+                    for t in range(start[d], start[d + 1]):
+                        _count_contact(a, order[t], xs, ys, lx, ly, periodic_y, cut2, contact,
+                                       tol, counts, nbins)  # fmt: skip
     return 0
+
+
+@njit(inline="always")
+def _count_contact(a, b, xs, ys, lx, ly, periodic_y, cut2, contact, tol, counts, nbins):
+    """Count the pair (a, b) if within ``tol`` of contact, its line of centres from the
+    lower index to the other (minimum image)."""
+    if b < a:
+        a, b = b, a
+    dx = xs[b] - xs[a]
+    if abs(dx) > 0.5 * lx:  # (round(dx / lx) is 0 wherever |dx| <= lx / 2)
+        dx -= lx * np.round(dx / lx)
+    dy = ys[b] - ys[a]
+    if periodic_y and abs(dy) > 0.5 * ly:
+        dy -= ly * np.round(dy / ly)
+    r2 = dx * dx + dy * dy
+    if r2 < cut2 and abs(math.sqrt(r2) - contact) <= tol:
+        counts[angle_bin(collision_angle(dx, dy), nbins)] += 1
 
 
 def _check_contact(length, contact_tol, radius, period_y):

@@ -194,8 +194,8 @@ def _strip_entries(kin, now, wrap_x, wrap_y, edges, radius, period, sums, entry_
     :func:`granflow.measure.strips._strip_sums`, into ``entry_*``; with ``sums`` of the
     strips' shape, that instant's strip sums too, the same to the last bit as ``_strip_sums``
     gives them (the same additions in the same order), so that a profile sample and a
-    distribution sample of one instant need one pass. Returns the number of entries (more
-    than ``entry_*`` hold: only the first that many written)."""
+    distribution sample of one instant need one pass. Returns the number of entries; where
+    that is more than ``entry_*`` hold, only as many as they hold are written."""
     nstrips = edges.shape[0] - 1
     capacity = entry_weight.shape[0]
     with_sums = sums.shape[0] > 0

@@ -281,10 +281,12 @@ def _fitting_log_locator_class():
             points = axis.majorTicks[0].label1.get_fontsize()
             pixels = points * axis.figure.dpi / 72.0
             lo, hi = (math.log10(v) for v in sorted(axis.get_view_interval()))
+            if not hi > lo:
+                return True
             length = box.width if axis.axis_name == "x" else box.height
             at = [length * (math.log10(t) - lo) / (hi - lo) for t in ticks]
             if axis.axis_name == "x":  # side by side: half of each label's width, and a gap
-                # (a digit is about 0.64 em wide in the usual sans-serif faces, a point 0.32)
+                # (a digit is about 0.64 em wide in the usual sans-serif faces, a point less)
                 half = [0.5 * pixels * sum(0.64 if c.isdigit() else 0.35
                                            for c in _plain_number(t)) for t in ticks]  # fmt: skip
                 gap = 0.5 * pixels

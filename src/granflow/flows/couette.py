@@ -586,7 +586,7 @@ class CouetteRun(JudgedSettling, Experiment):
         h = self.height
         prof = self.profiles
         v = self.velocity
-        edges, sums, moments = v._strip_scratch(prof.nstrips)
+        _, _, moments = v._strip_scratch(prof.nstrips)  # (the loop uses the profiles' strips)
         h_min = 0.5 * h
         # a disk meets at most 2R / (the narrowest strip) + 2 strips
         narrowest = float(np.min(np.diff(prof.edges_over_H))) * h_min
@@ -597,8 +597,8 @@ class CouetteRun(JudgedSettling, Experiment):
             entries = (np.empty(size, dtype=np.int64), np.empty(size, dtype=np.int64),
                        np.empty(size))  # fmt: skip
             v._scratch["entries"] = entries
-        vel = (edges, sums, moments, v._scratch["local"], v._count_table, v._count_sq_table,
-               v._total_table, v._added, *entries, np.array([v._n_samples]))  # fmt: skip
+        vel = (moments, v._scratch["local"], v._count_table, v._count_sq_table, v._total_table,
+               *entries, np.array([v._n_samples]))  # fmt: skip
         p = self.pairs
         scratch = getattr(p, "_scratch", None)
         ready = int(scratch is not None and scratch[0].shape[0] == n)

@@ -247,9 +247,7 @@ def _distributions(kin, now, length, height, dist, ints, velocity, pairs, contac
                            c_index, c_start, c_order, c_cell)  # fmt: skip
     if code < 0:
         return False
-    # (its edges and sums are the Python path's: here the profile sample's serve)
-    (_, _, v_moments, v_local, v_count, v_count_sq, v_total, _, v_disk, v_strip, v_weight,
-     v_n) = velocity  # fmt: skip
+    v_moments, v_local, v_count, v_count_sq, v_total, v_disk, v_strip, v_weight, v_n = velocity
     m = _strip_entries(kin, now, 0.0, 0.0, edges, dist[D_RADIUS], 0.0, strip_sums, v_disk,
                        v_strip, v_weight)  # fmt: skip
     if m > v_weight.shape[0]:  # cannot happen: the entries hold every H above D_H_MIN

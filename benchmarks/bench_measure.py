@@ -173,6 +173,8 @@ def whole_run(config, name):
         "pair_collisions_per_second": pairs / run_seconds,
         "collisions_per_second": (pairs + walls) / run_seconds,
         "nu": n * math.pi / (config.cell.length * float(res.H)),
+        # events beside the collisions: the cell crossings (the flow's streaming makes them)
+        "crossings_per_collision": int(sim.counts[eg.C_CROSS]) / max(pairs + walls, 1),
     }
 
 
@@ -257,7 +259,8 @@ def main(argv=None) -> int:
         f"({r['collisions_per_second']:.3g} with the walls') over {r['run_seconds']:.2f} s; "
         f"box at N = {cfg.cell.particles}, nu = {r['nu']:.3f}: "
         + ", ".join(f"{k} {v:.3g}" for k, v in box.items())
-        + f"; ratio to the rough box {r['ratio_to_box']:.2f}"
+        + f"; ratio to the rough box {r['ratio_to_box']:.2f}; cell crossings a collision "
+        f"{r['crossings_per_collision']:.2f}"
     )
 
     r = startup()

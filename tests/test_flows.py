@@ -12,7 +12,10 @@ kept its record. Its f_xy was rewritten when the results became one vectorised e
 the jackknife replicas (the bulk shear rate's least-squares line summed in another order than
 numpy.polyfit's: 1.8e-15 relative; the trajectory did not move). The Couette case names its
 TC duration (``run.tc_relative = 1e-4``, the default when the record was made), so a change of
-the default does not touch it.
+the default does not touch it. The Couette record was regenerated again when the cell's grid
+began to move with the flow (``engine.P_VGRID`` = U/2): the cells are bookkeeping, so the
+collisions are the same but for round-off (``tests/test_moving_grid.py``), which chaos then
+amplifies; the box's grid stays at rest and kept its record.
 """
 
 from __future__ import annotations

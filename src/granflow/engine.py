@@ -90,6 +90,17 @@ image of the box above is shifted by ``gamma Ly t`` in x and moves at ``gamma Ly
   the loop like the rest: calls passing arrays cost reference counts (measured: 13 % of the
   time).
 
+The moving grid (a walled cell without gravity, fixed disks or shear; ``prm[P_VGRID]``): the
+whole cell grid moves in x at ``v_grid``, its columns beginning at ``v_grid (t - t_grid) + k cw``
+(``P_TGRID``). Positions and velocities stay those of the lab; a disk crosses columns at
+``u - v_grid``. The Couette cell moves it at U/2, the mean of its flow's velocities 0..U: fixed
+cells crossed 3.2 a collision in the paper's type-B flow, nearly all of it the streaming in x,
+against 1.6 on this grid (settling +25 % collisions per second, measured). The stored x stay
+within a period of the grid's origin: each time the grid has moved a period, a global event
+(like an image shift, at its own time whatever the loop's stops) moves every stored x back by
+one, so they keep their precision. Where the disks collide is untouched: the collisions are
+those of the grid at rest but for round-off.
+
 Each disk keeps its next collision (time, partner, partner's collision count at prediction) and
 its next cell crossing in separate slots; its calendar key is the smaller. A collision whose
 partner has collided since it was predicted is stale and is re-predicted when it comes up.
@@ -169,7 +180,9 @@ P_SHEAR = 24  # shear rate gamma > 0 of the Lees-Edwards images (0: plain period
 P_LE_T = 25  # reference time of the sliding rows (the last image shift)
 P_LE_CELL = 26  # m: whole cell widths neighbouring rows had slid past each other at P_LE_T
 P_LE_ROW0 = 27  # where the bottom row's frame begins in x at P_LE_T, in [0, Lx)
-P_SIZE = 28
+P_VGRID = 28  # x velocity of the cell grid (a walled cell without gravity; 0: at rest)
+P_TGRID = 29  # reference time of the grid: its columns begin at P_VGRID (t - P_TGRID) + k cw
+P_SIZE = 30
 P_SIZE_V2 = 21  # the settings of state files written before gravity (widened with zeros)
 
 # --- counters (cnt_stats) ------------------------------------------------------------------
@@ -375,10 +388,12 @@ def _file_in_cells(state, now, prm, iprm, acc, sources):
             # the frame of the row its y lies in now
             rows = int(math.floor((kin[i, K_Y] + kin[i, K_V] * dti) / prm[P_CH])) - link[i, L_CY]
             _change_rows(kin, i, now, rows, link[i, L_CY], prm, iprm, acc)
-        kin[i, K_X] -= lx * math.floor(drift(kin[i, K_X], kin[i, K_U], hgx, dti) / lx)
+        # x on the grid: less how far the grid has moved (0 for a grid at rest)
+        shift = prm[P_VGRID] * (now - prm[P_TGRID])
+        kin[i, K_X] -= lx * math.floor((drift(kin[i, K_X], kin[i, K_U], hgx, dti) - shift) / lx)
         if iprm[IP_PERIODIC_Y] == 1:
             kin[i, K_Y] -= ly * math.floor(drift(kin[i, K_Y], kin[i, K_V], hgy, dti) / ly)
-        c = cell_of(drift(kin[i, K_X], kin[i, K_U], hgx, dti),
+        c = cell_of(drift(kin[i, K_X], kin[i, K_U], hgx, dti) - shift,
                     drift(kin[i, K_Y], kin[i, K_V], hgy, dti), prm, iprm)  # fmt: skip
         link[i, L_CX] = c % iprm[IP_NX]
         link[i, L_CY] = c // iprm[IP_NX]
@@ -437,6 +452,11 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
     b_w = prm[P_BW]
     mu_w = prm[P_MUW]
     u_wall = prm[P_UWALL]
+    # the moving grid (walled cells without gravity): its reference time, and the time it
+    # will have moved a period on from it (a global event, as the image shifts are)
+    v_grid = prm[P_VGRID]
+    t_grid = prm[P_TGRID]
+    t_period = t_grid + lx / abs(v_grid) if v_grid != 0.0 else math.inf
     tc_model = prm[P_TC]
     ylo = prm[P_YLO]
     yhi0 = prm[P_YHI]
@@ -509,6 +529,13 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                 now = t_shift
                 t_shift = _image_shift(state, now, prm, iprm, counts)
                 le_t, le_m = prm[P_LE_T], int(prm[P_LE_CELL])
+                continue
+            if t_ev > t_period and t_period <= t_stop and (done < max_collisions or t_ev > t_stop):
+                # --- the moving grid has moved a whole period: every stored x back by one
+                # (at a time of its own, whatever the loop's stops, like an image shift)
+                now = t_period
+                t_period = _grid_period(kin, now, prm)
+                t_grid = prm[P_TGRID]
                 continue
             if t_ev > t_stop:
                 return DONE_TIME, t_stop
@@ -1154,9 +1181,10 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     tx = _later(now, tx)
                     dx = X_PLUS if hi_side else X_MINUS
                 else:
-                    edge_x = (cx + 1) * cw if up > 0.0 else cx * cw
-                    tx = tp + (edge_x - kin[p, K_X]) / up if up != 0.0 else math.inf
-                    dx = X_PLUS if up > 0.0 else X_MINUS
+                    ug = up - v_grid  # (the grid moves only without gravity: v_grid = 0 here)
+                    edge_x = (cx + 1) * cw if ug > 0.0 else cx * cw
+                    tx = tp + (edge_x - kin[p, K_X]) / ug if ug != 0.0 else math.inf
+                    dx = X_PLUS if ug > 0.0 else X_MINUS
                 lo_open = periodic_y or cy > 0
                 hi_open = periodic_y or cy + 1 < ny  # the top row is open-ended
                 if gy != 0.0:
@@ -1182,9 +1210,14 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                 # next cell crossing, from the stored (lazy) position: a disk's cell changes
                 # only by crossing events, so round-off can never lose it
                 # (selects rather than branches: the signs of u and v are coin flips)
-                edge_x = (cx + 1) * cw if up > 0.0 else cx * cw
-                tx = tp + (edge_x - kin[p, K_X]) / up if up != 0.0 else math.inf
-                dx = X_PLUS if up > 0.0 else X_MINUS
+                # in x against the grid, which moves at v_grid: its column's edge, at
+                # edge_x + v_grid (t - t_grid), is met at t = tp + (edge_x + v_grid (tp -
+                # t_grid) - x) / (u - v_grid) (for v_grid = 0 the grid at rest, bit for bit)
+                ug = up - v_grid
+                edge_x = (cx + 1) * cw if ug > 0.0 else cx * cw
+                tx = (tp + (edge_x + v_grid * (tp - t_grid) - kin[p, K_X]) / ug if ug != 0.0
+                      else math.inf)  # fmt: skip
+                dx = X_PLUS if ug > 0.0 else X_MINUS
                 up_y = vp > 0.0
                 edge_y = (cy + 1) * ch if up_y else cy * ch
                 open_y = periodic_y or (cy + 1 < ny if up_y else cy > 0)  # no crossing a wall
@@ -1298,6 +1331,19 @@ def synchronized_velocities(state, now, gx, gy):
         us[i] = kin[i, K_U] + gx * dti
         vs[i] = kin[i, K_V] + gy * dti
     return us, vs
+
+
+@njit
+def _grid_period(kin, now, prm):
+    """The moving grid has moved a period at ``now``: the disks' stored x move back by one
+    (so that they stay within a period of the grid's origin and keep their precision), and the
+    grid's reference time becomes ``now``. Returns when it will next have moved a period."""
+    lx = prm[P_LX]
+    step = lx if prm[P_VGRID] > 0.0 else -lx
+    for k in range(kin.shape[0]):
+        kin[k, K_X] -= step
+    prm[P_TGRID] = now
+    return now + lx / abs(prm[P_VGRID])
 
 
 @njit

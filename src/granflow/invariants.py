@@ -90,7 +90,7 @@ def min_gap(sim):
 
 @njit
 def _cells_consistent(x, y, u, v, t, cellx, celly, head, nxt, now, cw, ch, nx, tol, hgx, hgy,
-                      open_ended):  # fmt: skip
+                      open_ended, grid_shift):  # fmt: skip
     n = x.shape[0]
     ny = head.shape[0] // nx
     seen = np.zeros(n, dtype=np.int64)
@@ -108,7 +108,7 @@ def _cells_consistent(x, y, u, v, t, cellx, celly, head, nxt, now, cw, ch, nx, t
     for i in range(n):
         if seen[i] != 1:
             return False
-        xi = eg.drift(x[i], u[i], hgx, now - t[i])
+        xi = eg.drift(x[i], u[i], hgx, now - t[i]) - grid_shift  # (on the moving grid)
         yi = eg.drift(y[i], v[i], hgy, now - t[i])
         if xi < cellx[i] * cw - tol or xi > (cellx[i] + 1) * cw + tol:
             return False
@@ -127,4 +127,5 @@ def cells_consistent(sim, tol=1e-9):
         c("nxt"), sim.now,
         float(sim.prm[eg.P_CW]), float(sim.prm[eg.P_CH]), int(sim.iprm[eg.IP_NX]), tol,
         0.5 * float(sim.prm[eg.P_GX]), 0.5 * float(sim.prm[eg.P_GY]), not sim.periodic_y,
+        float(sim.prm[eg.P_VGRID] * (sim.now - sim.prm[eg.P_TGRID])),
     ))  # fmt: skip

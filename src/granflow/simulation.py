@@ -96,7 +96,8 @@ class Simulation:
     def __init__(self, x, y, u, v, w, *, lx, ly, periodic_y, material, wall_type=0,
                  y_lo=0.0, y_hi=None, wall_speed=0.0, tc=0.0, strips=0, angle_bins=0,
                  bulk=(0.0, 0.0), height_capacity=None, gravity=(0.0, 0.0), floor_disks=None,
-                 floor_restitution=None, open_top=False, shear_rate=0.0, check=True):  # fmt: skip
+                 floor_restitution=None, open_top=False, shear_rate=0.0, grid_speed=0.0,
+                 check=True):  # fmt: skip
         n = len(x)
         if n < 1:
             raise StateError("cell.particles must be at least 1")
@@ -152,6 +153,7 @@ class Simulation:
         self.iprm[eg.IP_OPEN_TOP] = int(bool(open_top))
         self.fixed = _floor_disks(floor_disks, self.lx, self.prm[eg.P_LY], self.periodic_y, y_lo)
         self._set_shear(shear_rate)
+        self._set_grid_speed(grid_speed)
 
         ncell = int(self.iprm[eg.IP_NX] * self.iprm[eg.IP_NY])
         f8 = np.float64
@@ -187,6 +189,19 @@ class Simulation:
         self._count_increments()
 
     # ------------------------------------------------------------------------------ building
+    def _set_grid_speed(self, grid_speed):
+        """The cell grid moves at ``grid_speed`` in x (from t = 0): a disk crosses cells at its
+        speed relative to the grid, so a grid moving with the mean flow spares the crossings
+        the flow's own streaming makes (a walled cell without gravity, floor disks or shear)."""
+        vg = float(grid_speed)
+        if not math.isfinite(vg):
+            raise ConfigError(f"grid_speed = {grid_speed!r} is out of range: must be finite")
+        if vg != 0.0 and (self.periodic_y or self._sources() is not eg.PLAIN):
+            raise ConfigError("grid_speed != 0 needs a walled cell without gravity, floor disks, "
+                              "an open top or shear")  # fmt: skip
+        self.prm[eg.P_VGRID] = vg
+        self.prm[eg.P_TGRID] = 0.0
+
     def _set_shear(self, shear_rate):
         gamma = float(shear_rate)
         if not (math.isfinite(gamma) and gamma >= 0.0):

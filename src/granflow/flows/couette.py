@@ -122,6 +122,9 @@ def couette_simulation(config) -> Simulation:
         x, y, u, v, w, lx=length, ly=height, periodic_y=False, material=mat, wall_type=wall,
         y_lo=0.0, y_hi=height, wall_speed=speed, tc=tc,
         height_capacity=cell.height_capacity,
+        # the cell grid moves with the mean of the flow's velocities 0..U: the disks cross its
+        # cells at their speed relative to it, half the crossings of a grid at rest (measured)
+        grid_speed=0.5 * speed,
     )  # fmt: skip
 
 

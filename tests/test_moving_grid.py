@@ -1,0 +1,133 @@
+"""The engine's moving cell grid: in a walled cell without gravity the cell grid may move in x
+at ``grid_speed`` (the Couette cell moves it at U/2, the mean of its flow's velocities), so
+that the disks cross cells at their speed relative to the grid.
+
+The cells are the engine's bookkeeping only: the collisions must be those of the grid at rest,
+the same times, positions and velocities but for round-off (which chaos amplifies), for any
+grid speed, including grids fast enough to move several periods (the stored positions are then
+moved back by whole periods) and grids moving against the flow. The cell lists must stay exact
+and the disks apart throughout.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from granflow import engine as eg
+from granflow import invariants
+from granflow.config import Material, load_config
+from granflow.errors import ConfigError
+from granflow.flows import make_run
+from granflow.initial import perturbed_square_lattice
+from granflow.simulation import Simulation
+
+GENERIC = Material(restitution=0.9, tangential_restitution=0.3, friction=0.2, inertia=0.4,
+                   wall_restitution=0.85)  # fmt: skip
+ROUGH_B = Material(restitution=0.6, tangential_restitution=0.0, wall_restitution=0.8)
+
+
+def walled(n, nu, wall_speed, grid_speed, material, wall, seed, aspect=1.0):
+    """n disks at solid fraction nu between walls (the upper one moving at ``wall_speed``),
+    u about the linear profile, on a grid moving at ``grid_speed``."""
+    rng = np.random.default_rng(seed)
+    length = math.sqrt(n * math.pi / (nu * aspect))
+    height = aspect * length
+    x, y = perturbed_square_lattice(n, length, height, 1.0, rng)
+    u = wall_speed * y / height + 0.3 * rng.standard_normal(n)
+    v = 0.3 * rng.standard_normal(n)
+    w = 0.3 * rng.standard_normal(n)
+    return Simulation(x, y, u, v, w, lx=length, ly=height, periodic_y=False, material=material,
+                      wall_type=wall, y_lo=0.0, y_hi=height, wall_speed=wall_speed,
+                      grid_speed=grid_speed)  # fmt: skip
+
+
+def assert_same_run(a, b, tol=1e-6):
+    """``a`` and ``b`` made the same collisions: the same counts, time, positions (modulo L)
+    and velocities but for round-off; a missed or wrong collision is O(1)."""
+    for c in (eg.C_PAIR, eg.C_WALL_LO, eg.C_WALL_HI):
+        assert a.counts[c] == b.counts[c]
+    assert a.now == pytest.approx(b.now, rel=1e-9)
+    pa, pb = a.positions(), b.positions()
+    dx = pa[:, 0] - pb[:, 0]
+    dx -= a.lx * np.round(dx / a.lx)
+    assert np.abs(dx).max() < tol and np.abs(pa[:, 1] - pb[:, 1]).max() < tol
+    for name in ("u", "v", "w"):
+        assert np.abs(getattr(a, name) - getattr(b, name)).max() < tol
+    assert np.allclose(a.acc[[eg.A_LO_X, eg.A_HI_X]], b.acc[[eg.A_LO_X, eg.A_HI_X]],
+                       rtol=1e-6, atol=1e-9)  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("n", "nu", "wall_speed", "grid_speed", "wall", "seed"),
+    [
+        (40, 0.4, 1.0, 0.5, 2, 1),  # the Couette cell's own choice, type B walls
+        (40, 0.4, 1.0, 0.5, 1, 2),  # type A walls
+        (36, 0.3, 1.0, -2.0, 2, 3),  # against the flow, faster than the disks
+        (50, 0.55, 2.0, 9.0, 1, 4),  # several periods: the stored positions move back
+        (30, 0.2, 1.0, 1e-3, 2, 5),  # barely moving
+    ],
+)
+def test_collisions_are_those_of_the_grid_at_rest(n, nu, wall_speed, grid_speed, wall, seed):
+    material = GENERIC if wall == 1 else ROUGH_B
+    rest = walled(n, nu, wall_speed, 0.0, material, wall, seed)
+    moving = walled(n, nu, wall_speed, grid_speed, material, wall, seed)
+    for _ in range(4):
+        rest.run(collisions=2.0)
+        moving.run(collisions=2.0)
+        assert invariants.cells_consistent(moving)
+        assert min(invariants.min_gap(moving)) > -1e-9 * 2.0
+    assert_same_run(rest, moving)
+    assert rest.counts[eg.C_PAIR] > 2 * n and rest.counts[eg.C_WALL_HI] > 0
+    if abs(grid_speed) * moving.now >= 2 * moving.lx:
+        # the grid moved periods: its reference time moved on, positions stay near a period
+        assert moving.prm[eg.P_TGRID] != 0.0
+    assert np.abs(moving.state[eg.S_KIN][:, eg.K_X]).max() < 3.0 * moving.lx
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    n=st.integers(12, 48),
+    nu=st.floats(0.05, 0.55),
+    grid_speed=st.floats(-6.0, 6.0).filter(lambda g: abs(g) > 1e-6),
+    wall=st.sampled_from([1, 2]),
+    aspect=st.sampled_from([0.5, 1.0, 2.0]),
+    seed=st.integers(0, 2**16),
+)
+def test_any_grid_speed_gives_the_same_collisions(n, nu, grid_speed, wall, aspect, seed):
+    material = GENERIC if wall == 1 else ROUGH_B
+    try:
+        rest = walled(n, nu, 1.0, 0.0, material, wall, seed, aspect)
+    except ConfigError:  # too small a cell for its lattice start: not this test's subject
+        return
+    moving = walled(n, nu, 1.0, grid_speed, material, wall, seed, aspect)
+    rest.run(collisions=3.0)
+    moving.run(collisions=3.0)
+    assert invariants.cells_consistent(moving)
+    assert_same_run(rest, moving)
+
+
+def test_the_couette_cell_moves_its_grid_at_half_the_wall_speed():
+    cfg = load_config({"cell": {"kind": "couette", "particles": 64, "length": 20.0,
+                                "gap": 20.0, "wall": "B", "wall_speed": 2.0},
+                       "run": {"settle": 1, "average": 1}})  # fmt: skip
+    sim = make_run(cfg).sim
+    assert sim.prm[eg.P_VGRID] == 1.0
+
+
+@pytest.mark.parametrize("kw", [{"periodic_y": True, "ly": 20.0}, {"gravity": (0.0, -1.0)}])
+def test_a_moving_grid_needs_a_walled_cell_without_gravity(kw):
+    rng = np.random.default_rng(0)
+    x, y = perturbed_square_lattice(20, 20.0, 20.0, 1.0, rng)
+    z = np.zeros(20)
+    args = {"lx": 20.0, "ly": 20.0, "periodic_y": False, "material": ROUGH_B, "wall_type": 2,
+            "y_hi": 20.0, **kw}  # fmt: skip
+    with pytest.raises(ConfigError, match="grid_speed"):
+        Simulation(x, y, z, z, z, grid_speed=0.5, **args)
+    with pytest.raises(ConfigError, match="grid_speed"):
+        Simulation(x, y, z, z, z, lx=20.0, ly=20.0, periodic_y=False, material=ROUGH_B,
+                   grid_speed=math.inf)  # fmt: skip

@@ -395,3 +395,51 @@ def test_the_summary_says_when_the_averaging_was_lengthened(tmp_path):
     assert scale > 1.0  # this window drifts at 60 collisions per particle (test_lengthening)
     text = " ".join(result.output.split())
     assert f"averaging lengthened {scale:.3g} times" in text, result.output
+
+
+# ============================================================== the command's own exit
+
+
+def _command(*args, cwd=None):
+    """``granflow ARGS`` as a user runs it (the console script's ``main``), output piped."""
+    import subprocess
+    import sys
+
+    code = "import sys; from granflow.cli import main; sys.argv[0] = 'granflow'; main()"
+    return subprocess.run([sys.executable, "-c", code, *map(str, args)], capture_output=True,
+                          text=True, timeout=TIME_LIMIT, cwd=cwd)  # fmt: skip
+
+
+def test_the_command_ends_with_its_files_complete_and_its_output_delivered(tmp_path, config_file,
+                                                                            finished):  # fmt: skip
+    # the process skips the interpreter's teardown: everything must be written and flushed
+    # before, the exit code kept
+    out = tmp_path / "out"
+    done = _command("run", config_file, "-o", out, "--no-progress")
+    assert done.returncode == 0, done.stderr
+    assert "f_xy" in done.stdout  # the summary, the last thing printed, reached the pipe
+    ran = xr.open_dataset(out / "results.nc").load()
+    ref = xr.open_dataset(finished[1] / "results.nc").load()
+    xr.testing.assert_identical(without_run_seconds(ran), without_run_seconds(ref))
+    assert Simulation.load(out / "state.npz").n == CONFIG["cell"]["particles"]
+    assert not list(out.glob(".*.tmp"))
+    bad = _command("run", config_file, "-o", tmp_path / "bad", "--set", "run.settle=-1")
+    assert bad.returncode == 2 and "run.settle" in bad.stderr and "Traceback" not in bad.stderr
+    assert _command().returncode == 2  # no command: the help, exit code 2
+
+
+def test_the_command_exits_as_usual_while_a_thread_it_started_is_at_work():
+    import threading
+
+    from granflow import cli
+
+    release = threading.Event()
+    worker = threading.Thread(target=release.wait)  # not a daemon: the exit must wait for it
+    worker.start()
+    try:
+        with pytest.raises(SystemExit) as end:
+            cli._exit(3)
+        assert end.value.code == 3
+    finally:
+        release.set()
+        worker.join()

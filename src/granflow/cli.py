@@ -506,8 +506,43 @@ def reproduce(
          f"total {t.get('total', 0):.1f} s ({t.get('cpu', 0):.0f} s of CPU)")  # fmt: skip
 
 
-def main():  # pragma: no cover
-    app()
+def main():
+    """The ``granflow`` command: :data:`app`, then the process ends without the interpreter's
+    teardown of numba, LLVM and h5py (a third of a second, measured: after a short run, the
+    last thing its user waits for), once everything it wrote is closed and no process or
+    thread it started is still at work; else it exits as usual."""
+    try:
+        app()
+        code = 0
+    except SystemExit as end:
+        code = end.code
+    _exit(code)
+
+
+def _exit(code) -> None:
+    import logging
+    import multiprocessing
+    import os
+    import threading
+
+    if code is None:
+        code = 0
+    elif not isinstance(code, int):  # sys.exit("message"): as the interpreter does
+        sys.stderr.write(f"{code}\n")
+        code = 1
+    busy = multiprocessing.active_children() or any(
+        t.is_alive() and not t.daemon for t in threading.enumerate()
+        if t is not threading.main_thread()
+    )  # fmt: skip
+    if busy:
+        sys.exit(code)
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except Exception:  # a closed or broken pipe: nothing more can reach it
+            pass
+    os._exit(code)
 
 
 if __name__ == "__main__":  # pragma: no cover

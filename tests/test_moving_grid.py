@@ -21,9 +21,10 @@ from hypothesis import strategies as st
 from granflow import engine as eg
 from granflow import invariants
 from granflow.config import Material, load_config
-from granflow.errors import ConfigError
+from granflow.errors import ConfigError, StateError
 from granflow.flows import make_run
 from granflow.initial import perturbed_square_lattice
+from granflow.io import load_npz, save_npz
 from granflow.simulation import Simulation
 
 GENERIC = Material(restitution=0.9, tangential_restitution=0.3, friction=0.2, inertia=0.4,
@@ -131,3 +132,41 @@ def test_a_moving_grid_needs_a_walled_cell_without_gravity(kw):
     with pytest.raises(ConfigError, match="grid_speed"):
         Simulation(x, y, z, z, z, lx=20.0, ly=20.0, periodic_y=False, material=ROUGH_B,
                    grid_speed=math.inf)  # fmt: skip
+
+
+def test_a_saved_moving_grid_continues_bit_for_bit(tmp_path):
+    # saved past several of the grid's periods; the grid's reference time goes with the state
+    a = walled(40, 0.4, 1.0, 9.0, ROUGH_B, 2, 7)
+    a.run(collisions=3.0)
+    assert a.prm[eg.P_TGRID] > 0.0
+    a.save(tmp_path / "s.npz")
+    b = Simulation.load(tmp_path / "s.npz")
+    assert b.prm[eg.P_VGRID] == 9.0 and b.prm[eg.P_TGRID] == a.prm[eg.P_TGRID]
+    a.run(collisions=3.0)
+    b.run(collisions=3.0)
+    assert a.now == b.now
+    np.testing.assert_array_equal(a.state[eg.S_KIN], b.state[eg.S_KIN])
+
+
+def test_a_state_file_from_before_the_moving_grid_continues_with_its_grid_at_rest(tmp_path):
+    a = walled(40, 0.4, 1.0, 0.0, ROUGH_B, 2, 8)
+    a.run(collisions=2.0)
+    a.save(tmp_path / "s.npz")
+    d = load_npz(tmp_path / "s.npz")
+    save_npz(tmp_path / "old.npz", **dict(d, prm=d["prm"][: eg.P_VGRID]))
+    b = Simulation.load(tmp_path / "old.npz")
+    assert b.prm[eg.P_VGRID] == 0.0
+    a.run(collisions=2.0)
+    b.run(collisions=2.0)
+    np.testing.assert_array_equal(a.state[eg.S_KIN], b.state[eg.S_KIN])
+
+
+def test_a_state_file_whose_grid_cannot_move_is_refused(tmp_path):
+    box = Simulation.box(50, 0.3, material=ROUGH_B, seed=1)
+    box.save(tmp_path / "box.npz")
+    d = load_npz(tmp_path / "box.npz")
+    prm = d["prm"].copy()
+    prm[eg.P_VGRID] = 0.5
+    save_npz(tmp_path / "bad.npz", **dict(d, prm=prm))
+    with pytest.raises(StateError, match="grid"):
+        Simulation.load(tmp_path / "bad.npz")

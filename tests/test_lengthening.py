@@ -168,10 +168,11 @@ def test_a_window_that_passes_is_not_lengthened(monkeypatch):
 
 
 def test_settling_ends_when_judged_steady_or_at_its_limit():
-    # a flow that its drift tests judge steady within the limit (120 disks at a fixed gap
-    # are noisy: of six seeds, three settle within 50 x 40 collisions per particle)
-    steady = {**FIXED, "gap": 40.0}
-    run, res = _run(_config(steady, settle=40, settle_limit=50.0, seed=1))
+    # a flow that its drift tests judge steady within the limit in every realisation tried: 200
+    # disks at nu = 0.39 settled within 50 x 40 collisions per particle for 8 seeds of 8
+    # (at 840-1570); the 120 disks at nu = 0.52 of FIXED did for 2 of 8
+    steady = {**FIXED, "particles": 200, "length": 40.0, "gap": 40.0}
+    run, res = _run(_config(steady, settle=40, settle_limit=50.0))
     settled = float(res.settling_collisions_per_particle)
     assert math.isfinite(run.converged_at)
     assert run.converged_at > 40  # the fixed length alone would have averaged it too early

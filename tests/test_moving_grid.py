@@ -170,3 +170,19 @@ def test_a_state_file_whose_grid_cannot_move_is_refused(tmp_path):
     save_npz(tmp_path / "bad.npz", **dict(d, prm=prm))
     with pytest.raises(StateError, match="grid"):
         Simulation.load(tmp_path / "bad.npz")
+
+
+def test_restore_runs_again_from_the_snapshot_past_the_grids_periods():
+    sim = walled(40, 0.4, 1.0, 9.0, ROUGH_B, 2, 9)
+    sim.run(collisions=1.0)
+    snap = sim.snapshot()
+    t_grid = sim.prm[eg.P_TGRID]
+    sim.run(collisions=3.0)
+    assert sim.prm[eg.P_TGRID] != t_grid  # the grid moved periods on after the snapshot
+    first = sim.state[eg.S_KIN].copy(), sim.now
+    sim.restore(snap)
+    assert sim.prm[eg.P_TGRID] == t_grid
+    sim.run(collisions=3.0)
+    assert sim.now == first[1]
+    np.testing.assert_array_equal(sim.state[eg.S_KIN], first[0])
+    assert invariants.cells_consistent(sim)

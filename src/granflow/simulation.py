@@ -57,6 +57,8 @@ DERIVED_ATTRIBUTES = frozenset({"_n", "_increments", "_fixed_lists", "_still"})
 MATERIAL_FIELDS = tuple(Material.model_fields)
 #: the settings the engine moves on as it runs: the Lees-Edwards offset's reference
 LE_STATE = [eg.P_LE_T, eg.P_LE_CELL, eg.P_LE_ROW0]
+#: ... and the moving grid's (what a snapshot takes with the disk records)
+MOVING_STATE = [*LE_STATE, eg.P_TGRID]
 
 
 #: Collisions per disk (and at least :data:`FROZEN_LEAST`) at one instant after which a run
@@ -624,17 +626,18 @@ class Simulation:
     def snapshot(self):
         """A copy of the engine state in memory, for :meth:`restore`: to run again from one
         state (benchmarks, ensembles). The counters and accumulators are not part of it; the
-        Lees-Edwards offset's reference is (the settings are not)."""
+        references of the Lees-Edwards offset and of the moving grid are (the settings are
+        not)."""
         self._sync_ncol()
-        return [a.copy() for a in self.state], self.now, self._ncol.copy(), self.prm[LE_STATE]
+        return [a.copy() for a in self.state], self.now, self._ncol.copy(), self.prm[MOVING_STATE]
 
     def restore(self, snap):
         """Go back to a state taken by :meth:`snapshot` of this system; the counters and
         accumulators keep running."""
-        arrays, now, ncol, sliding_rows = snap
+        arrays, now, ncol, references = snap
         for dst, src in zip(self.state, arrays, strict=True):
             dst[...] = src
-        self.prm[LE_STATE] = sliding_rows
+        self.prm[MOVING_STATE[: len(references)]] = references
         self.now = now
         self._ncol[...] = ncol
         self._ncol_synced = self.increments

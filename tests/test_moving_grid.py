@@ -172,6 +172,18 @@ def test_a_state_file_whose_grid_cannot_move_is_refused(tmp_path):
         Simulation.load(tmp_path / "bad.npz")
 
 
+@pytest.mark.parametrize("t_grid", [math.nan, math.inf])
+def test_a_state_file_whose_grid_time_is_not_finite_is_refused(tmp_path, t_grid):
+    a = walled(30, 0.3, 1.0, 0.5, ROUGH_B, 2, 4)
+    a.save(tmp_path / "s.npz")
+    d = load_npz(tmp_path / "s.npz")
+    prm = d["prm"].copy()
+    prm[eg.P_TGRID] = t_grid
+    save_npz(tmp_path / "bad.npz", **dict(d, prm=prm))
+    with pytest.raises(StateError, match="reference time"):
+        Simulation.load(tmp_path / "bad.npz")
+
+
 def test_restore_runs_again_from_the_snapshot_past_the_grids_periods():
     sim = walled(40, 0.4, 1.0, 9.0, ROUGH_B, 2, 9)
     sim.run(collisions=1.0)

@@ -520,6 +520,8 @@ def main():
 
 
 def _exit(code) -> None:
+    """End the process with ``code`` (as ``sys.exit`` takes it): at once when nothing is left
+    running, else by ``sys.exit``."""
     import logging
     import multiprocessing
     import os

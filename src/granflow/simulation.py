@@ -677,13 +677,15 @@ class Simulation:
                        d["ids"], ncol, len(self.fixed))  # fmt: skip
         self.state = packed((*fields, *new_queue(fields[0].shape[0])))
         self._file_fixed()
-        vg = float(self.prm[eg.P_VGRID])
+        vg, tg = float(self.prm[eg.P_VGRID]), float(self.prm[eg.P_TGRID])
         if vg != 0.0 and not (math.isfinite(vg) and not self.periodic_y
                               and self._sources() is eg.PLAIN):  # fmt: skip
             # the engine moves the grid only in a walled cell without gravity, floor disks,
             # an open top or shear: elsewhere its cells would not be where it looks
             raise StateError(f"{path}: the cell grid moves (grid speed {vg!r}) in a cell "
                              "whose grid must stay at rest")  # fmt: skip
+        if not math.isfinite(tg):
+            raise StateError(f"{path}: the cell grid's reference time is {tg!r}, must be finite")
         self.counts = _widened(d["counts"], eg.C_SIZE, "counts", path)
         self._n = fields[0].shape[0]
         self._count_increments()

@@ -1181,10 +1181,10 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     tx = _later(now, tx)
                     dx = X_PLUS if hi_side else X_MINUS
                 else:
-                    ug = up - v_grid  # (the grid moves only without gravity: v_grid = 0 here)
-                    edge_x = (cx + 1) * cw if ug > 0.0 else cx * cw
-                    tx = tp + (edge_x - kin[p, K_X]) / ug if ug != 0.0 else math.inf
-                    dx = X_PLUS if ug > 0.0 else X_MINUS
+                    # (the grid is at rest under gravity: Simulation refuses a moving one)
+                    edge_x = (cx + 1) * cw if up > 0.0 else cx * cw
+                    tx = tp + (edge_x - kin[p, K_X]) / up if up != 0.0 else math.inf
+                    dx = X_PLUS if up > 0.0 else X_MINUS
                 lo_open = periodic_y or cy > 0
                 hi_open = periodic_y or cy + 1 < ny  # the top row is open-ended
                 if gy != 0.0:

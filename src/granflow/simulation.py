@@ -198,11 +198,16 @@ class Simulation:
         vg = float(grid_speed)
         if not math.isfinite(vg):
             raise ConfigError(f"grid_speed = {grid_speed!r} is out of range: must be finite")
-        if vg != 0.0 and (self.periodic_y or self._sources() is not eg.PLAIN):
+        if vg != 0.0 and not self._grid_may_move():
             raise ConfigError("grid_speed != 0 needs a walled cell without gravity, floor disks, "
                               "an open top or shear")  # fmt: skip
         self.prm[eg.P_VGRID] = vg
         self.prm[eg.P_TGRID] = 0.0
+
+    def _grid_may_move(self):
+        # the engine moves the grid only in a walled cell without gravity, floor disks, an
+        # open top or shear: elsewhere its cells would not be where it looks
+        return not self.periodic_y and self._sources() is eg.PLAIN
 
     def _set_shear(self, shear_rate):
         gamma = float(shear_rate)
@@ -678,10 +683,7 @@ class Simulation:
         self.state = packed((*fields, *new_queue(fields[0].shape[0])))
         self._file_fixed()
         vg, tg = float(self.prm[eg.P_VGRID]), float(self.prm[eg.P_TGRID])
-        if vg != 0.0 and not (math.isfinite(vg) and not self.periodic_y
-                              and self._sources() is eg.PLAIN):  # fmt: skip
-            # the engine moves the grid only in a walled cell without gravity, floor disks,
-            # an open top or shear: elsewhere its cells would not be where it looks
+        if vg != 0.0 and not (math.isfinite(vg) and self._grid_may_move()):
             raise StateError(f"{path}: the cell grid moves (grid speed {vg!r}) in a cell "
                              "whose grid must stay at rest")  # fmt: skip
         if not math.isfinite(tg):

@@ -170,7 +170,7 @@ def test_the_compiled_history_row_equals_the_snapshot(settled):
         sim.run(collisions=0.7)
         row = run._history_row()
         h = run.height
-        snap = run.profiles.instantaneous_records(sim.state[eg.S_KIN], sim.now, run.length, h)
+        snap = run.profiles.instantaneous_records(sim.lab_records(), sim.now, run.length, h)
         bulk = run._bulk_strips()
         mass = snap.n_disks
         t1 = np.nansum((snap.uu + snap.vv)[bulk] * mass[bulk]) / (2.0 * mass[bulk].sum())

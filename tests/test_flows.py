@@ -15,7 +15,10 @@ TC duration (``run.tc_relative = 1e-4``, the default when the record was made), 
 the default does not touch it. The Couette record was regenerated again when the cell's grid
 began to move with the flow (``engine.P_VGRID`` = U/2): the cells are bookkeeping, so the
 collisions are the same but for round-off (``tests/test_moving_grid.py``), which chaos then
-amplifies; the box's grid stays at rest and kept its record.
+amplifies; the box's grid stays at rest and kept its record. It was regenerated once more
+when the Couette cell's cell rows began to slide with its flow (``Simulation.grid_shear`` =
+U/H, the disks' x and u kept in their rows' frames): again the same collisions but for
+round-off (``tests/test_sliding_rows.py``).
 """
 
 from __future__ import annotations

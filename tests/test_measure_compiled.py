@@ -82,8 +82,21 @@ def _shifted(s):
 
 def _record(sim):
     pos = sim.positions()
+    kin = sim.state[eg.S_KIN].copy()
+    if sim.sliding_rows:
+        # on sliding cell rows (the Couette cell) the measurements read the lab frame's records
+        # (Simulation.lab_records, at t = now); stored here back at each disk's own time, as
+        # the engine stores its records, so that the kernels' lazy reading is tried too
+        kin = sim.lab_records().copy()
+        t = sim.column("t")
+        kin[:, eg.K_X] -= kin[:, eg.K_U] * (sim.now - t)
+        kin[:, eg.K_Y] -= kin[:, eg.K_V] * (sim.now - t)
+        kin[:, eg.K_T] = t
+        height = sim.upper_wall if not sim.periodic_y else float(sim.prm[eg.P_LY])
+        xs, ys = eg.synchronized((kin,), sim.now, sim.lx, height, sim.periodic_y)
+        pos = np.column_stack((xs, ys))
     return {
-        "kin": sim.state[eg.S_KIN].copy(), "now": sim.now, "x": pos[:, 0], "y": pos[:, 1],
+        "kin": kin, "now": sim.now, "x": pos[:, 0], "y": pos[:, 1],
         "u": sim.u.copy(), "v": sim.v.copy(), "w": sim.w.copy(), "length": sim.lx,
         "height": sim.upper_wall if not sim.periodic_y else float(sim.prm[eg.P_LY]),
         "periodic": sim.periodic_y,

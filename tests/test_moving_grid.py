@@ -20,47 +20,13 @@ from hypothesis import strategies as st
 
 from granflow import engine as eg
 from granflow import invariants
-from granflow.config import Material, load_config
+from granflow.config import load_config
 from granflow.errors import ConfigError, StateError
 from granflow.flows import make_run
 from granflow.initial import perturbed_square_lattice
 from granflow.io import load_npz, save_npz
 from granflow.simulation import Simulation
-
-GENERIC = Material(restitution=0.9, tangential_restitution=0.3, friction=0.2, inertia=0.4,
-                   wall_restitution=0.85)  # fmt: skip
-ROUGH_B = Material(restitution=0.6, tangential_restitution=0.0, wall_restitution=0.8)
-
-
-def walled(n, nu, wall_speed, grid_speed, material, wall, seed, aspect=1.0):
-    """n disks at solid fraction nu between walls (the upper one moving at ``wall_speed``),
-    u about the linear profile, on a grid moving at ``grid_speed``."""
-    rng = np.random.default_rng(seed)
-    length = math.sqrt(n * math.pi / (nu * aspect))
-    height = aspect * length
-    x, y = perturbed_square_lattice(n, length, height, 1.0, rng)
-    u = wall_speed * y / height + 0.3 * rng.standard_normal(n)
-    v = 0.3 * rng.standard_normal(n)
-    w = 0.3 * rng.standard_normal(n)
-    return Simulation(x, y, u, v, w, lx=length, ly=height, periodic_y=False, material=material,
-                      wall_type=wall, y_lo=0.0, y_hi=height, wall_speed=wall_speed,
-                      grid_speed=grid_speed)  # fmt: skip
-
-
-def assert_same_run(a, b, tol=1e-6):
-    """``a`` and ``b`` made the same collisions: the same counts, time, positions (modulo L)
-    and velocities but for round-off; a missed or wrong collision is O(1)."""
-    for c in (eg.C_PAIR, eg.C_WALL_LO, eg.C_WALL_HI):
-        assert a.counts[c] == b.counts[c]
-    assert a.now == pytest.approx(b.now, rel=1e-9)
-    pa, pb = a.positions(), b.positions()
-    dx = pa[:, 0] - pb[:, 0]
-    dx -= a.lx * np.round(dx / a.lx)
-    assert np.abs(dx).max() < tol and np.abs(pa[:, 1] - pb[:, 1]).max() < tol
-    for name in ("u", "v", "w"):
-        assert np.abs(getattr(a, name) - getattr(b, name)).max() < tol
-    assert np.allclose(a.acc[[eg.A_LO_X, eg.A_HI_X]], b.acc[[eg.A_LO_X, eg.A_HI_X]],
-                       rtol=1e-6, atol=1e-9)  # fmt: skip
+from walled_cells import GENERIC, ROUGH_B, assert_same_run, walled
 
 
 @pytest.mark.parametrize(
@@ -75,8 +41,8 @@ def assert_same_run(a, b, tol=1e-6):
 )
 def test_collisions_are_those_of_the_grid_at_rest(n, nu, wall_speed, grid_speed, wall, seed):
     material = GENERIC if wall == 1 else ROUGH_B
-    rest = walled(n, nu, wall_speed, 0.0, material, wall, seed)
-    moving = walled(n, nu, wall_speed, grid_speed, material, wall, seed)
+    rest = walled(n, nu, wall_speed, material, wall, seed, grid_speed=0.0)
+    moving = walled(n, nu, wall_speed, material, wall, seed, grid_speed=grid_speed)
     for _ in range(4):
         rest.run(collisions=2.0)
         moving.run(collisions=2.0)
@@ -102,22 +68,23 @@ def test_collisions_are_those_of_the_grid_at_rest(n, nu, wall_speed, grid_speed,
 def test_any_grid_speed_gives_the_same_collisions(n, nu, grid_speed, wall, aspect, seed):
     material = GENERIC if wall == 1 else ROUGH_B
     try:
-        rest = walled(n, nu, 1.0, 0.0, material, wall, seed, aspect)
+        rest = walled(n, nu, 1.0, material, wall, seed, aspect, grid_speed=0.0)
     except ConfigError:  # too small a cell for its lattice start: not this test's subject
         return
-    moving = walled(n, nu, 1.0, grid_speed, material, wall, seed, aspect)
+    moving = walled(n, nu, 1.0, material, wall, seed, aspect, grid_speed=grid_speed)
     rest.run(collisions=3.0)
     moving.run(collisions=3.0)
     assert invariants.cells_consistent(moving)
     assert_same_run(rest, moving)
 
 
-def test_the_couette_cell_moves_its_grid_at_half_the_wall_speed():
-    cfg = load_config({"cell": {"kind": "couette", "particles": 64, "length": 20.0,
+def test_a_couette_cell_too_short_for_sliding_rows_moves_its_grid_at_half_the_wall_speed():
+    # (a longer one slides its cell rows: tests/test_sliding_rows.py)
+    cfg = load_config({"cell": {"kind": "couette", "particles": 4, "length": 5.0,
                                 "gap": 20.0, "wall": "B", "wall_speed": 2.0},
                        "run": {"settle": 1, "average": 1}})  # fmt: skip
     sim = make_run(cfg).sim
-    assert sim.prm[eg.P_VGRID] == 1.0
+    assert sim.prm[eg.P_VGRID] == 1.0 and sim.grid_shear == 0.0
 
 
 @pytest.mark.parametrize("kw", [{"periodic_y": True, "ly": 20.0}, {"gravity": (0.0, -1.0)}])
@@ -136,7 +103,7 @@ def test_a_moving_grid_needs_a_walled_cell_without_gravity(kw):
 
 def test_a_saved_moving_grid_continues_bit_for_bit(tmp_path):
     # saved past several of the grid's periods; the grid's reference time goes with the state
-    a = walled(40, 0.4, 1.0, 9.0, ROUGH_B, 2, 7)
+    a = walled(40, 0.4, 1.0, ROUGH_B, 2, 7, grid_speed=9.0)
     a.run(collisions=3.0)
     assert a.prm[eg.P_TGRID] > 0.0
     a.save(tmp_path / "s.npz")
@@ -149,7 +116,7 @@ def test_a_saved_moving_grid_continues_bit_for_bit(tmp_path):
 
 
 def test_a_state_file_from_before_the_moving_grid_continues_with_its_grid_at_rest(tmp_path):
-    a = walled(40, 0.4, 1.0, 0.0, ROUGH_B, 2, 8)
+    a = walled(40, 0.4, 1.0, ROUGH_B, 2, 8, grid_speed=0.0)
     a.run(collisions=2.0)
     a.save(tmp_path / "s.npz")
     d = load_npz(tmp_path / "s.npz")
@@ -174,7 +141,7 @@ def test_a_state_file_whose_grid_cannot_move_is_refused(tmp_path):
 
 @pytest.mark.parametrize("t_grid", [math.nan, math.inf])
 def test_a_state_file_whose_grid_time_is_not_finite_is_refused(tmp_path, t_grid):
-    a = walled(30, 0.3, 1.0, 0.5, ROUGH_B, 2, 4)
+    a = walled(30, 0.3, 1.0, ROUGH_B, 2, 4, grid_speed=0.5)
     a.save(tmp_path / "s.npz")
     d = load_npz(tmp_path / "s.npz")
     prm = d["prm"].copy()
@@ -185,7 +152,7 @@ def test_a_state_file_whose_grid_time_is_not_finite_is_refused(tmp_path, t_grid)
 
 
 def test_restore_runs_again_from_the_snapshot_past_the_grids_periods():
-    sim = walled(40, 0.4, 1.0, 9.0, ROUGH_B, 2, 9)
+    sim = walled(40, 0.4, 1.0, ROUGH_B, 2, 9, grid_speed=9.0)
     sim.run(collisions=1.0)
     snap = sim.snapshot()
     t_grid = sim.prm[eg.P_TGRID]

@@ -101,6 +101,18 @@ within a period of the grid's origin: each time the grid has moved a period, a g
 one, so they keep their precision. Where the disks collide is untouched: the collisions are
 those of the grid at rest but for round-off.
 
+Sliding rows between walls (a walled cell without gravity or fixed disks, compiled for
+``SHEAR`` with ``prm[P_SHEAR] = gamma > 0``; the Couette cell): the cell rows slide as under
+shear, row ``r``'s frame at the streaming velocity ``gamma y_row`` of a uniform shear from the
+grid's bottom at rest (:func:`row_velocity`), and a disk's stored x and u are relative to its
+row's frame. Everything else is the shear's machinery but the Lees-Edwards edge: the bottom
+and top rows have no row beyond them, so nothing crosses, scans or shifts through y = 0 or
+y = Ly. A wall collision is worked in the lab frame (the walls' velocities, impulses and work
+are the lab's) and the disk's u put back into its row's frame. The Couette cell slides its
+rows at U / H: a disk crosses cells at its speed relative to the mean flow of its row, not to
+a grid moving at one speed (a moving grid still left 1.6 crossings a collision in the
+paper's type-B flow: the shear itself).
+
 Each disk keeps its next collision (time, partner, partner's collision count at prediction) and
 its next cell crossing in separate slots; its calendar key is the smaller. A collision whose
 partner has collided since it was predicted is stale and is re-predicted when it comes up.
@@ -370,8 +382,9 @@ def build_events(state, now, prm, iprm, counts, acc, strip_vir, angle_hist, fixe
 @njit
 def _file_in_cells(state, now, prm, iprm, acc, sources):
     """Every disk into the cell it lies in at ``now`` (whole periods taken off its stored
-    position), the cell lists built afresh; under shear a disk handed through the sliding edge
-    on the way counts in ``acc`` as the boundary's momentum and work."""
+    position), the cell lists built afresh; on sliding rows each disk into the frame of the row
+    it now lies in, and under shear a disk handed through the sliding edge on the way counts in
+    ``acc`` as the boundary's momentum and work."""
     kin, link, head = state[S_KIN], state[S_LINK], state[S_HEAD]
     n = kin.shape[0]
     lx = prm[P_LX]
@@ -380,14 +393,16 @@ def _file_in_cells(state, now, prm, iprm, acc, sources):
     hgx = 0.5 * prm[P_GX] if chute else 0.0
     hgy = 0.5 * prm[P_GY] if chute else 0.0
     head[:] = -1
-    lees = len(sources) == 2 and iprm[IP_PERIODIC_Y] == 1 and prm[P_SHEAR] > 0.0
+    sliding = len(sources) == 2 and prm[P_SHEAR] > 0.0
     for i in range(n):
         dti = now - kin[i, K_T]
-        if lees:
-            # under shear x and u are in the frame of the disk's row (link's cell row): into
-            # the frame of the row its y lies in now
-            rows = int(math.floor((kin[i, K_Y] + kin[i, K_V] * dti) / prm[P_CH])) - link[i, L_CY]
-            _change_rows(kin, i, now, rows, link[i, L_CY], prm, iprm, acc)
+        if sliding:
+            # on sliding rows x and u are in the frame of the disk's row (link's cell row):
+            # into the frame of the row its y lies in now (between walls, the rows there are)
+            row = int(math.floor((kin[i, K_Y] + kin[i, K_V] * dti) / prm[P_CH]))
+            if iprm[IP_PERIODIC_Y] == 0:
+                row = min(max(row, 0), iprm[IP_NY] - 1)
+            _change_rows(kin, i, now, row - link[i, L_CY], link[i, L_CY], prm, iprm, acc)
         # x on the grid: less how far the grid has moved (0 for a grid at rest)
         shift = prm[P_VGRID] * (now - prm[P_TGRID])
         kin[i, K_X] -= lx * math.floor((drift(kin[i, K_X], kin[i, K_U], hgx, dti) - shift) / lx)
@@ -485,12 +500,16 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
     # shear: Lees-Edwards images and sliding cell rows (none of their terms is evaluated
     # without shear); the offsets' references as locals, re-read after each image shift
     gl = prm[P_SHEAR] * ly
-    lees = len(sources) == 2 and periodic_y and gl > 0.0
-    t_shift = _next_shift(prm) if lees else math.inf
+    # sliding rows (shear, or a walled cell's rows moving with its flow); the Lees-Edwards
+    # edge only where the cell is periodic in y (walls have no row beyond them)
+    sliding = len(sources) == 2 and gl > 0.0
+    lees = sliding and periodic_y
+    t_shift = _next_shift(prm) if sliding else math.inf
     inv_lx = 1.0 / lx
     le_t, le_m = prm[P_LE_T], int(prm[P_LE_CELL])
     dv_row = prm[P_SHEAR] * ch  # how much faster each row's frame moves than the row below's
-    v_top = prm[P_SHEAR] * (0.5 * ly - 0.5 * ch)  # the top row's streaming velocity
+    v_row0 = row_velocity(prm, iprm, 0)  # the bottom row's frame velocity
+    v_top = prm[P_SHEAR] * (0.5 * ly - 0.5 * ch)  # the top row's streaming velocity (shear)
     reach = LE_REACH
     overlap_tol = 1e-9 * 2.0 * r
     done = 0
@@ -641,8 +660,8 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     if cy < 0:
                         cy = ny - 1
                         kin[i, K_Y] += ly
-                if lees and dcy != 0:
-                    # --- sliding rows (shear): into the next row's frame, x less (up) the rows'
+                if sliding and dcy != 0:
+                    # --- sliding rows: into the next row's frame, x less (up) the rows'
                     # offset delta, u less gamma ch (through a y edge the Lees-Edwards image's
                     # frame: the same); its new column, and which end of its window below (up)
                     # or above (down) the move brought a cell into: the first (dcy = +-1) or the
@@ -656,7 +675,7 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     xn -= lx * math.floor(xn * inv_lx)
                     kin[i, K_U] = u1
                     kin[i, K_X] = xn - u1 * dti
-                    if cy == (0 if dcy > 0 else ny - 1):
+                    if lees and cy == (0 if dcy > 0 else ny - 1):
                         # through the sliding edge: the lab frame's u changes by -+gamma Ly, the
                         # shearing boundary's momentum and work
                         ul0 = u0 + (v_top if dcy > 0 else -v_top)
@@ -739,7 +758,7 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                         elif ry < -0.5 * ly:
                             ry += ly
                     rows = 0
-                    if lees:
+                    if sliding:
                         # j in the row above (+1) or below (-1; across a y edge the image's):
                         # into i's frame, shifted by the rows' offset and faster by gamma ch
                         rows = link[j, L_CY] - link[i, L_CY]
@@ -777,7 +796,7 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                     kin[i, K_V] = vi
                     kin[i, K_W] = wi
                     if rows != 0:
-                        if link[j, L_CY] - link[i, L_CY] == -rows * (ny - 1):
+                        if lees and link[j, L_CY] - link[i, L_CY] == -rows * (ny - 1):
                             # across the sliding edge: the energy the pair gains in the lab
                             # frame beyond the image's is work of the shearing boundary
                             acc[A_LE_WORK] -= rows * gl * (uj - rows * dv_row - kin[j, K_U])
@@ -915,6 +934,13 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                         yi = kin[i, K_Y] + vi * dti
                     kin[i, K_Y] = yi
                     kin[i, K_T] = now
+                    # sliding rows: the collision in the lab frame (the walls' velocities are
+                    # the lab's, and so are the wall's work and impulse), the disk's u then
+                    # back into its row's frame
+                    v_frame = 0.0
+                    if sliding:
+                        v_frame = v_row0 + link[i, L_CY] * dv_row
+                        ui += v_frame
                     if j == WALL_LO:
                         nyw = -1.0
                         uw = 0.0
@@ -958,7 +984,7 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                         acc[A_HI_X] -= jx
                         acc[A_HI_Y] -= jy
                         counts[C_WALL_HI] += 1
-                    kin[i, K_U] = un
+                    kin[i, K_U] = un - v_frame if sliding else un
                     kin[i, K_V] = vn
                     kin[i, K_W] = wn
                     acc[A_WALL_WORK] += 0.5 * (un * un + vn * vn + beta * r * r * wn * wn - e0)
@@ -994,8 +1020,8 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                 jlo, jhi, ilo, ihi = -1, 1, dcx, dcx
             else:
                 jlo, jhi, ilo, ihi = dcy, dcy, -1, 1
-            if lees:
-                # --- sliding rows (shear): its own row's columns cx - h .. cx + h (h = LE_REACH)
+            if sliding:
+                # --- sliding rows: its own row's columns cx - h .. cx + h (h = LE_REACH)
                 # and, in the rows above and below, the window of the 2 h + 2 cells whose extent
                 # overlaps those: cx - h - 1 - m .. cx + h - m above, cx - h + m .. cx + h + 1 + m
                 # below (the rows are not aligned); each neighbour row in p's frame, shifted by
@@ -1028,11 +1054,15 @@ def run_events(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip
                         kx, cells = cx - reach - 1 - le_m + a0, a1 - a0 + 1
                         sx0, su = delta, dv_row
                         if ccy == ny:
+                            if not periodic_y:
+                                continue  # a wall: no row above
                             ccy, sy = 0, ly
                     else:
                         kx, cells = cx - reach + le_m + b0, b1 - b0 + 1
                         sx0, su = -delta, -dv_row
                         if ccy < 0:
+                            if not periodic_y:
+                                continue  # a wall: no row below
                             ccy, sy = ny - 1, -ly
                     # the first cell's column and period (no division)
                     period = 0
@@ -1394,14 +1424,59 @@ def shear_delta(prm, now):
 
 @njit
 def row_offset(prm, iprm, row, now):
-    """Where the frame of cell row ``row`` begins in x at ``now``, in [0, Lx): under shear a
-    disk's stored x and u are relative to its row's frame, which moves at the streaming
-    velocity of the row's centre, ``gamma (y_row - Ly / 2)``; lab x = x + row_offset,
-    lab u = u + that velocity."""
+    """Where the frame of cell row ``row`` begins in x at ``now``, in [0, Lx): on sliding
+    rows a disk's stored x and u are relative to its row's frame, which moves at
+    :func:`row_velocity`; lab x = x + row_offset, lab u = u + that velocity."""
     lx = prm[P_LX]
-    v_row0 = prm[P_SHEAR] * (0.5 * prm[P_CH] - 0.5 * prm[P_LY])
-    d = prm[P_LE_ROW0] + v_row0 * (now - prm[P_LE_T]) + row * shear_delta(prm, now)
+    d = prm[P_LE_ROW0] + row_velocity(prm, iprm, 0) * (now - prm[P_LE_T])
+    d += row * shear_delta(prm, now)
     return d - lx * math.floor(d / lx)
+
+
+@njit
+def lab_records(state, now, prm, iprm, out):
+    """The disks' records in the lab frame at ``now`` into ``out`` (N, ``K_SIZE``), what the
+    compiled measurements read on sliding rows: each centre at ``now`` (x from the row's frame,
+    wrapped into [0, Lx), as :meth:`Simulation.positions` gives it), u with the row's velocity,
+    stored at ``t = now``; v, w and the event slots as the engine's. Returns ``out``."""
+    kin, link = state[S_KIN], state[S_LINK]
+    lx = prm[P_LX]
+    # the rows' frames now (row_offset and row_velocity, row by row from the bottom one)
+    base = prm[P_LE_ROW0] + row_velocity(prm, iprm, 0) * (now - prm[P_LE_T])
+    delta = shear_delta(prm, now)
+    for i in range(kin.shape[0]):
+        row = link[i, L_CY]
+        d = base + row * delta
+        start = d - lx * math.floor(d / lx)
+        dt = now - kin[i, K_T]
+        x = kin[i, K_X] + kin[i, K_U] * dt + start
+        y = kin[i, K_Y] + kin[i, K_V] * dt
+        if iprm[IP_PERIODIC_Y] == 1:
+            # a centre rounded across a y edge is its image's, shifted by the offset in x
+            ky = math.floor(y / prm[P_LY])
+            y -= ky * prm[P_LY]
+            x -= ky * image_offset(prm, iprm, now)
+        out[i, K_X] = x - lx * math.floor(x / lx)
+        out[i, K_Y] = y
+        out[i, K_U] = kin[i, K_U] + row_velocity(prm, iprm, row)
+        out[i, K_V] = kin[i, K_V]
+        out[i, K_W] = kin[i, K_W]
+        out[i, K_T] = now
+        out[i, K_TCOLL] = kin[i, K_TCOLL]
+        out[i, K_TCROSS] = kin[i, K_TCROSS]
+    return out
+
+
+@njit
+def row_velocity(prm, iprm, row):
+    """The x velocity of cell row ``row``'s frame on sliding rows: the streaming velocity of
+    the row's centre, under shear ``gamma (y_row - Ly / 2)`` (the box's middle at rest),
+    between walls ``gamma y_row`` (the grid's bottom at rest, as the lower wall is)."""
+    ch = prm[P_CH]
+    y_row = (row + 0.5) * ch
+    if iprm[IP_PERIODIC_Y] == 1:
+        y_row -= 0.5 * prm[P_LY]
+    return prm[P_SHEAR] * y_row
 
 
 @njit
@@ -1444,15 +1519,15 @@ def _image_shift(state, now, prm, iprm, counts):
     cw = prm[P_CW]
     dv_row = prm[P_SHEAR] * prm[P_CH]
     sigma2 = 4.0 * prm[P_R] * prm[P_R]
-    v_row0 = prm[P_SHEAR] * (0.5 * prm[P_CH] - 0.5 * ly)
-    d0 = prm[P_LE_ROW0] + v_row0 * (now - prm[P_LE_T])
+    d0 = prm[P_LE_ROW0] + row_velocity(prm, iprm, 0) * (now - prm[P_LE_T])
     m = (int(prm[P_LE_CELL]) + 1) % nx
     prm[P_LE_ROW0] = d0 - lx * math.floor(d0 / lx)
     prm[P_LE_CELL] = m
     prm[P_LE_T] = now
     counts[C_SHIFT] += 1
     delta = m * cw
-    for cy in range(ny):
+    # (between walls the top row has no row above it)
+    for cy in range(ny if iprm[IP_PERIODIC_Y] == 1 else ny - 1):
         for cx in range(nx):
             p = head[cy * nx + cx]
             while p >= 0:

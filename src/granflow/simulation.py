@@ -52,8 +52,8 @@ SAVED_ATTRIBUTES = frozenset({
 #: attributes a loaded state starts afresh: the wall-clock time spent in the engine
 CLOCK_ATTRIBUTES = frozenset({"wall_seconds"})
 #: attributes a loaded state recomputes from the saved ones (the disk count, the increments,
-#: the fixed disks' cell lists)
-DERIVED_ATTRIBUTES = frozenset({"_n", "_increments", "_fixed_lists", "_still"})
+#: the fixed disks' cell lists) or grows again when needed (the lab frame's records' room)
+DERIVED_ATTRIBUTES = frozenset({"_n", "_increments", "_fixed_lists", "_still", "_lab"})
 MATERIAL_FIELDS = tuple(Material.model_fields)
 #: the settings the engine moves on as it runs: the Lees-Edwards offset's reference
 LE_STATE = [eg.P_LE_T, eg.P_LE_CELL, eg.P_LE_ROW0]
@@ -90,6 +90,13 @@ class Simulation:
     Lees-Edwards images: uniform simple shear with the streaming velocity
     ``gamma (y - Ly / 2)`` (:mod:`granflow.engine`, "Lees-Edwards images";
     :func:`granflow.flows.shear.shear_simulation`).
+
+    The engine's cell grid may follow a walled cell's flow (no gravity, floor disks or open
+    top): ``grid_speed`` moves it in x as a whole, ``grid_shear = gamma > 0`` slides its rows,
+    the row at height y moving at ``gamma y`` (:mod:`granflow.engine`, "The moving grid",
+    "Sliding rows between walls"). Neither changes a collision; the disks cross cells at their
+    speed relative to the grid, so a grid that follows the flow spares the crossings its
+    streaming makes. Positions and velocities read here are the lab's in every case.
     """
 
     radius = 1.0
@@ -99,7 +106,7 @@ class Simulation:
                  y_lo=0.0, y_hi=None, wall_speed=0.0, tc=0.0, strips=0, angle_bins=0,
                  bulk=(0.0, 0.0), height_capacity=None, gravity=(0.0, 0.0), floor_disks=None,
                  floor_restitution=None, open_top=False, shear_rate=0.0, grid_speed=0.0,
-                 check=True):  # fmt: skip
+                 grid_shear=0.0, check=True):  # fmt: skip
         n = len(x)
         if n < 1:
             raise StateError("cell.particles must be at least 1")
@@ -156,6 +163,7 @@ class Simulation:
         self.fixed = _floor_disks(floor_disks, self.lx, self.prm[eg.P_LY], self.periodic_y, y_lo)
         self._set_shear(shear_rate)
         self._set_grid_speed(grid_speed)
+        self._set_grid_shear(grid_shear)
 
         ncell = int(self.iprm[eg.IP_NX] * self.iprm[eg.IP_NY])
         f8 = np.float64
@@ -163,10 +171,10 @@ class Simulation:
         kin[:, eg.K_TCOLL] = kin[:, eg.K_TCROSS] = np.inf
         for col, values in ((eg.K_X, x), (eg.K_Y, y), (eg.K_U, u), (eg.K_V, v), (eg.K_W, w)):
             kin[:, col] = values
-        if self.shear_rate > 0.0:
+        if self.sliding_rows:
             # in the frame of the bottom row (t = 0: the frames start aligned); the engine then
             # moves each disk into its own row's frame
-            kin[:, eg.K_U] -= self.streaming_velocity(0.5 * self.prm[eg.P_CH])
+            kin[:, eg.K_U] -= eg.row_velocity(self.prm, self.iprm, 0)
         link = np.zeros((n, eg.L_SIZE), dtype=np.int32)
         link[:, eg.L_PARTNER] = eg.NO_PARTNER
         self.state = packed((kin, link, np.full(ncell, -1, dtype=np.int32), *new_queue(n)))
@@ -207,7 +215,84 @@ class Simulation:
     def _grid_may_move(self):
         # the engine moves the grid only in a walled cell without gravity, floor disks, an
         # open top or shear: elsewhere its cells would not be where it looks
-        return not self.periodic_y and self._sources() is eg.PLAIN
+        return not self.periodic_y and not self._chute()
+
+    def _set_grid_shear(self, grid_shear):
+        """The cell rows of a walled cell slide in x, the row at height y at ``grid_shear y``
+        (from t = 0, the rows aligned then): a disk crosses cells at its speed relative to its
+        row, so rows sliding with a sheared flow spare the crossings its streaming makes."""
+        gamma = float(grid_shear)
+        if not (math.isfinite(gamma) and gamma >= 0.0):
+            raise ConfigError(f"grid_shear = {grid_shear!r} is out of range: must be finite, >= 0")
+        if gamma == 0.0:
+            return
+        if not self._grid_may_move():
+            raise ConfigError("grid_shear > 0 needs a walled cell without gravity, floor disks "
+                              "or an open top")  # fmt: skip
+        if self.prm[eg.P_VGRID] != 0.0:
+            raise ConfigError("grid_shear > 0 and grid_speed != 0 exclude each other: the rows "
+                              "slide from a bottom row at rest")  # fmt: skip
+        if self.iprm[eg.IP_NX] < 3:
+            raise ConfigError(
+                f"grid_shear > 0 needs a cell at least 3 cells (3 diameters) long in x: "
+                f"Lx = {self.lx:.4g} R holds {int(self.iprm[eg.IP_NX])}"
+            )
+        self.prm[eg.P_SHEAR] = gamma
+        for k in LE_STATE:
+            self.prm[k] = 0.0
+
+    @property
+    def sliding_rows(self) -> bool:
+        """True if the engine's cell rows slide (Lees-Edwards shear, or ``grid_shear``): it
+        then keeps each disk's x and u in its row's frame."""
+        return bool(self.prm[eg.P_SHEAR] > 0.0)
+
+    def lab_records(self):
+        """The disk records as the compiled measurements read them (columns ``engine.K_*``):
+        the engine's own (do not write) unless the cell rows slide, and then the lab frame's
+        at the current time, in an array of this simulation's rewritten at each call."""
+        if not self.sliding_rows:
+            return self.state[eg.S_KIN]
+        out = self.lab_scratch()
+        eg.lab_records(self.state, self.now, self.prm, self.iprm, out)
+        return out
+
+    def lab_scratch(self):
+        """Room for :func:`granflow.engine.lab_records` (the compiled loops write the lab
+        frame's records into it where they sample)."""
+        out = getattr(self, "_lab", None)
+        if out is None or out.shape != (self._n, eg.K_SIZE):
+            out = self._lab = np.empty((self._n, eg.K_SIZE))
+        return out
+
+    def grow_wall_grid(self, capacity):
+        """Lay the walled cell's grid over ``capacity`` (R) in y and file every disk afresh
+        (the gap outgrew the cells' room, or a chute's flow left most of them). On sliding
+        rows the rows' frames change with the rows' height: each disk is moved into the lab
+        frame on the old grid, then into its row's frame on the new one, the new rows aligned
+        at the current time."""
+        lab = None
+        if self.sliding_rows:
+            lab = eg.lab_records(self.state, self.now, self.prm, self.iprm,
+                                 np.empty((self._n, eg.K_SIZE)))  # fmt: skip
+        self._set_wall_grid(capacity)
+        ncell = int(self.iprm[eg.IP_NX] * self.iprm[eg.IP_NY])
+        state = list(self.state)
+        state[eg.S_HEAD] = np.full(ncell, -1, dtype=np.int32)
+        self.state = tuple(state)
+        if lab is not None:
+            # the rows aligned now: the bottom row's frame begins at x = 0 and moves at its
+            # velocity on the new grid; every disk into it (the engine then moves each into
+            # its own row's), stored at its own time as before
+            kin, link = self.state[eg.S_KIN], self.state[eg.S_LINK]
+            self.prm[eg.P_LE_T] = self.now
+            self.prm[eg.P_LE_CELL] = 0.0
+            self.prm[eg.P_LE_ROW0] = 0.0
+            u0 = lab[:, eg.K_U] - eg.row_velocity(self.prm, self.iprm, 0)
+            kin[:, eg.K_U] = u0
+            kin[:, eg.K_X] = lab[:, eg.K_X] - u0 * (self.now - kin[:, eg.K_T])
+            link[:, eg.L_CY] = 0
+        self.rebuild()
 
     def _set_shear(self, shear_rate):
         gamma = float(shear_rate)
@@ -271,9 +356,12 @@ class Simulation:
         # or Lees-Edwards shear
         if self.prm[eg.P_SHEAR] > 0.0:
             return eg.SHEAR
-        chute = (self.prm[eg.P_GX] != 0.0 or self.prm[eg.P_GY] != 0.0 or len(self.fixed) > 0
-                 or self.iprm[eg.IP_OPEN_TOP] == 1)  # fmt: skip
-        return eg.CHUTE if chute else eg.PLAIN
+        return eg.CHUTE if self._chute() else eg.PLAIN
+
+    def _chute(self):
+        # any of a chute's event sources: gravity, fixed disks, an open top
+        return bool(self.prm[eg.P_GX] != 0.0 or self.prm[eg.P_GY] != 0.0 or len(self.fixed) > 0
+                    or self.iprm[eg.IP_OPEN_TOP] == 1)  # fmt: skip
 
     def _file_fixed(self):
         # the fixed disks' lists on the present cell grid
@@ -309,7 +397,7 @@ class Simulation:
     def u(self):
         """x velocities now (without gravity or shear the engine's own array: do not write;
         under shear in the lab frame, the engine keeping them in its cell rows' frames)."""
-        if self.prm[eg.P_SHEAR] > 0.0:
+        if self.sliding_rows:
             return self.column("u") + self._row_frames()[1]
         if self.prm[eg.P_GX] == 0.0:
             return self.column("u")
@@ -463,7 +551,7 @@ class Simulation:
     # ------------------------------------------------------------------------------ reading
     def positions(self):
         """Disk centres ``(N, 2)`` at the current time, wrapped into the cell."""
-        if self.shear_rate > 0.0:
+        if self.sliding_rows:
             return self._sheared_positions()
         xs, ys = eg.synchronized(self.state, self.now, self.lx, self.prm[eg.P_LY],
                                  self.periodic_y, *self.gravity)  # fmt: skip
@@ -472,8 +560,14 @@ class Simulation:
     # ------------------------------------------------------------------------------ shear
     @property
     def shear_rate(self) -> float:
-        """The Lees-Edwards shear rate gamma (0: none)."""
-        return float(self.prm[eg.P_SHEAR])
+        """The Lees-Edwards shear rate gamma (0: none; a walled cell's sliding rows are the
+        grid's, :attr:`grid_shear`, not the flow's)."""
+        return float(self.prm[eg.P_SHEAR]) if self.periodic_y else 0.0
+
+    @property
+    def grid_shear(self) -> float:
+        """The rate at which a walled cell's cell rows slide (0: they do not)."""
+        return 0.0 if self.periodic_y else float(self.prm[eg.P_SHEAR])
 
     @property
     def image_offset(self) -> float:
@@ -482,12 +576,13 @@ class Simulation:
 
     def _row_frames(self):
         """Per disk, where its row's frame begins in x now and the row's streaming velocity
-        (under shear the engine keeps x and u relative to the frame of the disk's cell row)."""
+        (on sliding rows the engine keeps x and u relative to the frame of the disk's cell
+        row)."""
         ny = int(self.iprm[eg.IP_NY])
-        ch = float(self.prm[eg.P_CH])
         starts = np.array([eg.row_offset(self.prm, self.iprm, r, self.now) for r in range(ny)])
+        velocities = np.array([eg.row_velocity(self.prm, self.iprm, r) for r in range(ny)])
         rows = self.column("celly")
-        return starts[rows], self.streaming_velocity((rows + 0.5) * ch)
+        return starts[rows], velocities[rows]
 
     def _sheared_positions(self):
         c = self.column
@@ -688,6 +783,16 @@ class Simulation:
                              "whose grid must stay at rest")  # fmt: skip
         if not math.isfinite(tg):
             raise StateError(f"{path}: the cell grid's reference time is {tg!r}, must be finite")
+        gs = float(self.prm[eg.P_SHEAR])
+        if gs != 0.0 and not self.periodic_y and not (
+            math.isfinite(gs) and gs > 0.0 and self._grid_may_move() and vg == 0.0
+            and self.iprm[eg.IP_NX] >= 3
+        ):  # fmt: skip
+            raise StateError(f"{path}: the cell rows slide (grid shear {gs!r}) in a cell "
+                             "whose rows must stay at rest")  # fmt: skip
+        if gs != 0.0 and not np.isfinite(self.prm[LE_STATE]).all():
+            raise StateError(f"{path}: the sliding rows' references {self.prm[LE_STATE]} must "
+                             "be finite")  # fmt: skip
         self.counts = _widened(d["counts"], eg.C_SIZE, "counts", path)
         self._n = fields[0].shape[0]
         self._count_increments()

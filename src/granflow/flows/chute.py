@@ -249,13 +249,7 @@ class ChuteRun(Experiment):
     def _regrid(self, capacity):
         """Cells up to ``capacity``: the flow rose out of most of the grid (a fast, dilute
         flow); every event is predicted afresh on the new grid."""
-        sim = self.sim
-        sim._set_wall_grid(capacity)
-        ncell = int(sim.iprm[eg.IP_NX] * sim.iprm[eg.IP_NY])
-        state = list(sim.state)
-        state[eg.S_HEAD] = np.full(ncell, -1, dtype=np.int32)
-        sim.state = tuple(state)
-        sim.rebuild()
+        self.sim.grow_wall_grid(capacity)
 
     def _kinetic_state(self):
         """The bed's solid fraction (the disks' area over L times the surface height) and

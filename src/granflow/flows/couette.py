@@ -122,9 +122,11 @@ def couette_simulation(config) -> Simulation:
         x, y, u, v, w, lx=length, ly=height, periodic_y=False, material=mat, wall_type=wall,
         y_lo=0.0, y_hi=height, wall_speed=speed, tc=tc,
         height_capacity=cell.height_capacity,
-        # the cell grid moves with the mean of the flow's velocities 0..U: the disks cross its
-        # cells at their speed relative to it, half the crossings of a grid at rest (measured)
-        grid_speed=0.5 * speed,
+        # the cell rows slide with the start's flow, u = U y / H: the disks cross cells at
+        # their speed relative to their row's mean flow (a cell too short for the rows'
+        # stencil has its grid moving with the mean of the velocities 0..U instead)
+        **({"grid_shear": speed / height} if speed > 0 and cells_along(length) >= 3
+           else {"grid_speed": 0.5 * speed}),
     )  # fmt: skip
 
 
@@ -231,7 +233,7 @@ class CouetteRun(JudgedSettling, Experiment):
             self._row = (np.empty(3 + 2 * BANDS), self._bulk_strips(), cuts)
         out, bulk, cuts = self._row
         # energy, bulk nu and T_1, the coarse bands' mass-weighted u and mean nu, in one pass
-        self.profiles.summary_records(sim.state[eg.S_KIN], sim.now, self.length, h,
+        self.profiles.summary_records(sim.lab_records(), sim.now, self.length, h,
                                       self.config.material.inertia, bulk, cuts, out)  # fmt: skip
         nu_bulk = float(out[1])
         row = {
@@ -291,12 +293,7 @@ class CouetteRun(JudgedSettling, Experiment):
             sim.prm[eg.P_TWALL] = sim.now
             sim.prm[eg.P_VWALL] = 0.0
             sim.prm[eg.P_YREACH] = y_now
-            sim._set_wall_grid(2.0 * y_end)
-            ncell = int(sim.iprm[eg.IP_NX] * sim.iprm[eg.IP_NY])
-            state = list(sim.state)
-            state[eg.S_HEAD] = np.full(ncell, -1, dtype=np.int32)
-            sim.state = tuple(state)
-            sim.rebuild()
+            sim.grow_wall_grid(2.0 * y_end)
         reach = min(y_now, y_end) - 1e-9 * y_now
         todo = eg.set_upper_wall_motion(sim.state, sim.now, velocity, reach, sim.prm, sim.iprm)
         self.wall_stop = sim.now + horizon
@@ -459,7 +456,8 @@ class CouetteRun(JudgedSettling, Experiment):
         ctl = self._control_state(next_mark, poll_every)
         code = self.sim.run_with(cc.settle_between, math.inf, None, ctl, h.rows, rows,
                                  prof.edges_over_H, prof._edges, prof._sample_sums, bulk, cuts,
-                                 out, prof.radius, self._squares(), 2.0)  # fmt: skip
+                                 out, prof.radius, self._squares(), 2.0,
+                                 self.sim.lab_scratch())  # fmt: skip
         h.count = int(rows[0])
         self._take_control_state(ctl)
         if code == -1 - cc.NEEDS_STEP:
@@ -553,7 +551,7 @@ class CouetteRun(JudgedSettling, Experiment):
         sim.run_with(average_between, math.inf, None, grid, goal, ctl, self.length, prof.radius,
                      prof.edges_over_H, prof._edges, prof._sample_sums, prof._sums,
                      prof._densities, scal, ints, marks, dist, vel, pairs, contacts,
-                     self._squares())  # fmt: skip
+                     self._squares(), sim.lab_scratch())  # fmt: skip
         self._take_control_state(ctl)
         taken = int(ints[3])
         prof._height_sum = float(scal[0])
@@ -635,7 +633,7 @@ class CouetteRun(JudgedSettling, Experiment):
 
     def _sample(self):
         # the compiled measurements read the engine's records (positions at sim.now)
-        kin, now, h = self.sim.state[eg.S_KIN], self.sim.now, self.height
+        kin, now, h = self.sim.lab_records(), self.sim.now, self.height
         self.profiles.accumulate_records(kin, now, self.length, h)
         dh = h - self.h_ref
         self.dh = (self.dh[0] + dh, self.dh[1] + dh * dh)

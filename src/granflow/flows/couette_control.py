@@ -188,14 +188,15 @@ def _settling_over(ctl, cpp, strain, n):
 @njit
 def settle_between(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip_vir,
                    angle_hist, todo, fixed, sources, ctl, hist, rows, edges_over_H, edges, sums,
-                   bulk, cuts, out, radius, scratch, two):  # fmt: skip
+                   bulk, cuts, out, radius, scratch, two, lab):  # fmt: skip
     """Settle as the experiment's loop does, iteration by iteration, until it must act (the
     next mark, ``ctl[K_MARK]``: a checkpoint's or a trajectory frame's; the poll's; settling
     over; a control step it cannot take; the judge due); returns ``(code, now)`` with
     ``code`` the event loop's error or ``-1 - reason`` (:data:`AT_MARK`, :data:`NEEDS_STEP`,
     :data:`NEEDS_JUDGE`). ``hist`` holds the history, ``rows[0]`` its rows (appended to,
     never past its room). ``t_stop`` and ``max_collisions`` are ignored: every stop comes
-    from ``ctl``."""
+    from ``ctl``. ``lab``: room for the lab frame's records (:func:`granflow.engine.lab_records`),
+    which the history reads on sliding rows."""
     kin = state[eg.S_KIN]
     n = kin.shape[0]
     ylo = prm[eg.P_YLO]
@@ -256,7 +257,7 @@ def settle_between(state, now, t_stop, max_collisions, prm, iprm, counts, acc, s
             reason = _control_step(state, now, prm, iprm, counts, acc, strip_vir, angle_hist,
                                    fixed, sources, ctl, hist, rows, edges_over_H, edges, sums,
                                    bulk, cuts, out, radius, scratch, two, inc, strain,
-                                   height)  # fmt: skip
+                                   height, lab)  # fmt: skip
             if reason < 0:  # an error of the event loop
                 return -reason - 1, now
         if reason != AT_MARK:
@@ -265,6 +266,15 @@ def settle_between(state, now, t_stop, max_collisions, prm, iprm, counts, acc, s
         if (cpp >= ctl[K_MARK] - 0.5 / n or cpp >= poll - 0.5 / n
                 or _settling_over(ctl, cpp, strain, n)):  # fmt: skip
             return -1 - AT_MARK, now
+
+
+@njit
+def lab_or_engine(state, now, prm, iprm, lab):
+    """The records the measurements read (``Simulation.lab_records``): the engine's own, or
+    on sliding rows the lab frame's at ``now``, written into ``lab``."""
+    if prm[eg.P_SHEAR] > 0.0:
+        return eg.lab_records(state, now, prm, iprm, lab)
+    return state[eg.S_KIN]
 
 
 @njit
@@ -339,7 +349,7 @@ def failed(code):
 @njit
 def _control_step(state, now, prm, iprm, counts, acc, strip_vir, angle_hist, fixed, sources,
                   ctl, hist, rows, edges_over_H, edges, sums, bulk, cuts, out, radius, scratch,
-                  two, inc, strain, height):  # fmt: skip
+                  two, inc, strain, height, lab):  # fmt: skip
     """A settling control step (``Experiment._control_step`` with ``CouetteRun``'s history row
     and stress control), all or nothing: :data:`NEEDS_STEP` with nothing changed where the
     experiment must take it, else :data:`AT_MARK` or :data:`NEEDS_JUDGE`; ``-1 - code`` on an
@@ -373,8 +383,9 @@ def _control_step(state, now, prm, iprm, counts, acc, strip_vir, angle_hist, fix
     ctl[K_INC_LAST] = float(inc)
     ctl[K_RATE_C] = rate_c
     ctl[K_RATE_T] = rate_t
-    _strip_summary(kin, now, 0.0, edges_over_H, height, ctl[K_LENGTH], radius, 0.0, ctl[K_BETA],
-                   bulk, cuts, edges, sums, out)  # fmt: skip
+    _strip_summary(lab_or_engine(state, now, prm, iprm, lab), now, 0.0, edges_over_H, height,
+                   ctl[K_LENGTH], radius, 0.0, ctl[K_BETA], bulk, cuts, edges, sums,
+                   out)  # fmt: skip
     nu_kin, t1_kin = out[1], out[2]
     k0 = keep * ctl[K_KIN0] + duration * nu_kin
     k1 = keep * ctl[K_KIN1] + duration * t1_kin

@@ -95,7 +95,7 @@ def _totals_row(row, sums, densities, scal, now, strain, acc, strip_vir, counts)
 def average_between(state, now, t_stop, max_collisions, prm, iprm, counts, acc, strip_vir,
                     angle_hist, todo, fixed, sources, grid, goal, ctl, length, radius,
                     edges_over_H, edges, sample_sums, sums, densities, scal, ints, marks, dist,
-                    velocity, pairs, contacts, scratch):  # fmt: skip
+                    velocity, pairs, contacts, scratch, lab):  # fmt: skip
     """Average as the experiment's loop does until the next mark (``ctl[K_MARK]``: a
     checkpoint's or a trajectory frame's) or the poll's, taking up to ``ints[I_FREE]``
     samples on the way (see the module notes); returns the event loop's ``(code, now)``
@@ -103,7 +103,8 @@ def average_between(state, now, t_stop, max_collisions, prm, iprm, counts, acc, 
     ``ctl``). ``ints[I_TAKEN]`` counts the samples taken and ``ints[I_MARKS]`` the rows of
     ``marks`` written (the running totals at each sample that ends a record:
     ``(pending + taken) % record_len == 0``). ``velocity``, ``pairs`` and ``contacts`` are
-    the distributions' arrays (:meth:`CouetteRun._distribution_scratch`)."""
+    the distributions' arrays (:meth:`CouetteRun._distribution_scratch`); ``lab`` room for
+    the lab frame's records, which the samples read on sliding rows."""
     kin = state[eg.S_KIN]
     n = kin.shape[0]
     ylo = prm[eg.P_YLO]
@@ -169,12 +170,13 @@ def average_between(state, now, t_stop, max_collisions, prm, iprm, counts, acc, 
             if due and not fits:
                 break  # the experiment takes it, growing the scratch (or raising)
             _scaled_edges(edges_over_H, height, edges)
+            rec = cc.lab_or_engine(state, now, prm, iprm, lab)
             if due:  # this instant's strip sums come with the velocity sample's entries
-                if not _distributions(kin, now, length, height, dist, ints, velocity, pairs,
+                if not _distributions(rec, now, length, height, dist, ints, velocity, pairs,
                                       contacts, edges, sample_sums):  # fmt: skip
                     break
             else:
-                _strip_sums(kin, now, 0.0, 0.0, edges, radius, 0.0, sample_sums)
+                _strip_sums(rec, now, 0.0, 0.0, edges, radius, 0.0, sample_sums)
             _add_sample(sample_sums, edges, length, sums, densities)  # as _accumulate
             dh = height - scal[S_HREF]
             scal[S_HSUM] += height

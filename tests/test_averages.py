@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
+from granflow import engine as eg
 from granflow.config import Material, load_config
 from granflow.errors import GranflowError
 from granflow.flows.box import box_simulation
@@ -116,6 +117,10 @@ def recorded():
     sim = couette_simulation(config)
     sim.run(time_span=ta, chunk=1e9)
     assert sim.now == ta
+    if sim.grid_shear > 0.0 and run.sim.grid_shear == 0.0:
+        # as the run: its cell grid moves as a whole from the averaging on (a dense flow,
+        # couette.CROSSINGS_PAY)
+        sim.set_cell_grid(grid_speed=float(run.sim.prm[eg.P_VGRID]))
     times, values = [sim.now], [float(np.mean(sim.v**2))]
     while sim.now < tb:
         sim.run(collisions=1.0 / n, time_span=tb - sim.now, chunk=1e9)

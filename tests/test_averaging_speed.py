@@ -79,6 +79,8 @@ SETTLING_CASES = {
     "absolute tc": (STRESS, {"tc": 1e-5, "tc_relative": None}),
     # the gap opens past the cells' room: the step that grows them is the experiment's
     "gap outgrowing its cells": ({"cell": {**STRESS["cell"], "normal_stress": 2e-5}}, {}),
+    # nu = 0.69: the cell rows stop sliding for the averaging (the grid moves as a whole)
+    "dense": ({"cell": {**FIXED["cell"], "particles": 110, "gap": 21.0}}, {}),
 }
 
 

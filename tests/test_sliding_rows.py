@@ -117,6 +117,65 @@ def test_the_grid_grows_with_the_collisions_unchanged():
     assert_same_run(rest, rows)
 
 
+@pytest.mark.parametrize(
+    ("before", "after"),
+    [
+        ({"grid_shear": 0.1}, {"grid_speed": 0.5}),  # the Couette cell's choice in a dense flow
+        ({"grid_speed": 0.5}, {"grid_shear": 0.1}),
+        ({}, {"grid_shear": 0.1}),
+        ({"grid_shear": 0.1}, {}),
+        ({"grid_shear": 0.1}, {"grid_shear": 0.3}),
+    ],
+)
+def test_the_grid_changes_mid_run_with_the_collisions_unchanged(before, after):
+    rest = walled(40, 0.4, 1.0, ROUGH_B, 2, 11)
+    sim = walled(40, 0.4, 1.0, ROUGH_B, 2, 11, **before)
+    for s in (rest, sim):
+        s.run(collisions=2.0)
+    sim.set_cell_grid(**after)
+    assert sim.grid_shear == after.get("grid_shear", 0.0)
+    assert sim.prm[eg.P_VGRID] == after.get("grid_speed", 0.0)
+    assert sim._sources() is (eg.SHEAR if sim.grid_shear > 0 else eg.PLAIN)
+    assert invariants.cells_consistent(sim)
+    assert_same_run(rest, sim)
+    for s in (rest, sim):
+        s.run(collisions=3.0)
+    assert invariants.cells_consistent(sim)
+    assert_same_run(rest, sim)
+
+
+def test_both_motions_of_the_grid_at_once_are_refused():
+    sim = walled(40, 0.4, 1.0, ROUGH_B, 2, 11, grid_shear=0.1)
+    with pytest.raises(ConfigError, match="exclude"):
+        sim.set_cell_grid(grid_speed=0.5, grid_shear=0.1)
+    assert sim.grid_shear == 0.1  # nothing changed
+
+
+def _couette(particles, gap, **run):
+    return make_run(load_config({
+        "cell": {"kind": "couette", "particles": particles, "length": 24.0, "wall": "B",
+                 "gap": gap},
+        "run": {"seed": 3, "settle": 40, "average": 5, "settle_strain": 0,
+                "average_strain": 0, "progress": False, **run},
+        "output": {"snapshot": False},
+    }))  # fmt: skip
+
+
+@pytest.mark.parametrize(("particles", "gap", "slides"), [(110, 21.0, False), (120, 30.0, True)])
+def test_the_couette_cell_keeps_its_rows_sliding_where_they_pay(particles, gap, slides):
+    # nu = 0.69: the disks collide far more often than they stream across a cell (the rows
+    # spare 0.16 crossings a collision), and the grid moves as a whole for the averaging;
+    # nu = 0.52: the rows spare 0.74 and keep sliding
+    run = _couette(particles, gap)
+    assert run.sim.grid_shear > 0.0
+    with pytest.warns(couette.ConvergenceWarning):
+        run.run()
+    assert (run.crossings_spared >= couette.CROSSINGS_PAY) == slides
+    assert (run.sim.grid_shear > 0.0) == slides
+    assert run.sim.prm[eg.P_VGRID] == (0.0 if slides else 0.5)
+    assert invariants.cells_consistent(run.sim)
+
+
 def test_the_couette_cell_slides_its_rows_at_the_starts_shear_rate():
     cfg = load_config({"cell": {"kind": "couette", "particles": 64, "length": 20.0,
                                 "gap": 20.0, "wall": "B", "wall_speed": 2.0},

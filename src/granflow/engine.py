@@ -110,8 +110,9 @@ and top rows have no row beyond them, so nothing crosses, scans or shifts throug
 y = Ly. A wall collision is worked in the lab frame (the walls' velocities, impulses and work
 are the lab's) and the disk's u put back into its row's frame. The Couette cell slides its
 rows at U / H: a disk crosses cells at its speed relative to the mean flow of its row, not to
-a grid moving at one speed (a moving grid still left 1.6 crossings a collision in the
-paper's type-B flow: the shear itself).
+a grid moving at one speed (measured in the paper's type-B flow: 0.33 crossings a collision,
+against 1.6 on a grid moving at U/2, the shear itself, and 3.2 on a grid at rest; settling's
+compiled loop +17 % collisions per second).
 
 Each disk keeps its next collision (time, partner, partner's collision count at prediction) and
 its next cell crossing in separate slots; its calendar key is the smaller. A collision whose

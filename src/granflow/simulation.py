@@ -268,30 +268,58 @@ class Simulation:
     def grow_wall_grid(self, capacity):
         """Lay the walled cell's grid over ``capacity`` (R) in y and file every disk afresh
         (the gap outgrew the cells' room, or a chute's flow left most of them). On sliding
-        rows the rows' frames change with the rows' height: each disk is moved into the lab
-        frame on the old grid, then into its row's frame on the new one, the new rows aligned
-        at the current time."""
-        lab = None
-        if self.sliding_rows:
+        rows the rows' frames change with the rows' height (see :meth:`_regrid`)."""
+        self._regrid(lambda: self._set_wall_grid(capacity))
+
+    def set_cell_grid(self, grid_speed=0.0, grid_shear=0.0):
+        """From now on move the walled cell's grid at ``grid_speed``, or slide its rows at
+        ``grid_shear`` (the constructor's settings; both 0: the grid at rest), every disk filed
+        afresh. The cells are bookkeeping: the collisions are those of the grid before but for
+        round-off."""
+        if grid_speed != 0.0 and grid_shear != 0.0:
+            raise ConfigError("grid_shear > 0 and grid_speed != 0 exclude each other: the rows "
+                              "slide from a bottom row at rest")  # fmt: skip
+
+        def change():
+            self.prm[eg.P_VGRID] = 0.0
+            self.prm[eg.P_SHEAR] = 0.0
+            self._set_grid_speed(grid_speed)
+            self.prm[eg.P_TGRID] = self.now  # a moving grid's columns begin at x = 0 now
+            self._set_grid_shear(grid_shear)
+
+        self._regrid(change)
+
+    def _regrid(self, change):
+        """``change()`` the cell grid's settings and file every disk afresh on the new grid.
+        Where rows slide before or after, each disk is first moved into the lab frame on the
+        old grid (from its row's frame, on sliding rows), then, on sliding rows after the
+        change, into the bottom row's frame of the new rows, which are aligned now (the engine
+        then moves each disk into its own row's), stored at its own time as before."""
+        sliding = self.sliding_rows
+        kin = self.state[eg.S_KIN]
+        dt = self.now - kin[:, eg.K_T]
+        if sliding:
             lab = eg.lab_records(self.state, self.now, self.prm, self.iprm,
                                  np.empty((self._n, eg.K_SIZE)))  # fmt: skip
-        self._set_wall_grid(capacity)
+            x_now, u_lab = lab[:, eg.K_X], lab[:, eg.K_U]
+        else:  # (no gravity where rows may slide: straight flights)
+            x_now, u_lab = kin[:, eg.K_X] + kin[:, eg.K_U] * dt, kin[:, eg.K_U].copy()
+        change()
         ncell = int(self.iprm[eg.IP_NX] * self.iprm[eg.IP_NY])
         state = list(self.state)
         state[eg.S_HEAD] = np.full(ncell, -1, dtype=np.int32)
         self.state = tuple(state)
-        if lab is not None:
-            # the rows aligned now: the bottom row's frame begins at x = 0 and moves at its
-            # velocity on the new grid; every disk into it (the engine then moves each into
-            # its own row's), stored at its own time as before
+        if sliding or self.sliding_rows:
             kin, link = self.state[eg.S_KIN], self.state[eg.S_LINK]
-            self.prm[eg.P_LE_T] = self.now
-            self.prm[eg.P_LE_CELL] = 0.0
-            self.prm[eg.P_LE_ROW0] = 0.0
-            u0 = lab[:, eg.K_U] - eg.row_velocity(self.prm, self.iprm, 0)
-            kin[:, eg.K_U] = u0
-            kin[:, eg.K_X] = lab[:, eg.K_X] - u0 * (self.now - kin[:, eg.K_T])
-            link[:, eg.L_CY] = 0
+            u_new = u_lab
+            if self.sliding_rows:
+                self.prm[eg.P_LE_T] = self.now
+                self.prm[eg.P_LE_CELL] = 0.0
+                self.prm[eg.P_LE_ROW0] = 0.0
+                u_new = u_lab - eg.row_velocity(self.prm, self.iprm, 0)
+                link[:, eg.L_CY] = 0
+            kin[:, eg.K_U] = u_new
+            kin[:, eg.K_X] = x_now - u_new * dt
         self.rebuild()
 
     def _set_shear(self, shear_rate):

@@ -86,6 +86,13 @@ CONTACT_TOL = 0.1  # pairs within this gap (in R) count as "in contact" for g(th
 WALL_SPEED = 1.0  # fastest wall speed, in units of the disks' r.m.s. y velocity
 START_PERTURBATION = 0.1  # r.m.s. of the random start velocities about u = U y / H, in U
 BANDS = 4  # coarse bands across the gap for the convergence test of the profiles
+#: Cell crossings a collision that sliding cell rows must spare, against a grid moving as a
+#: whole at U/2, to pay for their stencil: a disk's neighbour rows are scanned over 4 cells
+#: each, not 3 (11 cells an event against 9). Measured: a crossing costs about 0.2 of a
+#: collision, the wider stencil 0.08-0.11 of one (solid fraction 0.5-0.7); the type-B example
+#: spares 1.3 crossings a collision and runs 17 % faster on sliding rows, its 10^4-disk version
+#: (nu = 0.71) spares 0.03 and runs 10 % slower.
+CROSSINGS_PAY = 0.5
 BAND_COLUMNS = (*(f"u_band{k}" for k in range(BANDS)), *(f"nu_band{k}" for k in range(BANDS)))
 
 
@@ -475,8 +482,30 @@ class CouetteRun(JudgedSettling, Experiment):
         self.stats_at_end = self.sim.stats()
         return self
 
+    def _choose_cell_grid(self):
+        """At the end of settling, keep the sliding cell rows where they pay: where they spare
+        at least :data:`CROSSINGS_PAY` cell crossings a collision against a grid moving at
+        U/2, estimated from the disks' velocities now (a disk crosses columns at its speed
+        relative to its cells, ``|u - v_cells| / cw`` a unit time) and the collision rate of
+        the judging window; else the grid moves as a whole from now on (a dense flow, whose
+        disks collide far more often than they stream across a cell). A choice of
+        bookkeeping: the collisions are the same but for round-off."""
+        sim = self.sim
+        rate = self.rate_at_average
+        if sim.grid_shear == 0.0 or not (math.isfinite(rate) and rate > 0):
+            return
+        u = sim.u
+        half = 0.5 * self.wall_speed
+        spared = (np.abs(u - half).sum() - np.abs(u - sim._row_frames()[1]).sum())
+        crossings = spared / float(sim.prm[eg.P_CW])  # a unit time
+        collisions = 0.5 * sim.n * rate  # (two disk-collisions a pair)
+        self.crossings_spared = crossings / collisions
+        if self.crossings_spared < CROSSINGS_PAY:
+            sim.set_cell_grid(grid_speed=half)
+
     def _open_window(self):
         sim = self.sim
+        self._choose_cell_grid()
         if math.isnan(self.converged_at):
             warnings.warn(
                 f"the run had not converged after {self.cpp:.0f} collisions per particle and "

@@ -496,7 +496,7 @@ class CouetteRun(JudgedSettling, Experiment):
             return
         u = sim.u
         half = 0.5 * self.wall_speed
-        spared = (np.abs(u - half).sum() - np.abs(u - sim._row_frames()[1]).sum())
+        spared = np.abs(u - half).sum() - np.abs(u - sim._row_frames()[1]).sum()
         crossings = spared / float(sim.prm[eg.P_CW])  # a unit time
         collisions = 0.5 * sim.n * rate  # (two disk-collisions a pair)
         self.crossings_spared = crossings / collisions

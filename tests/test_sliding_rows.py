@@ -24,6 +24,7 @@ from granflow import invariants
 from granflow.config import load_config
 from granflow.errors import ConfigError, StateError
 from granflow.flows import couette, make_run
+from granflow.flows.window import MAX_RECORDS
 from granflow.initial import perturbed_square_lattice
 from granflow.io import load_npz, save_npz
 from granflow.simulation import Simulation
@@ -174,6 +175,27 @@ def test_the_couette_cell_keeps_its_rows_sliding_where_they_pay(particles, gap, 
     assert (run.sim.grid_shear > 0.0) == slides
     assert run.sim.prm[eg.P_VGRID] == (0.0 if slides else 0.5)
     assert invariants.cells_consistent(run.sim)
+
+
+def test_the_choice_is_taken_again_where_the_averaging_window_merges_its_records(monkeypatch):
+    # the choice at the end of settling (sample 0) and at each merge (2 MAX_RECORDS samples,
+    # then twice as many): here forced to switch each time, to the moving grid and back
+    run = _couette(120, 30.0, average=250)
+    choices = []
+    choose = couette.CouetteRun._choose_cell_grid
+
+    def spy(self):
+        monkeypatch.setattr(couette, "CROSSINGS_PAY", math.inf if len(choices) % 2 == 0 else 0.0)
+        choose(self)
+        choices.append((self.samples, self.sim.sliding_rows))
+        assert invariants.cells_consistent(self.sim)
+
+    monkeypatch.setattr(couette.CouetteRun, "_choose_cell_grid", spy)
+    with pytest.warns(couette.ConvergenceWarning):
+        run.run()
+    first = 2 * MAX_RECORDS
+    assert choices[:3] == [(0, False), (first, True), (2 * first, False)]
+    assert min(invariants.min_gap(run.sim)) > -1e-9 * 2.0
 
 
 def test_the_couette_cell_slides_its_rows_at_the_starts_shear_rate():

@@ -132,9 +132,18 @@ def couette_simulation(config) -> Simulation:
         # the cell rows slide with the start's flow, u = U y / H: the disks cross cells at
         # their speed relative to their row's mean flow (a cell too short for the rows'
         # stencil has its grid moving with the mean of the velocities 0..U instead)
-        **({"grid_shear": speed / height} if speed > 0 and cells_along(length) >= 3
+        **({"grid_shear": row_shear(cell)} if row_shear(cell) > 0
            else {"grid_speed": 0.5 * speed}),
     )  # fmt: skip
+
+
+def row_shear(cell) -> float:
+    """How fast the Couette cell's cell rows slide (:class:`Simulation`'s ``grid_shear``): at
+    the start's shear rate U / H; 0 where they cannot (a wall at rest, or a cell under 3 cells
+    long, too short for the rows' stencil)."""
+    if cell.wall_speed > 0 and cells_along(cell.length) >= 3:
+        return cell.wall_speed / cell.start_height
+    return 0.0
 
 
 HISTORY = (
@@ -483,25 +492,37 @@ class CouetteRun(JudgedSettling, Experiment):
         return self
 
     def _choose_cell_grid(self):
-        """At the end of settling, keep the sliding cell rows where they pay: where they spare
-        at least :data:`CROSSINGS_PAY` cell crossings a collision against a grid moving at
-        U/2, estimated from the disks' velocities now (a disk crosses columns at its speed
-        relative to its cells, ``|u - v_cells| / cw`` a unit time) and the collision rate of
-        the judging window; else the grid moves as a whole from now on (a dense flow, whose
-        disks collide far more often than they stream across a cell). A choice of
-        bookkeeping: the collisions are the same but for round-off."""
+        """Slide the cell rows where they pay, else move the grid as a whole at U/2: at the
+        end of settling and at each sample where the averaging window merges its records (at
+        sample numbers that double: where the run stops never changes them), the rows are
+        kept or restored where they spare at least :data:`CROSSINGS_PAY` cell crossings a
+        collision against the moving grid, estimated from the disks now (a disk crosses
+        columns at its speed relative to its cells, ``|u - v_cells| / cw`` a unit time) and
+        the collision rate since the last choice (at the first, the settling's rate meter's).
+        A dense flow, whose disks collide far more often than they stream across a cell, has
+        its grid moved as a whole. A choice of bookkeeping: the collisions are the same but for
+        round-off."""
         sim = self.sim
-        rate = self.rate_at_average
-        if sim.grid_shear == 0.0 or not (math.isfinite(rate) and rate > 0):
+        last = getattr(self, "_grid_chosen_at", None)
+        self._grid_chosen_at = (sim.now, sim.increments)
+        if last is not None and sim.now > last[0]:
+            rate = (sim.increments - last[1]) / (sim.n * (sim.now - last[0]))
+        else:
+            rate = self.rate.rate
+        gamma = row_shear(self.config.cell)
+        if gamma == 0.0 or not (math.isfinite(rate) and rate > 0):
             return
         u = sim.u
+        ch = float(sim.prm[eg.P_CH])
+        rows = np.clip(np.floor(sim.positions()[:, 1] / ch), 0, sim.iprm[eg.IP_NY] - 1)
         half = 0.5 * self.wall_speed
-        spared = np.abs(u - half).sum() - np.abs(u - sim._row_frames()[1]).sum()
+        spared = np.abs(u - half).sum() - np.abs(u - gamma * (rows + 0.5) * ch).sum()
         crossings = spared / float(sim.prm[eg.P_CW])  # a unit time
         collisions = 0.5 * sim.n * rate  # (two disk-collisions a pair)
         self.crossings_spared = crossings / collisions
-        if self.crossings_spared < CROSSINGS_PAY:
-            sim.set_cell_grid(grid_speed=half)
+        slide = self.crossings_spared >= CROSSINGS_PAY
+        if slide != sim.sliding_rows:
+            sim.set_cell_grid(**({"grid_shear": gamma} if slide else {"grid_speed": half}))
 
     def _open_window(self):
         sim = self.sim
@@ -676,7 +697,10 @@ class CouetteRun(JudgedSettling, Experiment):
             )
         # the running totals are kept at the records' ends and at the window's last sample
         if self.window.needs_totals() or self.met("average"):
+            record_len = self.window.record_len
             self.window.sampled(self._totals())
+            if self.window.record_len != record_len:  # the window merged its records
+                self._choose_cell_grid()
         else:
             self.window.skipped()
 

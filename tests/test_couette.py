@@ -289,7 +289,8 @@ def test_type_a_slips_at_both_walls(type_a, type_b):
     yh = ds["y_over_H"].values
     u = ds["u"].values
     # A no-slip profile would give u = U y/H at the strip centres (0.025 and 0.975). Type-A
-    # walls leave a slip there of 0.088-0.110 U (seeds 1-4), against -0.004 to -0.001 U with
+    # walls leave a slip there of 0.19-0.22 U (seeds 1-5, measured on sliding cell rows and on
+    # a grid moving as a whole), against -0.004 to -0.001 U with
     # type-B walls; the strip means have sampling errors below 0.005 U. "Well above 0" and
     # "well below U": more than 0.05 U of slip.
     slip_lower = u[0] - yh[0]

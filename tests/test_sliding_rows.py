@@ -185,6 +185,9 @@ def test_the_choice_is_taken_again_where_the_averaging_window_merges_its_records
     choose = couette.CouetteRun._choose_cell_grid
 
     def spy(self):
+        if self.phase != "average":  # (the settling's choices, at the judge's steps)
+            choose(self)
+            return
         monkeypatch.setattr(couette, "CROSSINGS_PAY", math.inf if len(choices) % 2 == 0 else 0.0)
         choose(self)
         choices.append((self.samples, self.sim.sliding_rows))
@@ -196,6 +199,25 @@ def test_the_choice_is_taken_again_where_the_averaging_window_merges_its_records
     first = 2 * MAX_RECORDS
     assert choices[:3] == [(0, False), (first, True), (2 * first, False)]
     assert min(invariants.min_gap(run.sim)) > -1e-9 * 2.0
+
+
+def test_the_choice_is_taken_at_the_settlings_judge_steps(monkeypatch):
+    # a dense flow: its grid moves as a whole from the first of the judge's steps on, long
+    # before the settling ends
+    run = _couette(110, 21.0, settle=120)
+    choices = []
+    choose = couette.CouetteRun._choose_cell_grid
+
+    def spy(self):
+        choose(self)
+        choices.append((self.phase, len(self.history), self.sim.sliding_rows))
+
+    monkeypatch.setattr(couette.CouetteRun, "_choose_cell_grid", spy)
+    with pytest.warns(couette.ConvergenceWarning):
+        run.run()
+    settling = [c for c in choices if c[0] == "settle"]
+    assert len(settling) >= 2 and not settling[0][2]
+    assert [c[1] for c in settling] == sorted({c[1] for c in settling})  # one a judge step
 
 
 def test_the_couette_cell_slides_its_rows_at_the_starts_shear_rate():

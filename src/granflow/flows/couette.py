@@ -337,6 +337,13 @@ class CouetteRun(JudgedSettling, Experiment):
         sim.process(todo)
 
     # ------------------------------------------------------------------ convergence
+    def _after_control(self):
+        # the cell grid is chosen again at each of the convergence judge's steps (at history
+        # lengths that grow by a fixed rule: where the run stops never changes them)
+        if math.isnan(self.converged_at) and len(self.history) >= self.next_judge:
+            self._choose_cell_grid()
+        super()._after_control()
+
     def judge_settling(self):
         """The drift tests over the judging window, the later half of the settling so far
         (None while it is shorter than its least length): a list of
@@ -492,9 +499,10 @@ class CouetteRun(JudgedSettling, Experiment):
         return self
 
     def _choose_cell_grid(self):
-        """Slide the cell rows where they pay, else move the grid as a whole at U/2: at the
-        end of settling and at each sample where the averaging window merges its records (at
-        sample numbers that double: where the run stops never changes them), the rows are
+        """Slide the cell rows where they pay, else move the grid as a whole at U/2: at each
+        step of the settling's convergence judge, at the end of settling and at each sample
+        where the averaging window merges its records (at sample numbers that double: where
+        the run stops never changes them), the rows are
         kept or restored where they spare at least :data:`CROSSINGS_PAY` cell crossings a
         collision against the moving grid, estimated from the disks now (a disk crosses
         columns at its speed relative to its cells, ``|u - v_cells| / cw`` a unit time) and

@@ -22,7 +22,6 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from granflow import engine as eg
 from granflow.config import Material, load_config
 from granflow.errors import GranflowError
 from granflow.flows.box import box_simulation
@@ -32,6 +31,7 @@ from granflow.flows.schedule import RateMeter, TimeGrid, strain_increment
 from granflow.flows.window import AveragingWindow
 from granflow.measure.blocking import block_error
 from granflow.runner import run_config
+from granflow.simulation import Simulation
 
 SMALL = {
     "cell": {"kind": "couette", "particles": 150, "length": 30.0, "wall": "B",
@@ -111,19 +111,34 @@ def recorded():
                 "average_strain": 0, "tc": 1e-6, "strips": 10},
         "output": {"snapshot": False},
     })  # fmt: skip
-    run = quiet_run(config)
+    # the run's changes of cell grid (couette.CROSSINGS_PAY), which the replay makes too
+    grids = []
+    set_cell_grid = Simulation.set_cell_grid
+
+    def recording(sim, **grid):
+        grids.append((sim.now, grid))
+        set_cell_grid(sim, **grid)
+
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(Simulation, "set_cell_grid", recording)
+        run = quiet_run(config)
     ds = run.results()
     ta, tb = run.starts["average"]["time"], run.sim.now
     sim = couette_simulation(config)
-    sim.run(time_span=ta, chunk=1e9)
+    for t, grid in grids:
+        if t <= ta:
+            sim.run(time_span=t - sim.now, chunk=1e9)
+            assert sim.now == t
+            sim.set_cell_grid(**grid)
+    sim.run(time_span=ta - sim.now, chunk=1e9)
     assert sim.now == ta
-    if sim.grid_shear > 0.0 and run.sim.grid_shear == 0.0:
-        # as the run: its cell grid moves as a whole from the averaging on (a dense flow,
-        # couette.CROSSINGS_PAY)
-        sim.set_cell_grid(grid_speed=float(run.sim.prm[eg.P_VGRID]))
     times, values = [sim.now], [float(np.mean(sim.v**2))]
+    later = [(t, grid) for t, grid in grids if t > ta]
     while sim.now < tb:
-        sim.run(collisions=1.0 / n, time_span=tb - sim.now, chunk=1e9)
+        stop = min([tb] + [t for t, _ in later])
+        sim.run(collisions=1.0 / n, time_span=stop - sim.now, chunk=1e9)
+        if later and sim.now == later[0][0]:
+            sim.set_cell_grid(**later.pop(0)[1])
         times.append(sim.now)
         values.append(float(np.mean(sim.v**2)))
     # the replay is the run's trajectory: it ends where the run ended

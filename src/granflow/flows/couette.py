@@ -502,14 +502,14 @@ class CouetteRun(JudgedSettling, Experiment):
         """Slide the cell rows where they pay, else move the grid as a whole at U/2: at each
         step of the settling's convergence judge, at the end of settling and at each sample
         where the averaging window merges its records (at sample numbers that double: where
-        the run stops never changes them), the rows are
-        kept or restored where they spare at least :data:`CROSSINGS_PAY` cell crossings a
-        collision against the moving grid, estimated from the disks now (a disk crosses
-        columns at its speed relative to its cells, ``|u - v_cells| / cw`` a unit time) and
-        the collision rate since the last choice (at the first, the settling's rate meter's).
-        A dense flow, whose disks collide far more often than they stream across a cell, has
-        its grid moved as a whole. A choice of bookkeeping: the collisions are the same but for
-        round-off."""
+        the run stops never changes them), the rows are kept or restored where they spare at
+        least :data:`CROSSINGS_PAY` cell crossings a collision against the moving grid,
+        estimated from the disks now (a disk crosses columns at its speed relative to its
+        cells, ``|u - v_cells| / cw`` a unit time) and the collision rate since the last
+        choice (at the first, the settling's rate meter's). A dense flow, whose disks collide
+        far more often than they stream across a cell, or a type-A flow, whose slip the rows'
+        U y / H does not follow, has its grid moved as a whole. A choice of bookkeeping: the
+        collisions are the same but for round-off."""
         sim = self.sim
         last = getattr(self, "_grid_chosen_at", None)
         self._grid_chosen_at = (sim.now, sim.increments)
